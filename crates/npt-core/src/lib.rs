@@ -1,0 +1,26 @@
+//! npt-core: everything about Neural Pose Transfer that needs no GPU.
+//!
+//! - [`config`]: the two reference variants and their widths;
+//! - [`weights`] / [`network`]: safetensors files with PyTorch names, typed parameters;
+//! - [`mesh`]: the mesh type, OBJ and glTF I/O;
+//! - [`normalize`], [`metrics`]: the reference's centring and PMD;
+//! - [`reference`]: the plain CPU forward pass, the oracle for the fast backends;
+//! - [`backend`], [`transfer`]: the interface every backend implements, and its use on meshes.
+
+pub mod backend;
+pub mod config;
+pub mod golden;
+pub mod mesh;
+pub mod metrics;
+pub mod network;
+pub mod normalize;
+pub mod reference;
+pub mod resample;
+pub mod transfer;
+pub mod weights;
+
+pub use backend::{Backend, BackendError};
+pub use config::{ModelConfig, Variant};
+pub use mesh::{Mesh, MeshError};
+pub use network::Network;
+pub use weights::{Weights, WeightsError};

@@ -1,0 +1,187 @@
+//! Triangle meshes: the in-memory type and its file formats.
+
+mod gltf_io;
+mod obj;
+mod validate;
+
+use glam::{Vec2, Vec3};
+use std::path::{Path, PathBuf};
+
+pub use gltf_io::{load_gltf, save_gltf};
+pub use obj::{load_obj, save_obj};
+pub use validate::{validate_points, MIN_VERTICES};
+
+/// A triangle mesh. Vertex order is significant: the network's output follows the identity mesh's order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Mesh {
+    pub positions: Vec<Vec3>,
+    pub triangles: Vec<[u32; 3]>,
+    pub normals: Option<Vec<Vec3>>,
+    pub uvs: Option<Vec<Vec2>>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: unsupported mesh format (expected .obj, .gltf or .glb)")]
+    UnknownFormat { path: PathBuf },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+}
+
+impl MeshError {
+    pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Self {
+        Self::Invalid {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+    pub(crate) fn parse(path: &Path, message: impl Into<String>) -> Self {
+        Self::Parse {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+}
+
+impl Mesh {
+    /// Builds a mesh and checks it: finite positions, indices in range, at least one triangle.
+    pub fn new(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> Result<Self, String> {
+        let mesh = Self {
+            positions,
+            triangles,
+            normals: None,
+            uvs: None,
+        };
+        mesh.check()?;
+        Ok(mesh)
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Structural checks shared by every loader; returns a human-readable problem.
+    pub fn check(&self) -> Result<(), String> {
+        validate_points(&self.positions)?;
+        if self.triangles.is_empty() {
+            return Err("mesh has no triangles".into());
+        }
+        let n = self.positions.len() as u64;
+        if let Some((i, t)) = self
+            .triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&k| u64::from(k) >= n))
+        {
+            return Err(format!(
+                "triangle {i} has vertex index {:?} out of range for {n} vertices",
+                t
+            ));
+        }
+        if let Some(nr) = &self.normals {
+            if nr.len() != self.positions.len() {
+                return Err(format!("{} normals for {} vertices", nr.len(), n));
+            }
+        }
+        if let Some(uv) = &self.uvs {
+            if uv.len() != self.positions.len() {
+                return Err(format!("{} UVs for {} vertices", uv.len(), n));
+            }
+        }
+        Ok(())
+    }
+
+    /// Area-weighted vertex normals from the triangles.
+    pub fn compute_normals(&self) -> Vec<Vec3> {
+        let mut acc = vec![Vec3::ZERO; self.positions.len()];
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|i| self.positions[i as usize]);
+            let n = (b - a).cross(c - a);
+            for &i in t {
+                acc[i as usize] += n;
+            }
+        }
+        acc.into_iter()
+            .map(|n| n.try_normalize().unwrap_or(Vec3::Z))
+            .collect()
+    }
+
+    /// A copy with new positions (same faces, UVs); normals are recomputed when the source had them.
+    pub fn with_positions(&self, positions: Vec<Vec3>) -> Self {
+        let mut out = Self {
+            positions,
+            triangles: self.triangles.clone(),
+            normals: None,
+            uvs: self.uvs.clone(),
+        };
+        if self.normals.is_some() {
+            out.normals = Some(out.compute_normals());
+        }
+        out
+    }
+
+    /// Axis-aligned bounding box (min, max). Empty meshes give (0, 0).
+    pub fn bounds(&self) -> (Vec3, Vec3) {
+        crate::normalize::bounds(&self.positions)
+    }
+}
+
+/// Loads an OBJ, glTF or GLB file, chosen by extension.
+pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
+    match extension(path).as_str() {
+        "obj" => load_obj(path),
+        "gltf" | "glb" => load_gltf(path, None),
+        _ => Err(MeshError::UnknownFormat {
+            path: path.to_path_buf(),
+        }),
+    }
+}
+
+/// Saves as OBJ, glTF or GLB, chosen by extension. Writes a temporary file and renames it into place,
+/// so an interrupted run never leaves a truncated output.
+pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
+    let bytes = match extension(path).as_str() {
+        "obj" => obj::to_obj_string(mesh).into_bytes(),
+        "gltf" => gltf_io::to_gltf_bytes(mesh, false),
+        "glb" => gltf_io::to_gltf_bytes(mesh, true),
+        _ => {
+            return Err(MeshError::UnknownFormat {
+                path: path.to_path_buf(),
+            })
+        }
+    };
+    write_atomic(path, &bytes)
+}
+
+pub(crate) fn extension(path: &Path) -> String {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
+}
+
+/// Writes `bytes` to `path` through a temporary sibling file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
+    let io = |source| MeshError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}

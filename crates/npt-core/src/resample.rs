@@ -1,0 +1,104 @@
+//! Deterministic pairing of pose features with identity vertices when the vertex counts differ.
+//!
+//! The instance-norm network pairs pose vertex i with identity vertex i. Both meshes arrive in random
+//! vertex order, so the pairing carries no correspondence, only a sample of pose features per
+//! identity vertex. For `Vp != Vi` we keep that meaning: the encoder runs on the full pose mesh (its
+//! statistics come from every pose vertex), then identity vertex i takes pose feature `idx[i]`, where
+//! `idx[i] = perm[i % Vp]` for a seeded random permutation `perm` of the pose vertices. With `Vp >= Vi`
+//! this is a uniform sample without replacement; with `Vp < Vi` every pose vertex is used
+//! `floor(Vi/Vp)` or `ceil(Vi/Vp)` times. The permutation is a Fisher-Yates shuffle driven by
+//! splitmix64; `training/npt_train/resample.py` implements the same map bit for bit.
+
+/// Default seed of the resampling map ("NPT" in ASCII).
+pub const DEFAULT_SEED: u64 = 0x4E5054;
+
+/// splitmix64 (Steele, Lea, Flood 2014): tiny, seedable, and trivially reproduced in Python.
+#[derive(Debug, Clone)]
+pub struct SplitMix64 {
+    state: u64,
+}
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        Self { state: seed }
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform integer in `0..n` (Lemire's multiply-shift, no modulo bias worth caring about).
+    pub fn below(&mut self, n: u64) -> u64 {
+        ((u128::from(self.next_u64()) * u128::from(n)) >> 64) as u64
+    }
+
+    /// Uniform in [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Standard normal (Box-Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform();
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// A uniformly random permutation of `0..n`.
+    pub fn permutation(&mut self, n: usize) -> Vec<u32> {
+        let mut perm: Vec<u32> = (0..n as u32).collect();
+        for i in (1..n).rev() {
+            let j = self.below(i as u64 + 1) as usize;
+            perm.swap(i, j);
+        }
+        perm
+    }
+}
+
+/// For each of `identity_count` vertices, the pose vertex whose feature it takes. `None` when the
+/// counts are equal: then vertex i pairs with vertex i, exactly as the reference.
+pub fn resample_map(pose_count: usize, identity_count: usize, seed: u64) -> Option<Vec<u32>> {
+    if pose_count == identity_count || pose_count == 0 {
+        return None;
+    }
+    let perm = SplitMix64::new(seed).permutation(pose_count);
+    Some((0..identity_count).map(|i| perm[i % pose_count]).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix_matches_published_sequence() {
+        // First outputs for seed 1234567 from the reference C implementation.
+        let mut r = SplitMix64::new(1234567);
+        assert_eq!(r.next_u64(), 6457827717110365317);
+        assert_eq!(r.next_u64(), 3203168211198807973);
+    }
+
+    #[test]
+    fn map_covers_every_pose_vertex_when_upsampling() {
+        let m = resample_map(7, 30, 3).unwrap();
+        assert_eq!(m.len(), 30);
+        let mut counts = [0; 7];
+        for &i in &m {
+            counts[i as usize] += 1;
+        }
+        assert!(counts.iter().all(|&c| c == 4 || c == 5), "{counts:?}");
+    }
+
+    #[test]
+    fn map_is_a_subset_when_downsampling() {
+        let m = resample_map(50, 20, 9).unwrap();
+        let mut s = m.clone();
+        s.sort();
+        s.dedup();
+        assert_eq!(s.len(), 20);
+        assert!(resample_map(20, 20, 9).is_none());
+    }
+}

@@ -1,0 +1,218 @@
+//! The GPU backend: weights uploaded once, a cached dispatch plan per input shape.
+
+use crate::context::GpuContext;
+use crate::error::GpuError;
+use crate::kernels::Kernels;
+use crate::plan::{self, Plan, Shape};
+use crate::upload::GpuNetwork;
+use glam::Vec3;
+use npt_core::backend::{check_inputs, Backend, BackendError};
+use npt_core::resample::{resample_map, DEFAULT_SEED};
+use npt_core::{ModelConfig, Network};
+
+/// Tuning knobs; the defaults suit real use.
+#[derive(Debug, Clone)]
+pub struct EngineOptions {
+    /// Cap on the bytes of one storage binding (default: the adapter's limit). Lower it to exercise
+    /// vertex chunking on small meshes.
+    pub max_binding_bytes: Option<u64>,
+    /// Device memory one batch may use for activations; larger batches are split.
+    pub memory_budget_bytes: u64,
+    /// Seed of the pose-to-identity resampling map used when vertex counts differ.
+    pub resample_seed: u64,
+}
+
+impl Default for EngineOptions {
+    fn default() -> Self {
+        Self {
+            max_binding_bytes: None,
+            memory_budget_bytes: 2 << 30,
+            resample_seed: DEFAULT_SEED,
+        }
+    }
+}
+
+pub struct GpuEngine {
+    ctx: GpuContext,
+    kernels: Kernels,
+    net: GpuNetwork,
+    config: ModelConfig,
+    opts: EngineOptions,
+    plan: Option<Plan>,
+}
+
+impl GpuEngine {
+    pub fn new(ctx: GpuContext, network: &Network, opts: EngineOptions) -> Self {
+        let kernels = Kernels::new(&ctx.device);
+        let net = GpuNetwork::upload(&ctx.device, network);
+        Self {
+            ctx,
+            kernels,
+            net,
+            config: network.config,
+            opts,
+            plan: None,
+        }
+    }
+
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    fn max_binding(&self) -> u64 {
+        let hw = self.ctx.max_binding_bytes();
+        self.opts.max_binding_bytes.map_or(hw, |m| m.min(hw))
+    }
+
+    /// Number of vertex chunks the last plan used (encoder, decoder).
+    pub fn last_chunks(&self) -> Option<(usize, usize)> {
+        self.plan.as_ref().map(|p| (p.enc.count, p.dec.count))
+    }
+
+    /// How many poses run as one GPU batch for these vertex counts.
+    pub fn batch_capacity(&self, pose_verts: usize, identity_verts: usize) -> usize {
+        let c = &self.config;
+        let enc = (c.encoder_widths.iter().sum::<usize>() + 3) * pose_verts;
+        let dec = (4 * c.max_width() + 3) * identity_verts;
+        let per_mesh = ((enc + dec) * 4) as u64;
+        (self.opts.memory_budget_bytes / per_mesh.max(1)).max(1) as usize
+    }
+
+    fn ensure_plan(&mut self, shape: Shape) -> Result<(), GpuError> {
+        if self.plan.as_ref().is_some_and(|p| p.shape == shape) {
+            return Ok(());
+        }
+        let max_cols = shape.batch.max(1) * shape.pose_verts.max(shape.identity_verts);
+        if max_cols > u32::MAX as usize / 4 {
+            return Err(GpuError::TooLarge(format!(
+                "{max_cols} vertices in one batch exceed what 32-bit indices address"
+            )));
+        }
+        self.plan = None; // free the old buffers first
+        let resample = match self.config.variant {
+            npt_core::Variant::InstanceNorm => {
+                resample_map(shape.pose_verts, shape.identity_verts, self.opts.resample_seed)
+            }
+            npt_core::Variant::MaxPool => None,
+        };
+        self.plan = Some(plan::build(
+            &self.ctx.device,
+            &self.ctx.queue,
+            &self.kernels,
+            &self.net,
+            &self.config,
+            shape,
+            self.max_binding(),
+            self.ctx.limits.min_uniform_buffer_offset_alignment,
+            resample,
+        ));
+        Ok(())
+    }
+
+    fn run_batch(
+        &mut self,
+        identity: &[Vec3],
+        poses: &[&[Vec3]],
+    ) -> Result<Vec<Vec<Vec3>>, GpuError> {
+        let shape = Shape {
+            batch: poses.len(),
+            pose_verts: poses[0].len(),
+            identity_verts: identity.len(),
+        };
+        self.ensure_plan(shape)?;
+        let plan = self.plan.as_ref().ok_or_else(|| GpuError::Readback("no plan".into()))?;
+        let queue = &self.ctx.queue;
+
+        // Inputs: pose xyz channel-major per encoder chunk, identity xyz vertex-major.
+        let vp = shape.pose_verts;
+        for (c, buf) in plan.pose_in.iter().enumerate() {
+            let (s, n) = plan.enc.range(c);
+            let mut data = vec![0f32; 3 * n];
+            for j in 0..n {
+                let g = s + j;
+                let p = poses[g / vp][g % vp];
+                data[j] = p.x;
+                data[n + j] = p.y;
+                data[2 * n + j] = p.z;
+            }
+            queue.write_buffer(buf, 0, bytemuck::cast_slice(&data));
+        }
+        let id: Vec<f32> = identity.iter().flat_map(|p| p.to_array()).collect();
+        queue.write_buffer(&plan.ident, 0, bytemuck::cast_slice(&id));
+
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        for b in &plan.clears {
+            enc.clear_buffer(b, 0, None);
+        }
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            for d in &plan.dispatches {
+                pass.set_pipeline(&d.pipeline);
+                pass.set_bind_group(0, &d.bind_group, &[d.offset]);
+                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+            }
+        }
+        let mut offset = 0u64;
+        for out in &plan.out {
+            enc.copy_buffer_to_buffer(out, 0, &plan.staging, offset, out.size().min(plan.staging.size() - offset));
+            offset += out.size();
+        }
+        queue.submit([enc.finish()]);
+
+        let slice = plan.staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: None,
+            })
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| GpuError::Readback(e.to_string()))?
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        let raw: Vec<f32> = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| GpuError::Readback(e.to_string()))?;
+            bytemuck::cast_slice(&view).to_vec()
+        };
+        plan.staging.unmap();
+
+        let vi = shape.identity_verts;
+        let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
+        let mut base = 0;
+        for c in 0..plan.dec.count {
+            let (s, n) = plan.dec.range(c);
+            for j in 0..n {
+                let g = s + j;
+                result[g / vi][g % vi] = Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
+            }
+            base += 3 * n;
+        }
+        Ok(result)
+    }
+}
+
+impl Backend for GpuEngine {
+    fn describe(&self) -> String {
+        format!("gpu: {}", self.ctx.describe())
+    }
+
+    fn forward(
+        &mut self,
+        identity: &[Vec3],
+        poses: &[&[Vec3]],
+    ) -> Result<Vec<Vec<Vec3>>, BackendError> {
+        check_inputs(identity, poses)?;
+        let cap = self.batch_capacity(poses[0].len(), identity.len());
+        let mut out = Vec::with_capacity(poses.len());
+        for group in poses.chunks(cap) {
+            out.extend(self.run_batch(identity, group)?);
+        }
+        Ok(out)
+    }
+}

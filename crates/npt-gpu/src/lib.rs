@@ -1,0 +1,17 @@
+//! npt-gpu: the Neural Pose Transfer forward pass as WGSL compute shaders on wgpu.
+//!
+//! [`GpuContext`] picks an adapter (the best one, or `NPT_ADAPTER`), [`GpuEngine`] uploads a network
+//! once and runs batches of pose meshes against one identity, implementing
+//! [`npt_core::Backend`]. The kernels live in the workspace's `shaders/` folder.
+
+mod context;
+mod engine;
+mod error;
+mod kernels;
+mod plan;
+pub mod shaders;
+mod upload;
+
+pub use context::{describe, is_software, list_adapters, GpuContext, ADAPTER_ENV};
+pub use engine::{EngineOptions, GpuEngine};
+pub use error::GpuError;

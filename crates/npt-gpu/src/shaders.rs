@@ -1,0 +1,22 @@
+//! WGSL sources from the workspace's `shaders/` folder, compiled into the crate.
+
+pub const MATMUL: &str = include_str!("../../../shaders/matmul.wgsl");
+pub const STATS: &str = concat!(
+    include_str!("../../../shaders/welford.wgsl"),
+    include_str!("../../../shaders/stats.wgsl")
+);
+pub const FINALIZE: &str = concat!(
+    include_str!("../../../shaders/welford.wgsl"),
+    include_str!("../../../shaders/finalize.wgsl")
+);
+pub const MAXPOOL: &str = include_str!("../../../shaders/maxpool.wgsl");
+pub const CONCAT: &str = include_str!("../../../shaders/concat.wgsl");
+
+/// Every shader module as (name, source), for validation.
+pub const ALL: &[(&str, &str)] = &[
+    ("matmul", MATMUL),
+    ("stats", STATS),
+    ("finalize", FINALIZE),
+    ("maxpool", MAXPOOL),
+    ("concat", CONCAT),
+];
