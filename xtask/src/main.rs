@@ -1,1 +1,152 @@
-fn main(){}
+//! `cargo xtask <chore>`: the project's chores in one place.
+//!
+//! - `ci`: format check, clippy with warnings denied, every Rust test, the Python tests;
+//! - `bench`: the side-by-side benchmark table (npt backends vs PyTorch, one run);
+
+
+use anyhow::{bail, Context, Result};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn run(cmd: &mut Command) -> Result<()> {
+    eprintln!("+ {cmd:?}");
+    let status = cmd
+        .current_dir(root())
+        .status()
+        .with_context(|| format!("cannot start {cmd:?}"))?;
+    if !status.success() {
+        bail!("{cmd:?} failed with {status}");
+    }
+    Ok(())
+}
+
+fn output(cmd: &mut Command) -> Result<String> {
+    eprintln!("+ {cmd:?}");
+    let out = cmd
+        .current_dir(root())
+        .output()
+        .with_context(|| format!("cannot start {cmd:?}"))?;
+    if !out.status.success() {
+        bail!(
+            "{cmd:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+fn python() -> PathBuf {
+    root().join("training/.venv/bin/python")
+}
+
+fn cargo() -> Command {
+    Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+}
+
+fn ci() -> Result<()> {
+    run(cargo().args(["fmt", "--all", "--check"]))?;
+    run(cargo().args([
+        "clippy",
+        "--workspace",
+        "--all-targets",
+        "--",
+        "-D",
+        "warnings",
+    ]))?;
+    run(cargo().args(["test", "--workspace"]))?;
+    if !python().exists() {
+        bail!(
+            "training/.venv is missing: create it with `python3 -m venv training/.venv && \
+             training/.venv/bin/pip install -e 'training[test]'` (or run .ci/run)"
+        );
+    }
+    run(Command::new(python()).args(["-m", "pytest", "-q", "training/tests"]))?;
+    Ok(())
+}
+
+/// One row: our backend and PyTorch on the same sizes, in the same run.
+fn bench() -> Result<()> {
+    run(cargo().args(["build", "--release", "-p", "npt-cli"]))?;
+    let npt = root().join("target/release/npt");
+    let backends: Vec<String> = std::env::args().skip(2).collect();
+    let backends = if backends.is_empty() {
+        vec!["gpu".to_string()]
+    } else {
+        backends
+    };
+    println!("| config | V | batch | backend | adapter | npt ms | PyTorch ms | ratio (npt/PyTorch) | npt GFLOP/s | npt peak MiB | PyTorch peak MiB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for config in ["paper", "slim"] {
+        for v in ["6890", "27554"] {
+            for b in ["1", "8"] {
+                let torch: serde_json::Value = serde_json::from_str(&output(
+                    Command::new(python()).args([
+                        "-m",
+                        "npt_train.bench_torch",
+                        "--config",
+                        config,
+                        "--vertices",
+                        v,
+                        "--batch",
+                        b,
+                        "--threads",
+                        "2",
+                        "--repeats",
+                        "3",
+                        "--json",
+                    ]),
+                )?)?;
+                for be in &backends {
+                    let ours: serde_json::Value = serde_json::from_str(&output(
+                        Command::new(&npt).args([
+                            "bench",
+                            "--config",
+                            config,
+                            "--vertices",
+                            v,
+                            "--batch",
+                            b,
+                            "--repeats",
+                            "3",
+                            "--backend",
+                            be,
+                            "--json",
+                        ]),
+                    )?)?;
+                    let (o, t) = (
+                        ours["median_ms"].as_f64().unwrap_or(f64::NAN),
+                        torch["median_ms"].as_f64().unwrap_or(f64::NAN),
+                    );
+                    println!(
+                        "| {config} | {v} | {b} | {} | {} | {o:.0} | {t:.0} | {:.2} | {:.1} | {:.0} | {:.0} |",
+                        ours["backend"].as_str().unwrap_or("?"),
+                        ours["adapter"].as_str().unwrap_or("?"),
+                        o / t,
+                        ours["gflops"].as_f64().unwrap_or(f64::NAN),
+                        ours["peak_rss_mb"].as_f64().unwrap_or(f64::NAN),
+                        torch["peak_rss_mb"].as_f64().unwrap_or(f64::NAN),
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> Result<()> {
+    match std::env::args().nth(1).as_deref() {
+        Some("ci") => ci(),
+        Some("bench") => bench(),
+        _ => {
+            eprintln!("usage: cargo xtask <ci | bench [BACKEND...]>");
+            std::process::exit(2);
+        }
+    }
+}

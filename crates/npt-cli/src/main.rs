@@ -1,1 +1,50 @@
-fn main(){}
+//! `npt`: transfer the pose of one human mesh onto another body (Neural Pose Transfer, CVPR 2020).
+
+mod backend;
+mod commands;
+mod weights;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "npt",
+    version,
+    about = "Neural Pose Transfer: put the identity mesh's body into the pose mesh's pose",
+    long_about = "Neural Pose Transfer (Wang et al., CVPR 2020) on any GPU through wgpu, or on the CPU.\n\
+                  The pose mesh and the identity mesh need no correspondence and may have any vertex \
+                  order; the result has the identity's vertices, faces and UVs, in the pose.",
+    after_help = "Examples:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o out.obj\n  npt info assets/weights/npt-slim-maxpool.safetensors\n  npt eval --json\n  npt bench --config paper --vertices 6890 --batch 1 --json"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    Transfer(commands::transfer::Args),
+    Info(commands::info::Args),
+    Eval(commands::eval::Args),
+    Bench(commands::bench::Args),
+    Adapters,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Transfer(a) => commands::transfer::run(a),
+        Command::Info(a) => commands::info::run(a),
+        Command::Eval(a) => commands::eval::run(a),
+        Command::Bench(a) => commands::bench::run(a),
+        Command::Adapters => commands::adapters(),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

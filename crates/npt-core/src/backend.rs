@@ -22,6 +22,15 @@ pub trait Backend {
         identity: &[Vec3],
         poses: &[&[Vec3]],
     ) -> Result<Vec<Vec<Vec3>>, BackendError>;
+
+    /// Time per kernel family (ms) of one forward pass, where the backend can measure it.
+    fn kernel_profile(
+        &mut self,
+        _identity: &[Vec3],
+        _poses: &[&[Vec3]],
+    ) -> Result<Option<Vec<(&'static str, f64)>>, BackendError> {
+        Ok(None)
+    }
 }
 
 /// Checks inputs the same way for every backend.

@@ -122,23 +122,7 @@ impl GpuEngine {
         self.ensure_plan(shape)?;
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Readback("no plan".into()))?;
         let queue = &self.ctx.queue;
-
-        // Inputs: pose xyz channel-major per encoder chunk, identity xyz vertex-major.
-        let vp = shape.pose_verts;
-        for (c, buf) in plan.pose_in.iter().enumerate() {
-            let (s, n) = plan.enc.range(c);
-            let mut data = vec![0f32; 3 * n];
-            for j in 0..n {
-                let g = s + j;
-                let p = poses[g / vp][g % vp];
-                data[j] = p.x;
-                data[n + j] = p.y;
-                data[2 * n + j] = p.z;
-            }
-            queue.write_buffer(buf, 0, bytemuck::cast_slice(&data));
-        }
-        let id: Vec<f32> = identity.iter().flat_map(|p| p.to_array()).collect();
-        queue.write_buffer(&plan.ident, 0, bytemuck::cast_slice(&id));
+        upload_inputs(queue, plan, identity, poses);
 
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         for b in &plan.clears {
@@ -159,28 +143,7 @@ impl GpuEngine {
         }
         queue.submit([enc.finish()]);
 
-        let slice = plan.staging.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.ctx
-            .device
-            .poll(wgpu::PollType::Wait {
-                submission_index: None,
-                timeout: None,
-            })
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| GpuError::Readback(e.to_string()))?
-            .map_err(|e| GpuError::Readback(e.to_string()))?;
-        let raw: Vec<f32> = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| GpuError::Readback(e.to_string()))?;
-            bytemuck::cast_slice(&view).to_vec()
-        };
-        plan.staging.unmap();
+        let raw: Vec<f32> = read_buffer(&self.ctx.device, &plan.staging)?;
 
         let vi = shape.identity_verts;
         let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
@@ -195,6 +158,131 @@ impl GpuEngine {
         }
         Ok(result)
     }
+}
+
+/// Pose xyz channel-major per encoder chunk, identity xyz vertex-major.
+fn upload_inputs(queue: &wgpu::Queue, plan: &Plan, identity: &[Vec3], poses: &[&[Vec3]]) {
+    let vp = plan.shape.pose_verts;
+    for (c, buf) in plan.pose_in.iter().enumerate() {
+        let (s, n) = plan.enc.range(c);
+        let mut data = vec![0f32; 3 * n];
+        for j in 0..n {
+            let g = s + j;
+            let p = poses[g / vp][g % vp];
+            data[j] = p.x;
+            data[n + j] = p.y;
+            data[2 * n + j] = p.z;
+        }
+        queue.write_buffer(buf, 0, bytemuck::cast_slice(&data));
+    }
+    let id: Vec<f32> = identity.iter().flat_map(|p| p.to_array()).collect();
+    queue.write_buffer(&plan.ident, 0, bytemuck::cast_slice(&id));
+}
+
+impl GpuEngine {
+    /// GPU time per kernel family (ms) for one forward pass of this shape, from timestamp queries,
+    /// each dispatch in its own pass. `None` when the adapter has no timestamp queries.
+    fn profile_kernels(
+        &mut self,
+        identity: &[Vec3],
+        poses: &[&[Vec3]],
+    ) -> Result<Option<Vec<(&'static str, f64)>>, BackendError> {
+        check_inputs(identity, poses)?;
+        if !self.ctx.timestamps {
+            return Ok(None);
+        }
+        let shape = Shape {
+            batch: poses.len(),
+            pose_verts: poses[0].len(),
+            identity_verts: identity.len(),
+        };
+        self.ensure_plan(shape)?;
+        let plan = self.plan.as_ref().ok_or_else(|| GpuError::Readback("no plan".into()))?;
+        let dev = &self.ctx.device;
+        upload_inputs(&self.ctx.queue, plan, identity, poses);
+        let n = (plan.dispatches.len() * 2).min(wgpu::QUERY_SET_MAX_QUERIES as usize) as u32;
+        let qs = dev.create_query_set(&wgpu::QuerySetDescriptor {
+            label: Some("kernel timestamps"),
+            ty: wgpu::QueryType::Timestamp,
+            count: n,
+        });
+        let bytes = u64::from(n) * 8;
+        let resolve = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("timestamps"),
+            size: bytes,
+            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let read = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("timestamps readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut enc = dev.create_command_encoder(&Default::default());
+        for b in &plan.clears {
+            enc.clear_buffer(b, 0, None);
+        }
+        for (i, d) in plan.dispatches.iter().enumerate() {
+            let timed = (2 * i as u32 + 1) < n;
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(d.label),
+                timestamp_writes: timed.then(|| wgpu::ComputePassTimestampWrites {
+                    query_set: &qs,
+                    beginning_of_pass_write_index: Some(2 * i as u32),
+                    end_of_pass_write_index: Some(2 * i as u32 + 1),
+                }),
+            });
+            pass.set_pipeline(&d.pipeline);
+            pass.set_bind_group(0, &d.bind_group, &[d.offset]);
+            pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+        }
+        enc.resolve_query_set(&qs, 0..n, &resolve, 0);
+        enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, bytes);
+        self.ctx.queue.submit([enc.finish()]);
+        let ticks: Vec<u64> = read_buffer(dev, &read)?;
+        let period = f64::from(self.ctx.queue.get_timestamp_period()) * 1e-6; // ticks -> ms
+        let mut per: Vec<(&'static str, f64)> = Vec::new();
+        for (i, d) in plan.dispatches.iter().enumerate().take(n as usize / 2) {
+            let ms = ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period;
+            match per.iter_mut().find(|(l, _)| *l == d.label) {
+                Some((_, t)) => *t += ms,
+                None => per.push((d.label, ms)),
+            }
+        }
+        Ok(Some(per))
+    }
+
+    /// Device memory held by the current plan's activations and inputs, in bytes.
+    pub fn plan_bytes(&self) -> u64 {
+        self.plan.as_ref().map_or(0, |p| p.bytes)
+    }
+}
+
+/// Maps a MAP_READ buffer after the queue finishes and copies it out.
+fn read_buffer<T: bytemuck::Pod>(device: &wgpu::Device, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
+    let slice = buf.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::Wait {
+            submission_index: None,
+            timeout: None,
+        })
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
+    rx.recv()
+        .map_err(|e| GpuError::Readback(e.to_string()))?
+        .map_err(|e| GpuError::Readback(e.to_string()))?;
+    let out = {
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::Readback(e.to_string()))?;
+        bytemuck::cast_slice(&view).to_vec()
+    };
+    buf.unmap();
+    Ok(out)
 }
 
 impl Backend for GpuEngine {
@@ -214,5 +302,13 @@ impl Backend for GpuEngine {
             out.extend(self.run_batch(identity, group)?);
         }
         Ok(out)
+    }
+
+    fn kernel_profile(
+        &mut self,
+        identity: &[Vec3],
+        poses: &[&[Vec3]],
+    ) -> Result<Option<Vec<(&'static str, f64)>>, BackendError> {
+        self.profile_kernels(identity, poses)
     }
 }

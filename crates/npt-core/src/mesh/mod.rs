@@ -161,6 +161,11 @@ pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
     write_atomic(path, &bytes)
 }
 
+/// Lower-case file extension, "" when there is none.
+pub fn extension_of(path: &Path) -> String {
+    extension(path)
+}
+
 pub(crate) fn extension(path: &Path) -> String {
     path.extension()
         .and_then(|e| e.to_str())

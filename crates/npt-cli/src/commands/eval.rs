@@ -1,0 +1,198 @@
+//! `npt eval`: the seen / unseen / wide-unseen benchmark on the Anny body kit, PMD as the reference.
+
+use crate::backend::{self, BackendArgs};
+use anyhow::{Context, Result};
+use glam::Vec3;
+use indicatif::{ProgressBar, ProgressStyle};
+use npt_body::{BenchmarkSet, Kit};
+use npt_core::metrics::{mean_vertex_distance, pmd};
+use npt_core::normalize::bbox_diagonal;
+use npt_core::resample::SplitMix64;
+use npt_core::{transfer::transfer, Variant};
+use npt_gpu::EngineOptions;
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Evaluate a model on the benchmark pairs of the body kit.
+///
+/// Every pair is posed in Rust from the kit, the identity's and the pose's vertex orders are shuffled
+/// independently (as the paper does), the model runs, its output is un-shuffled and compared with the
+/// ground truth: PMD = mean((pred - gt)^2) over the V x 3 array after centring both on their
+/// bounding-box centres, reported x 1e-4, with the mean vertex distance in millimetres beside it.
+/// Reference rows on the same pairs: "no-op" (output = identity mesh) and "pose copy" (output = pose
+/// mesh, possible because the kit shares one topology).
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set")]
+pub struct Args {
+    #[arg(long, env = "NPT_WEIGHTS")]
+    pub weights: Option<PathBuf>,
+    #[arg(long)]
+    pub variant: Option<Variant>,
+    /// Body kit (safetensors) holding the benchmark manifest.
+    #[arg(long, default_value = "assets/kit/anny_kit.safetensors")]
+    pub kit: PathBuf,
+    /// Gaussian noise on the pose mesh, as a fraction of its bounding-box diagonal (paper Fig. 12).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Use only the first N pairs of each set.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Use the ground truth as the prediction (sanity check: must give exactly 0).
+    #[arg(long)]
+    pub oracle: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+#[derive(Default)]
+struct Acc {
+    pmd: f64,
+    mm: f64,
+    n: usize,
+}
+
+impl Acc {
+    fn add(&mut self, pred: &[Vec3], gt: &[Vec3]) -> Result<()> {
+        self.pmd += pmd(pred, gt).context("prediction and ground truth differ in size")?;
+        self.mm += mean_vertex_distance(pred, gt).unwrap_or(0.0) * 1e3;
+        self.n += 1;
+        Ok(())
+    }
+    fn pmd_e4(&self) -> f64 {
+        self.pmd / self.n.max(1) as f64 * 1e4
+    }
+    fn mm(&self) -> f64 {
+        self.mm / self.n.max(1) as f64
+    }
+}
+
+fn shuffled(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
+    perm.iter().map(|&i| points[i as usize]).collect()
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let kit = Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
+    let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
+    let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
+
+    let mut per_set: BTreeMap<&'static str, usize> = BTreeMap::new();
+    let pairs: Vec<_> = kit
+        .benchmark()
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| {
+            let n = per_set.entry(p.set.as_str()).or_default();
+            *n += 1;
+            a.limit.is_none_or(|l| *n <= l)
+        })
+        .collect();
+
+    let bar = ProgressBar::new(pairs.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} pairs, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix("eval");
+    if a.json {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+    }
+    let mut model: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut noop: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut copy: BTreeMap<&str, Acc> = BTreeMap::new();
+    let t0 = std::time::Instant::now();
+    for (index, pair) in &pairs {
+        let set = pair.set.as_str();
+        let identity = kit.posed(pair.identity, pair.identity_pose)?;
+        let pose = kit.posed(pair.pose_identity, pair.pose)?;
+        let gt = kit.posed(pair.identity, pair.pose)?;
+        let mut rng = SplitMix64::new(0x5eed_0000 + *index as u64);
+        let mut pose_pts = pose.positions.clone();
+        if a.noise > 0.0 {
+            let sigma = a.noise * f64::from(bbox_diagonal(&pose_pts));
+            for p in &mut pose_pts {
+                *p += Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32)
+                    * sigma as f32;
+            }
+        }
+        let id_perm = rng.permutation(identity.positions.len());
+        let pose_perm = rng.permutation(pose_pts.len());
+        let pred = if a.oracle {
+            gt.positions.clone()
+        } else {
+            let id_s = shuffled(&identity.positions, &id_perm);
+            let pose_s = shuffled(&pose_pts, &pose_perm);
+            let out = transfer(be.as_mut(), &id_s, &[&pose_s])?.remove(0);
+            // Un-shuffle: output vertex k belongs to identity vertex id_perm[k].
+            let mut pred = vec![Vec3::ZERO; out.len()];
+            for (k, &i) in id_perm.iter().enumerate() {
+                pred[i as usize] = out[k];
+            }
+            pred
+        };
+        model.entry(set).or_default().add(&pred, &gt.positions)?;
+        noop.entry(set).or_default().add(&identity.positions, &gt.positions)?;
+        copy.entry(set).or_default().add(&pose.positions, &gt.positions)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+
+    let sets = [BenchmarkSet::Seen, BenchmarkSet::Unseen, BenchmarkSet::WideUnseen].map(|s| s.as_str());
+    let row = |m: &BTreeMap<&str, Acc>| {
+        let mut o = serde_json::Map::new();
+        for s in sets {
+            if let Some(acc) = m.get(s) {
+                o.insert(format!("{s}_pmd_e4"), json!(acc.pmd_e4()));
+                o.insert(format!("{s}_mm"), json!(acc.mm()));
+            }
+        }
+        serde_json::Value::Object(o)
+    };
+    let counts: BTreeMap<&str, usize> = model.iter().map(|(k, v)| (*k, v.n)).collect();
+    let label = if a.oracle { "oracle (ground truth)" } else { "npt" };
+    if a.json {
+        let mut v = row(&model);
+        v["pairs"] = json!(counts);
+        v["noop"] = row(&noop);
+        v["pose_copy"] = row(&copy);
+        v["backend"] = json!(be.describe());
+        v["adapter"] = json!(be.describe());
+        v["weights"] = json!(wpath);
+        v["variant"] = json!(weights.config().variant);
+        v["noise"] = json!(a.noise);
+        v["oracle"] = json!(a.oracle);
+        v["seconds"] = json!(secs);
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "weights {} ({}), backend {}, noise {}, {:.1} s",
+        wpath.display(),
+        weights.config().variant,
+        be.describe(),
+        a.noise,
+        secs
+    );
+    println!("PMD x 1e-4 (mean vertex distance, mm)");
+    print!("{:<24}", "method");
+    for s in sets {
+        print!("{:>26}", format!("{s} ({})", counts.get(s).copied().unwrap_or(0)));
+    }
+    println!();
+    for (name, m) in [(label, &model), ("no-op (identity mesh)", &noop), ("pose copy", &copy)] {
+        print!("{name:<24}");
+        for s in sets {
+            match m.get(s) {
+                Some(acc) => print!("{:>26}", format!("{:.3} ({:.1} mm)", acc.pmd_e4(), acc.mm())),
+                None => print!("{:>26}", "-"),
+            }
+        }
+        println!();
+    }
+    Ok(())
+}

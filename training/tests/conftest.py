@@ -1,0 +1,4 @@
+import torch
+
+# The machine has 2 cores; more threads only oversubscribe.
+torch.set_num_threads(2)
