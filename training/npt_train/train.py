@@ -189,9 +189,9 @@ def main(argv=None):
         opt.step()
         step += 1
         samples += args.batch
-        acc[0] += float(loss)
-        acc[1] += float(rec)
-        acc[2] += float(edge)
+        acc[0] += float(loss.detach())
+        acc[1] += float(rec.detach())
+        acc[2] += float(edge.detach())
         acc[3] += 1
         elapsed = time.time() - t_start
         val = ""

@@ -3,7 +3,6 @@
 //! - `ci`: format check, clippy with warnings denied, every Rust test, the Python tests;
 //! - `bench`: the side-by-side benchmark table (npt backends vs PyTorch, one run);
 
-
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -86,8 +85,8 @@ fn bench() -> Result<()> {
     for config in ["paper", "slim"] {
         for v in ["6890", "27554"] {
             for b in ["1", "8"] {
-                let torch: serde_json::Value = serde_json::from_str(&output(
-                    Command::new(python()).args([
+                let torch: serde_json::Value =
+                    serde_json::from_str(&output(Command::new(python()).args([
                         "-m",
                         "npt_train.bench_torch",
                         "--config",
@@ -101,11 +100,10 @@ fn bench() -> Result<()> {
                         "--repeats",
                         "3",
                         "--json",
-                    ]),
-                )?)?;
+                    ]))?)?;
                 for be in &backends {
-                    let ours: serde_json::Value = serde_json::from_str(&output(
-                        Command::new(&npt).args([
+                    let ours: serde_json::Value =
+                        serde_json::from_str(&output(Command::new(&npt).args([
                             "bench",
                             "--config",
                             config,
@@ -118,8 +116,7 @@ fn bench() -> Result<()> {
                             "--backend",
                             be,
                             "--json",
-                        ]),
-                    )?)?;
+                        ]))?)?;
                     let (o, t) = (
                         ours["median_ms"].as_f64().unwrap_or(f64::NAN),
                         torch["median_ms"].as_f64().unwrap_or(f64::NAN),

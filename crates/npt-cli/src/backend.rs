@@ -26,7 +26,11 @@ pub struct BackendArgs {
     pub adapter: Option<String>,
 }
 
-pub fn open(args: &BackendArgs, network: &Network, opts: EngineOptions) -> Result<Box<dyn Backend>> {
+pub fn open(
+    args: &BackendArgs,
+    network: &Network,
+    opts: EngineOptions,
+) -> Result<Box<dyn Backend>> {
     match args.backend {
         BackendKind::Reference => Ok(Box::new(CpuReference::new(network.clone()))),
         BackendKind::Gpu | BackendKind::Auto => {

@@ -28,6 +28,8 @@ enum Command {
     Info(commands::info::Args),
     Eval(commands::eval::Args),
     Bench(commands::bench::Args),
+    Kit(commands::kit::Args),
+    /// List the GPU adapters wgpu can see, best first.
     Adapters,
 }
 
@@ -38,6 +40,7 @@ fn main() -> ExitCode {
         Command::Info(a) => commands::info::run(a),
         Command::Eval(a) => commands::eval::run(a),
         Command::Bench(a) => commands::bench::run(a),
+        Command::Kit(a) => commands::kit::run(a),
         Command::Adapters => commands::adapters(),
     };
     match result {

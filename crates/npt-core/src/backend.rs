@@ -41,7 +41,8 @@ pub fn check_inputs(identity: &[Vec3], poses: &[&[Vec3]]) -> Result<(), BackendE
         return Err(BackendError::Input("no pose meshes given".into()));
     };
     for (k, p) in poses.iter().enumerate() {
-        crate::mesh::validate_points(p).map_err(|e| BackendError::Input(format!("pose {k}: {e}")))?;
+        crate::mesh::validate_points(p)
+            .map_err(|e| BackendError::Input(format!("pose {k}: {e}")))?;
         if p.len() != first.len() {
             return Err(BackendError::Input(format!(
                 "pose {k} has {} vertices but pose 0 has {}; poses in one batch must share a vertex count",

@@ -106,8 +106,11 @@ impl Network {
                     beta: conv(&format!("{p}.{s}.conv_bias"), 3, c)?,
                 })
             };
-            let (spadain1, spadain2, spadain_res) =
-                (spadain("spadain1")?, spadain("spadain2")?, spadain("spadain_res")?);
+            let (spadain1, spadain2, spadain_res) = (
+                spadain("spadain1")?,
+                spadain("spadain2")?,
+                spadain("spadain_res")?,
+            );
             Ok(ResBlock {
                 spadain1,
                 spadain2,

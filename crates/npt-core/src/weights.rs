@@ -63,7 +63,8 @@ impl TensorFile {
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, WeightsError> {
-        let st = SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
         let (_, meta) =
             SafeTensors::read_metadata(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
         let metadata = meta
@@ -122,9 +123,10 @@ impl TensorFile {
                 .tensors
                 .get(name)
                 .ok_or_else(|| WeightsError::MissingTensor { name: name.into() })?;
-            t.shape.first().copied().ok_or_else(|| {
-                WeightsError::Infer(format!("tensor `{name}` has an empty shape"))
-            })
+            t.shape
+                .first()
+                .copied()
+                .ok_or_else(|| WeightsError::Infer(format!("tensor `{name}` has an empty shape")))
         };
         let c = ModelConfig {
             variant: default_variant,

@@ -8,14 +8,22 @@ fn reference_matches_pytorch() {
     for name in CASES {
         let case = GoldenCase::load(name).unwrap();
         for (pose, want) in case.poses.iter().zip(&case.outputs) {
-            let got = forward_one(&case.weights.network, &case.identity, pose, case.resample_seed);
+            let got = forward_one(
+                &case.weights.network,
+                &case.identity,
+                pose,
+                case.resample_seed,
+            );
             let err = got
                 .iter()
                 .zip(want)
                 .map(|(a, b)| (*a - *b).abs().max_element())
                 .fold(0.0f32, f32::max);
             assert!(err <= 1e-4, "{name}: max abs err {err}");
-            assert!(want.iter().any(|p| p.length() > 1e-2), "{name}: golden output is ~0");
+            assert!(
+                want.iter().any(|p| p.length() > 1e-2),
+                "{name}: golden output is ~0"
+            );
         }
     }
 }

@@ -45,7 +45,8 @@ pub fn is_software(info: &wgpu::AdapterInfo) -> bool {
 
 /// Every adapter wgpu can see, best first.
 pub fn list_adapters() -> Vec<wgpu::Adapter> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let instance =
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     // GL is left out unless asked for (WGPU_BACKEND): its compute support is weaker and probing it is noisy.
     let backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
     let mut v = pollster::block_on(instance.enumerate_adapters(backends));
@@ -132,6 +133,8 @@ impl GpuContext {
 
     /// Largest byte size one storage binding may have here.
     pub fn max_binding_bytes(&self) -> u64 {
-        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
     }
 }

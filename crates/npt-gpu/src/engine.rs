@@ -90,9 +90,11 @@ impl GpuEngine {
         }
         self.plan = None; // free the old buffers first
         let resample = match self.config.variant {
-            npt_core::Variant::InstanceNorm => {
-                resample_map(shape.pose_verts, shape.identity_verts, self.opts.resample_seed)
-            }
+            npt_core::Variant::InstanceNorm => resample_map(
+                shape.pose_verts,
+                shape.identity_verts,
+                self.opts.resample_seed,
+            ),
             npt_core::Variant::MaxPool => None,
         };
         self.plan = Some(plan::build(
@@ -120,7 +122,10 @@ impl GpuEngine {
             identity_verts: identity.len(),
         };
         self.ensure_plan(shape)?;
-        let plan = self.plan.as_ref().ok_or_else(|| GpuError::Readback("no plan".into()))?;
+        let plan = self
+            .plan
+            .as_ref()
+            .ok_or_else(|| GpuError::Readback("no plan".into()))?;
         let queue = &self.ctx.queue;
         upload_inputs(queue, plan, identity, poses);
 
@@ -138,7 +143,13 @@ impl GpuEngine {
         }
         let mut offset = 0u64;
         for out in &plan.out {
-            enc.copy_buffer_to_buffer(out, 0, &plan.staging, offset, out.size().min(plan.staging.size() - offset));
+            enc.copy_buffer_to_buffer(
+                out,
+                0,
+                &plan.staging,
+                offset,
+                out.size().min(plan.staging.size() - offset),
+            );
             offset += out.size();
         }
         queue.submit([enc.finish()]);
@@ -152,7 +163,8 @@ impl GpuEngine {
             let (s, n) = plan.dec.range(c);
             for j in 0..n {
                 let g = s + j;
-                result[g / vi][g % vi] = Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
+                result[g / vi][g % vi] =
+                    Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
             }
             base += 3 * n;
         }
@@ -197,7 +209,10 @@ impl GpuEngine {
             identity_verts: identity.len(),
         };
         self.ensure_plan(shape)?;
-        let plan = self.plan.as_ref().ok_or_else(|| GpuError::Readback("no plan".into()))?;
+        let plan = self
+            .plan
+            .as_ref()
+            .ok_or_else(|| GpuError::Readback("no plan".into()))?;
         let dev = &self.ctx.device;
         upload_inputs(&self.ctx.queue, plan, identity, poses);
         let n = (plan.dispatches.len() * 2).min(wgpu::QUERY_SET_MAX_QUERIES as usize) as u32;
@@ -260,7 +275,10 @@ impl GpuEngine {
 }
 
 /// Maps a MAP_READ buffer after the queue finishes and copies it out.
-fn read_buffer<T: bytemuck::Pod>(device: &wgpu::Device, buf: &wgpu::Buffer) -> Result<Vec<T>, GpuError> {
+fn read_buffer<T: bytemuck::Pod>(
+    device: &wgpu::Device,
+    buf: &wgpu::Buffer,
+) -> Result<Vec<T>, GpuError> {
     let slice = buf.slice(..);
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {

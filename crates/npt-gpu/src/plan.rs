@@ -6,6 +6,9 @@
 //! storage-binding limit; every kernel runs per chunk, and instance-norm statistics are merged across
 //! chunks (Welford partials per chunk, merged in `finalize`).
 
+// Chunk indices address several per-chunk buffer lists and column ranges at once.
+#![allow(clippy::needless_range_loop)]
+
 use crate::kernels::{Epilogue, Kernel, Kernels, Prologue, PARAM_WORDS};
 use crate::upload::{GpuConv, GpuNetwork};
 use npt_core::config::{ModelConfig, Variant};
@@ -160,7 +163,16 @@ impl Ctx<'_> {
             b.push(
                 kern,
                 "matmul",
-                [u(conv.out), u(conv.inp), u(n), u(s), u(space.verts), 0, 0, 0],
+                [
+                    u(conv.out),
+                    u(conv.inp),
+                    u(n),
+                    u(s),
+                    u(space.verts),
+                    0,
+                    0,
+                    0,
+                ],
                 &[&conv.buffer, &x[c], &y[c], stats, modulation, ident, &res],
                 [u(n.div_ceil(64)), u(conv.out.div_ceil(64)), 1],
             );
@@ -281,23 +293,62 @@ pub fn build(
 
     let pose_in = slot(&mut b, "pose xyz", &enc, 3, copy_dst);
     let ident = b.buffer("identity xyz", shape.identity_verts * 3, copy_dst);
-    let idx_data: Vec<u32> =
-        resample.unwrap_or_else(|| (0..shape.identity_verts as u32).collect());
+    let idx_data: Vec<u32> = resample.unwrap_or_else(|| (0..shape.identity_verts as u32).collect());
     let idx = b.buffer("resample map", shape.identity_verts, copy_dst);
     let pooled = b.buffer("pooled", batch * e3, copy_dst);
 
     // Encoder: conv -> IN -> ReLU three times; IN+ReLU are applied by the next consumer's prologue.
     let ea = slot(&mut b, "enc a", &enc, e1.max(e3), copy_dst);
     let eb = slot(&mut b, "enc b", &enc, e2, copy_dst);
-    let s_enc = [stats_buf(&mut b, e1), stats_buf(&mut b, e2), stats_buf(&mut b, e3)];
+    let s_enc = [
+        stats_buf(&mut b, e1),
+        stats_buf(&mut b, e2),
+        stats_buf(&mut b, e3),
+    ];
     let plain = Prologue::Plain;
     let norm = Prologue::NormRelu;
     let none = Epilogue::Plain;
-    ctx.matmul(&mut b, &net.encoder[0], &enc, &pose_in, &ea, plain, &dummy, &dummy, &dummy, none, None);
+    ctx.matmul(
+        &mut b,
+        &net.encoder[0],
+        &enc,
+        &pose_in,
+        &ea,
+        plain,
+        &dummy,
+        &dummy,
+        &dummy,
+        none,
+        None,
+    );
     ctx.stats(&mut b, &enc, &ea, e1, &s_enc[0]);
-    ctx.matmul(&mut b, &net.encoder[1], &enc, &ea, &eb, norm, &s_enc[0], &dummy, &dummy, none, None);
+    ctx.matmul(
+        &mut b,
+        &net.encoder[1],
+        &enc,
+        &ea,
+        &eb,
+        norm,
+        &s_enc[0],
+        &dummy,
+        &dummy,
+        none,
+        None,
+    );
     ctx.stats(&mut b, &enc, &eb, e2, &s_enc[1]);
-    ctx.matmul(&mut b, &net.encoder[2], &enc, &eb, &ea, norm, &s_enc[1], &dummy, &dummy, none, None);
+    ctx.matmul(
+        &mut b,
+        &net.encoder[2],
+        &enc,
+        &eb,
+        &ea,
+        norm,
+        &s_enc[1],
+        &dummy,
+        &dummy,
+        none,
+        None,
+    );
     ctx.stats(&mut b, &enc, &ea, e3, &s_enc[2]);
 
     // Decoder input: pose features paired with (or pooled onto) identity vertices, plus identity xyz.
@@ -348,7 +399,19 @@ pub fn build(
     for k in 0..3 {
         let width = config.decoder_widths[k];
         let blk = &net.blocks[k];
-        ctx.matmul(&mut b, &net.decoder[k], &dec, &p[0], &p[1], plain, &dummy, &dummy, &dummy, none, None);
+        ctx.matmul(
+            &mut b,
+            &net.decoder[k],
+            &dec,
+            &p[0],
+            &p[1],
+            plain,
+            &dummy,
+            &dummy,
+            &dummy,
+            none,
+            None,
+        );
         // The max-pool variant's first block modulates without normalizing: no statistics needed.
         let normalize = !(maxpool && k == 0);
         let pro = if normalize {
@@ -361,18 +424,63 @@ pub fn build(
         if normalize {
             ctx.stats(&mut b, &dec, &p[1], width, &s_in);
         }
-        ctx.matmul(&mut b, &blk.conv_res, &dec, &p[1], &p[2], pro, &s_in, &blk.spadain_res, &ident, none, None);
-        ctx.matmul(&mut b, &blk.conv1, &dec, &p[1], &p[3], pro, &s_in, &blk.spadain1, &ident, none, None);
+        ctx.matmul(
+            &mut b,
+            &blk.conv_res,
+            &dec,
+            &p[1],
+            &p[2],
+            pro,
+            &s_in,
+            &blk.spadain_res,
+            &ident,
+            none,
+            None,
+        );
+        ctx.matmul(
+            &mut b,
+            &blk.conv1,
+            &dec,
+            &p[1],
+            &p[3],
+            pro,
+            &s_in,
+            &blk.spadain1,
+            &ident,
+            none,
+            None,
+        );
         if normalize {
             ctx.stats(&mut b, &dec, &p[3], width, &s_mid);
         }
         ctx.matmul(
-            &mut b, &blk.conv2, &dec, &p[3], &p[0], pro, &s_mid, &blk.spadain2, &ident,
-            Epilogue::Residual, Some(&p[2]),
+            &mut b,
+            &blk.conv2,
+            &dec,
+            &p[3],
+            &p[0],
+            pro,
+            &s_mid,
+            &blk.spadain2,
+            &ident,
+            Epilogue::Residual,
+            Some(&p[2]),
         );
     }
     let out = slot(&mut b, "output", &dec, 3, wgpu::BufferUsages::COPY_SRC);
-    ctx.matmul(&mut b, &net.decoder[3], &dec, &p[0], &out, plain, &dummy, &dummy, &dummy, Epilogue::Tanh2, None);
+    ctx.matmul(
+        &mut b,
+        &net.decoder[3],
+        &dec,
+        &p[0],
+        &out,
+        plain,
+        &dummy,
+        &dummy,
+        &dummy,
+        Epilogue::Tanh2,
+        None,
+    );
 
     let staging = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("readback"),
@@ -385,7 +493,8 @@ pub fn build(
     let stride = (PARAM_WORDS * 4).max(uniform_align as usize);
     let mut bytes = vec![0u8; stride * b.pending.len().max(1)];
     for (i, d) in b.pending.iter().enumerate() {
-        bytes[i * stride..i * stride + PARAM_WORDS * 4].copy_from_slice(bytemuck::cast_slice(&d.params));
+        bytes[i * stride..i * stride + PARAM_WORDS * 4]
+            .copy_from_slice(bytemuck::cast_slice(&d.params));
     }
     let uniforms = wgpu::util::DeviceExt::create_buffer_init(
         device,

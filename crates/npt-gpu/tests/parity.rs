@@ -26,7 +26,10 @@ fn check(variant: Variant, vp: usize, vi: usize, batch: usize, opts: EngineOptio
     for (b, pose) in poses.iter().enumerate() {
         let want = forward_one(&net, &id, pose, DEFAULT_SEED);
         let err = max_rel_err(&got[b], &want);
-        assert!(err <= 1e-4, "{variant} vp={vp} vi={vi} batch item {b}: rel err {err}");
+        assert!(
+            err <= 1e-4,
+            "{variant} vp={vp} vi={vi} batch item {b}: rel err {err}"
+        );
     }
 }
 
@@ -132,4 +135,36 @@ fn golden_parity_with_pytorch() {
             assert!(err <= 1e-4, "{name}: max abs err {err}");
         }
     }
+}
+
+#[test]
+fn mesh_over_the_binding_limit_is_chunked() {
+    // A 1024-wide encoder output at 33,000 vertices is 135 MB: more than lavapipe's 128 MiB storage
+    // binding. Narrow layers elsewhere keep the test cheap.
+    let cfg = ModelConfig {
+        variant: Variant::InstanceNorm,
+        encoder_widths: [8, 16, 1024],
+        decoder_widths: [8, 8, 3],
+    };
+    let v = 33_000;
+    let net = Network::random(cfg, 9);
+    let id = cloud(v, 1);
+    let pose = cloud(v, 2);
+    let mut gpu = engine(&net, EngineOptions::default());
+    let limit = gpu.context().max_binding_bytes();
+    let bytes = (1027 * v * 4) as u64;
+    let got = gpu.forward(&id, &[&pose]).unwrap();
+    let (enc_chunks, dec_chunks) = gpu.last_chunks().unwrap();
+    if bytes > limit {
+        assert!(
+            enc_chunks > 1 && dec_chunks > 1,
+            "expected chunking: {enc_chunks} {dec_chunks}"
+        );
+    }
+    let want = forward_one(&net, &id, &pose, DEFAULT_SEED);
+    let err = max_rel_err(&got[0], &want);
+    assert!(
+        err <= 1e-4,
+        "rel err {err} ({enc_chunks} / {dec_chunks} chunks, binding limit {limit})"
+    );
 }

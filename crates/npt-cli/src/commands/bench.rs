@@ -8,7 +8,9 @@ use std::time::Instant;
 
 /// Time the forward pass of a paper-size or slim network (random weights) on random meshes.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  npt bench --config paper --vertices 6890 --batch 1 --json\n  npt bench --config slim --vertices 27554 --batch 8 --backend gpu")]
+#[command(
+    after_help = "Examples:\n  npt bench --config paper --vertices 6890 --batch 1 --json\n  npt bench --config slim --vertices 27554 --batch 8 --backend gpu"
+)]
 pub struct Args {
     /// Network size: paper (6.05 M parameters) or slim (0.43 M).
     #[arg(long, default_value = "paper")]
@@ -45,7 +47,13 @@ pub fn run(a: Args) -> Result<()> {
     let mut rng = npt_core::resample::SplitMix64::new(2);
     let mut cloud = || -> Vec<glam::Vec3> {
         (0..a.vertices)
-            .map(|_| glam::Vec3::new(rng.normal() as f32 * 0.3, rng.normal() as f32 * 0.2, rng.normal() as f32 * 0.8))
+            .map(|_| {
+                glam::Vec3::new(
+                    rng.normal() as f32 * 0.3,
+                    rng.normal() as f32 * 0.2,
+                    rng.normal() as f32 * 0.8,
+                )
+            })
             .collect()
     };
     let identity = cloud();
@@ -81,7 +89,10 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(k) = kernels {
             let total: f64 = k.iter().map(|(_, t)| t).sum();
             for (label, t) in k {
-                println!("  {label:<8} {t:9.2} ms  {:5.1}%", 100.0 * t / total.max(1e-9));
+                println!(
+                    "  {label:<8} {t:9.2} ms  {:5.1}%",
+                    100.0 * t / total.max(1e-9)
+                );
             }
         }
     }

@@ -23,7 +23,9 @@ use std::path::PathBuf;
 /// Reference rows on the same pairs: "no-op" (output = identity mesh) and "pose copy" (output = pose
 /// mesh, possible because the kit shares one topology).
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set")]
+#[command(
+    after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set"
+)]
 pub struct Args {
     #[arg(long, env = "NPT_WEIGHTS")]
     pub weights: Option<PathBuf>,
@@ -75,7 +77,8 @@ fn shuffled(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let kit = Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
+    let kit =
+        Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
     let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
     let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
 
@@ -115,8 +118,11 @@ pub fn run(a: Args) -> Result<()> {
         if a.noise > 0.0 {
             let sigma = a.noise * f64::from(bbox_diagonal(&pose_pts));
             for p in &mut pose_pts {
-                *p += Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32)
-                    * sigma as f32;
+                *p += Vec3::new(
+                    rng.normal() as f32,
+                    rng.normal() as f32,
+                    rng.normal() as f32,
+                ) * sigma as f32;
             }
         }
         let id_perm = rng.permutation(identity.positions.len());
@@ -135,14 +141,23 @@ pub fn run(a: Args) -> Result<()> {
             pred
         };
         model.entry(set).or_default().add(&pred, &gt.positions)?;
-        noop.entry(set).or_default().add(&identity.positions, &gt.positions)?;
-        copy.entry(set).or_default().add(&pose.positions, &gt.positions)?;
+        noop.entry(set)
+            .or_default()
+            .add(&identity.positions, &gt.positions)?;
+        copy.entry(set)
+            .or_default()
+            .add(&pose.positions, &gt.positions)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
 
-    let sets = [BenchmarkSet::Seen, BenchmarkSet::Unseen, BenchmarkSet::WideUnseen].map(|s| s.as_str());
+    let sets = [
+        BenchmarkSet::Seen,
+        BenchmarkSet::Unseen,
+        BenchmarkSet::WideUnseen,
+    ]
+    .map(|s| s.as_str());
     let row = |m: &BTreeMap<&str, Acc>| {
         let mut o = serde_json::Map::new();
         for s in sets {
@@ -154,7 +169,11 @@ pub fn run(a: Args) -> Result<()> {
         serde_json::Value::Object(o)
     };
     let counts: BTreeMap<&str, usize> = model.iter().map(|(k, v)| (*k, v.n)).collect();
-    let label = if a.oracle { "oracle (ground truth)" } else { "npt" };
+    let label = if a.oracle {
+        "oracle (ground truth)"
+    } else {
+        "npt"
+    };
     if a.json {
         let mut v = row(&model);
         v["pairs"] = json!(counts);
@@ -181,14 +200,24 @@ pub fn run(a: Args) -> Result<()> {
     println!("PMD x 1e-4 (mean vertex distance, mm)");
     print!("{:<24}", "method");
     for s in sets {
-        print!("{:>26}", format!("{s} ({})", counts.get(s).copied().unwrap_or(0)));
+        print!(
+            "{:>26}",
+            format!("{s} ({})", counts.get(s).copied().unwrap_or(0))
+        );
     }
     println!();
-    for (name, m) in [(label, &model), ("no-op (identity mesh)", &noop), ("pose copy", &copy)] {
+    for (name, m) in [
+        (label, &model),
+        ("no-op (identity mesh)", &noop),
+        ("pose copy", &copy),
+    ] {
         print!("{name:<24}");
         for s in sets {
             match m.get(s) {
-                Some(acc) => print!("{:>26}", format!("{:.3} ({:.1} mm)", acc.pmd_e4(), acc.mm())),
+                Some(acc) => print!(
+                    "{:>26}",
+                    format!("{:.3} ({:.1} mm)", acc.pmd_e4(), acc.mm())
+                ),
                 None => print!("{:>26}", "-"),
             }
         }

@@ -16,8 +16,8 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let file =
-        TensorFile::read(&a.weights).with_context(|| format!("cannot read {}", a.weights.display()))?;
+    let file = TensorFile::read(&a.weights)
+        .with_context(|| format!("cannot read {}", a.weights.display()))?;
     let (config, from_meta) = file
         .config(npt_core::Variant::MaxPool)
         .with_context(|| format!("{}", a.weights.display()))?;
@@ -43,7 +43,11 @@ pub fn run(a: Args) -> Result<()> {
     println!(
         "variant:     {}{}",
         config.variant,
-        if from_meta { "" } else { " (no metadata: assumed)" }
+        if from_meta {
+            ""
+        } else {
+            " (no metadata: assumed)"
+        }
     );
     println!("encoder:     3 -> {:?}", config.encoder_widths);
     println!(

@@ -1,6 +1,7 @@
 pub mod bench;
 pub mod eval;
 pub mod info;
+pub mod kit;
 pub mod transfer;
 
 /// `npt adapters`: every adapter wgpu sees, best first.

@@ -14,7 +14,9 @@ use std::time::Instant;
 /// normalization); the result is moved back into the identity's frame and keeps the identity's vertex
 /// order, faces and UVs, with normals recomputed. Vertex counts may differ.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o result.obj")]
+#[command(
+    after_help = "Example:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o result.obj"
+)]
 pub struct Args {
     /// Mesh whose pose is wanted (.obj, .gltf, .glb).
     #[arg(long)]
@@ -57,7 +59,8 @@ pub fn run(a: Args) -> Result<()> {
     let result = identity.with_positions(out.into_iter().next().unwrap_or_default());
     let mut result = result;
     result.normals = Some(result.compute_normals());
-    save_mesh(&result, &a.output).with_context(|| format!("cannot write {}", a.output.display()))?;
+    save_mesh(&result, &a.output)
+        .with_context(|| format!("cannot write {}", a.output.display()))?;
     println!(
         "{} -> {}: {} vertices, {} triangles (pose {} vertices)",
         a.identity.display(),

@@ -112,9 +112,7 @@ fn read_mesh(
             return Err(MeshError::invalid(path, "primitive has no POSITION data"));
         };
         let base = mesh.positions.len() as u32;
-        let pos: Vec<Vec3> = pos
-            .map(|p| world.transform_point3(Vec3::from(p)))
-            .collect();
+        let pos: Vec<Vec3> = pos.map(|p| world.transform_point3(Vec3::from(p))).collect();
         let n = pos.len() as u32;
         let idx: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().collect(),
@@ -137,7 +135,9 @@ fn read_mesh(
                     }
                 })
                 .collect(),
-            _ => (2..idx.len()).map(|k| [idx[0], idx[k - 1], idx[k]]).collect(),
+            _ => (2..idx.len())
+                .map(|k| [idx[0], idx[k - 1], idx[k]])
+                .collect(),
         };
         mesh.triangles
             .extend(tris.into_iter().map(|t| t.map(|i| i + base)));
@@ -209,7 +209,7 @@ impl GltfPayload {
     }
 
     fn push_view(&mut self, bytes: &[u8], target: Option<u32>) -> usize {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
@@ -258,10 +258,11 @@ impl GltfPayload {
 
     /// Finishes the document: JSON root plus binary payload, as .glb or .gltf (data URI) bytes.
     pub fn finish(mut self, mut root: serde_json::Value, binary: bool) -> Vec<u8> {
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
-        root["asset"] = json!({"version": "2.0", "generator": concat!("npt ", env!("CARGO_PKG_VERSION"))});
+        root["asset"] =
+            json!({"version": "2.0", "generator": concat!("npt ", env!("CARGO_PKG_VERSION"))});
         root["bufferViews"] = json!(self.buffer_views);
         root["accessors"] = json!(self.accessors);
         if binary {
@@ -281,7 +282,7 @@ impl GltfPayload {
 /// Packs a GLB container: 12-byte header, JSON chunk padded with spaces, BIN chunk padded with zeros.
 fn glb_bytes(json: &str, bin: &[u8]) -> Vec<u8> {
     let mut j = json.as_bytes().to_vec();
-    while j.len() % 4 != 0 {
+    while !j.len().is_multiple_of(4) {
         j.push(b' ');
     }
     let total = 12 + 8 + j.len() + 8 + bin.len();

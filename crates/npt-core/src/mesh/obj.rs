@@ -1,4 +1,4 @@
-//! Wavefront OBJ through tobj (polygons triangulated, all objects merged into one mesh).
+//! Wavefront OBJ (polygons triangulated, all objects merged into one mesh, file vertex order kept).
 
 use super::{Mesh, MeshError};
 use glam::{Vec2, Vec3};
@@ -13,58 +13,151 @@ pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
     parse_obj(&bytes, path)
 }
 
-/// Parses OBJ text; `path` only names the source in errors. Materials are not loaded: the output keeps
-/// the identity's geometry attributes, and material libraries are outside what the network needs.
+/// Parses OBJ text; `path` only names the source in errors.
+///
+/// A small reader of our own rather than tobj: tobj renumbers vertices in order of first use by a face
+/// (and drops unused ones), while the network's output must keep the identity file's vertex order.
+/// Polygons are triangulated as fans; negative (relative) indices work; lines, points, groups and
+/// materials are ignored. UVs and normals are kept where every vertex has exactly one.
 pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
-    let opts = tobj::LoadOptions {
-        triangulate: true,
-        single_index: true,
-        ignore_points: true,
-        ignore_lines: true,
-        ..Default::default()
-    };
-    let mut reader = std::io::BufReader::new(bytes);
-    let (models, _) = tobj::load_obj_buf(&mut reader, &opts, |_| {
-        Err(tobj::LoadError::OpenFileFailed)
-    })
-    .map_err(|e| MeshError::parse(path, format!("invalid OBJ: {e}")))?;
-
-    let mut mesh = Mesh::default();
-    let mut normals = Some(Vec::new());
-    let mut uvs = Some(Vec::new());
-    for m in &models {
-        let mm = &m.mesh;
-        let base = mesh.positions.len() as u32;
-        let nv = mm.positions.len() / 3;
-        mesh.positions.extend(
-            mm.positions
-                .chunks_exact(3)
-                .map(|p| Vec3::new(p[0], p[1], p[2])),
-        );
-        if mm.indices.len() % 3 != 0 {
-            return Err(MeshError::invalid(path, "face list is not made of triangles"));
-        }
-        for t in mm.indices.chunks_exact(3) {
-            mesh.triangles.push([t[0] + base, t[1] + base, t[2] + base]);
-        }
-        // Keep an attribute only if every object has it for every vertex.
-        match (&mut normals, mm.normals.len() == nv * 3) {
-            (Some(n), true) => n.extend(
-                mm.normals
-                    .chunks_exact(3)
-                    .map(|p| Vec3::new(p[0], p[1], p[2])),
-            ),
-            _ => normals = None,
-        }
-        match (&mut uvs, mm.texcoords.len() == nv * 2) {
-            (Some(u), true) => u.extend(mm.texcoords.chunks_exact(2).map(|p| Vec2::new(p[0], p[1]))),
-            _ => uvs = None,
+    let text = std::str::from_utf8(bytes)
+        .map_err(|e| MeshError::parse(path, format!("not UTF-8 text: {e}")))?;
+    let mut positions: Vec<Vec3> = Vec::new();
+    let mut texcoords: Vec<f32> = Vec::new();
+    let mut normals: Vec<f32> = Vec::new();
+    let mut tris: Vec<[u32; 3]> = Vec::new();
+    let (mut corner_v, mut corner_t, mut corner_n) = (Vec::new(), Vec::new(), Vec::new());
+    let mut all_t = true;
+    let mut all_n = true;
+    for (ln, line) in text.lines().enumerate() {
+        let bad = |m: &str| MeshError::parse(path, format!("line {}: {m}", ln + 1));
+        let mut it = line.split_whitespace();
+        let floats = |it: std::str::SplitWhitespace, n: usize| -> Result<Vec<f32>, MeshError> {
+            let v: Vec<f32> = it
+                .take(n)
+                .map(|t| {
+                    t.parse::<f32>()
+                        .map_err(|_| bad(&format!("bad number {t:?}")))
+                })
+                .collect::<Result<_, _>>()?;
+            if v.len() < n.min(2) {
+                return Err(bad("too few coordinates"));
+            }
+            Ok(v)
+        };
+        match it.next() {
+            Some("v") => {
+                let v = floats(it, 3)?;
+                if v.len() < 3 {
+                    return Err(bad("vertex needs 3 coordinates"));
+                }
+                positions.push(Vec3::new(v[0], v[1], v[2]));
+            }
+            Some("vt") => {
+                let v = floats(it, 2)?;
+                texcoords.extend_from_slice(&v[..2]);
+            }
+            Some("vn") => {
+                let v = floats(it, 3)?;
+                if v.len() < 3 {
+                    return Err(bad("normal needs 3 coordinates"));
+                }
+                normals.extend_from_slice(&v);
+            }
+            Some("f") => {
+                let mut face: Vec<(u32, Option<u32>, Option<u32>)> = Vec::new();
+                for tok in it {
+                    let mut parts = tok.split('/');
+                    let resolve =
+                        |s: Option<&str>, count: usize| -> Result<Option<u32>, MeshError> {
+                            match s {
+                                None | Some("") => Ok(None),
+                                Some(s) => {
+                                    let i: i64 =
+                                        s.parse().map_err(|_| bad(&format!("bad index {s:?}")))?;
+                                    let k = if i > 0 { i - 1 } else { count as i64 + i };
+                                    if i == 0 || k < 0 || k >= count as i64 {
+                                        return Err(bad(&format!(
+                                            "index {i} out of range (1..={count})"
+                                        )));
+                                    }
+                                    Ok(Some(k as u32))
+                                }
+                            }
+                        };
+                    let v = resolve(parts.next(), positions.len())?
+                        .ok_or_else(|| bad("face corner without a vertex index"))?;
+                    let t = resolve(parts.next(), texcoords.len() / 2)?;
+                    let n = resolve(parts.next(), normals.len() / 3)?;
+                    face.push((v, t, n));
+                }
+                if face.len() < 3 {
+                    return Err(bad(&format!(
+                        "face with {} corners is not a polygon",
+                        face.len()
+                    )));
+                }
+                for k in 1..face.len() - 1 {
+                    let c = [face[0], face[k], face[k + 1]];
+                    tris.push(c.map(|x| x.0));
+                    for (v, t, n) in c {
+                        corner_v.push(v);
+                        all_t &= t.is_some();
+                        all_n &= n.is_some();
+                        corner_t.push(t.unwrap_or(0));
+                        corner_n.push(n.unwrap_or(0));
+                    }
+                }
+            }
+            _ => {}
         }
     }
-    mesh.normals = normals.filter(|n| !n.is_empty());
-    mesh.uvs = uvs.filter(|u| !u.is_empty());
+    let nv = positions.len();
+    let mut mesh = Mesh {
+        positions,
+        triangles: tris,
+        normals: None,
+        uvs: None,
+    };
+    if all_t {
+        mesh.uvs = per_vertex::<2>(&texcoords, &corner_t, &corner_v, nv)
+            .map(|v| v.into_iter().map(Vec2::from).collect());
+    }
+    if all_n {
+        mesh.normals = per_vertex::<3>(&normals, &corner_n, &corner_v, nv)
+            .map(|v| v.into_iter().map(Vec3::from).collect());
+    }
     mesh.check().map_err(|m| MeshError::invalid(path, m))?;
     Ok(mesh)
+}
+
+/// One attribute value per position, when every corner of a position uses the same value (the
+/// common case of files written per vertex); `None` when the attribute is absent, incomplete or
+/// split at seams.
+fn per_vertex<const N: usize>(
+    values: &[f32],
+    indices: &[u32],
+    position_indices: &[u32],
+    nv: usize,
+) -> Option<Vec<[f32; N]>> {
+    if values.is_empty() || indices.len() != position_indices.len() {
+        return None;
+    }
+    let mut out: Vec<Option<u32>> = vec![None; nv];
+    for (&p, &a) in position_indices.iter().zip(indices) {
+        let slot = out.get_mut(p as usize)?;
+        match slot {
+            Some(prev) if *prev != a => return None,
+            _ => *slot = Some(a),
+        }
+    }
+    out.into_iter()
+        .map(|a| {
+            let a = a? as usize;
+            let v = values.get(a * N..a * N + N)?;
+            v.try_into().ok()
+        })
+        .collect()
 }
 
 pub(crate) fn to_obj_string(mesh: &Mesh) -> String {

@@ -1,0 +1,213 @@
+//! Bad input gives a typed error that names the problem, never a panic.
+
+use glam::Vec3;
+use npt_core::backend::check_inputs;
+use npt_core::mesh::{load_mesh, save_mesh, Mesh};
+use npt_core::weights::{to_safetensors, Tensor, TensorFile, WeightsError};
+use npt_core::{ModelConfig, Network, Variant, Weights};
+use std::path::PathBuf;
+
+fn small() -> Network {
+    Network::random(
+        ModelConfig {
+            variant: Variant::InstanceNorm,
+            encoder_widths: [4, 5, 6],
+            decoder_widths: [7, 5, 3],
+        },
+        1,
+    )
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("npt-core-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn weights_round_trip_with_metadata() {
+    let net = small();
+    let bytes = to_safetensors(&net, &serde_json::json!({"steps": 3}), &[]).unwrap();
+    let w = Weights::from_bytes(&bytes, None).unwrap();
+    assert!(w.config_from_metadata);
+    assert_eq!(w.network, net);
+    assert_eq!(w.provenance()["steps"], 3);
+}
+
+#[test]
+fn truncated_weights_file_is_a_format_error() {
+    let bytes = to_safetensors(&small(), &serde_json::json!({}), &[]).unwrap();
+    for cut in [0, 7, 100, bytes.len() - 1] {
+        let e = Weights::from_bytes(&bytes[..cut], None).unwrap_err();
+        assert!(matches!(e, WeightsError::Format(_)), "cut {cut}: {e}");
+    }
+}
+
+fn edit(f: impl FnOnce(&mut TensorFile)) -> Result<Weights, WeightsError> {
+    let bytes = to_safetensors(&small(), &serde_json::json!({}), &[]).unwrap();
+    let mut file = TensorFile::from_bytes(&bytes).unwrap();
+    f(&mut file);
+    Weights::from_file(file, None)
+}
+
+#[test]
+fn missing_tensor_is_named() {
+    let e = edit(|f| {
+        f.tensors
+            .remove("decoder.spadain_block2.spadain_res.conv_bias.weight");
+    })
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("decoder.spadain_block2.spadain_res.conv_bias.weight"),
+        "{e}"
+    );
+}
+
+#[test]
+fn wrong_shape_is_named() {
+    let e = edit(|f| {
+        f.tensors.insert(
+            "decoder.conv2.weight".into(),
+            Tensor {
+                shape: vec![5, 7],
+                data: vec![0.0; 35],
+            },
+        );
+    })
+    .unwrap_err();
+    let s = e.to_string();
+    assert!(
+        s.contains("decoder.conv2.weight") && s.contains("[5, 7, 1]"),
+        "{s}"
+    );
+}
+
+#[test]
+fn nan_weights_are_rejected() {
+    let e = edit(|f| {
+        if let Some(t) = f.tensors.get_mut("encoder.conv1.bias") {
+            t.data[0] = f32::NAN;
+        }
+    })
+    .unwrap_err();
+    assert!(matches!(e, WeightsError::NonFinite { ref name } if name == "encoder.conv1.bias"));
+}
+
+#[test]
+fn bad_config_metadata_is_reported() {
+    let e = edit(|f| {
+        f.metadata
+            .insert("config".into(), "{\"variant\":\"strange\"}".into());
+    })
+    .unwrap_err();
+    assert!(matches!(e, WeightsError::Metadata(_)), "{e}");
+}
+
+#[test]
+fn file_without_metadata_infers_widths() {
+    let w = edit(|f| f.metadata.clear()).unwrap();
+    assert!(!w.config_from_metadata);
+    assert_eq!(w.config().encoder_widths, [4, 5, 6]);
+    assert_eq!(w.config().decoder_widths, [7, 5, 3]);
+    assert_eq!(w.config().variant, Variant::MaxPool);
+}
+
+#[test]
+fn missing_weights_file_names_the_path() {
+    let e = Weights::load(&tmp("nope.safetensors"), None).unwrap_err();
+    assert!(e.to_string().contains("nope.safetensors"), "{e}");
+}
+
+fn write(name: &str, text: &str) -> PathBuf {
+    let p = tmp(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn mesh_err(name: &str, text: &str) -> String {
+    let p = write(name, text);
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains(name), "error should name the file: {e}");
+    e
+}
+
+#[test]
+fn bad_obj_files() {
+    assert!(mesh_err("empty.obj", "").contains("no vertices"));
+    let e = mesh_err("nan.obj", "v 0 0 0\nv 1 0 0\nv 0 nan 0\nv 0 0 1\nf 1 2 3\n");
+    assert!(e.contains("non-finite") || e.contains("invalid"), "{e}");
+    let e = mesh_err("range.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n");
+    assert!(!e.is_empty());
+    let e = mesh_err("lines.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nl 1 2\n");
+    assert!(e.contains("no triangles"), "{e}");
+    let e = mesh_err("few.obj", "v 0 0 0\nf 1 1 1\n");
+    assert!(e.contains("at least"), "{e}");
+}
+
+#[test]
+fn unknown_extension() {
+    let p = write("mesh.stl", "solid");
+    assert!(load_mesh(&p)
+        .unwrap_err()
+        .to_string()
+        .contains("unsupported"));
+}
+
+fn tetra() -> Mesh {
+    let mut m = Mesh::new(
+        vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z, Vec3::splat(0.3)],
+        vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 4]],
+    )
+    .unwrap();
+    m.uvs = Some(
+        (0..5)
+            .map(|i| glam::Vec2::new(i as f32 * 0.1, 0.5))
+            .collect(),
+    );
+    m
+}
+
+#[test]
+fn obj_gltf_glb_round_trip() {
+    let m = tetra();
+    for ext in ["obj", "gltf", "glb"] {
+        let p = tmp(&format!("rt.{ext}"));
+        save_mesh(&m, &p).unwrap();
+        let back = load_mesh(&p).unwrap();
+        assert_eq!(back.positions, m.positions, "{ext}");
+        assert_eq!(back.triangles, m.triangles, "{ext}");
+        assert_eq!(back.uvs, m.uvs, "{ext}");
+    }
+}
+
+#[test]
+fn truncated_glb_and_missing_buffer() {
+    let m = tetra();
+    let p = tmp("whole.glb");
+    save_mesh(&m, &p).unwrap();
+    let bytes = std::fs::read(&p).unwrap();
+    for cut in [4, 20, bytes.len() / 2, bytes.len() - 3] {
+        let q = tmp("cut.glb");
+        std::fs::write(&q, &bytes[..cut]).unwrap();
+        let e = load_mesh(&q).unwrap_err().to_string();
+        assert!(e.contains("cut.glb"), "{e}");
+    }
+    let gltf = r#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":48,"uri":"missing.bin"}],
+        "bufferViews":[{"buffer":0,"byteLength":48}],
+        "accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3","min":[0,0,0],"max":[1,1,1]}],
+        "meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}]}"#;
+    let e = mesh_err("nobuf.gltf", gltf);
+    assert!(e.contains("buffer"), "{e}");
+}
+
+#[test]
+fn one_vertex_pose_is_rejected_clearly() {
+    let id = vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z];
+    let pose = vec![Vec3::ONE];
+    let e = check_inputs(&id, &[&pose]).unwrap_err().to_string();
+    assert!(e.contains("pose 0") && e.contains("at least"), "{e}");
+    let nan = vec![Vec3::ZERO, Vec3::X, Vec3::NAN, Vec3::Z];
+    let e = check_inputs(&id, &[&nan]).unwrap_err().to_string();
+    assert!(e.contains("non-finite"), "{e}");
+}
