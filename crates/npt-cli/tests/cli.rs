@@ -1,0 +1,131 @@
+//! The `npt` binary end to end: on the shipped samples and kit, with a small random model.
+
+use npt_core::mesh::load_mesh;
+use npt_core::{ModelConfig, Network, Variant};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmpdir() -> PathBuf {
+    let d = std::env::temp_dir().join(format!("npt-cli-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A small random model written as a weights file.
+fn weights(variant: Variant) -> PathBuf {
+    let cfg = ModelConfig {
+        variant,
+        encoder_widths: [8, 16, 32],
+        decoder_widths: [35, 16, 8],
+    };
+    let net = Network::random(cfg, 4);
+    let bytes =
+        npt_core::weights::to_safetensors(&net, &serde_json::json!({"note": "test"}), &[]).unwrap();
+    let p = tmpdir().join(format!("{variant}.safetensors"));
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+fn npt(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_npt"))
+        .args(args)
+        .current_dir(root())
+        .env_remove("NPT_WEIGHTS")
+        .env_remove("NPT_BACKEND")
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn transfer_writes_identity_topology_and_reports_adapter() {
+    for v in [Variant::MaxPool, Variant::InstanceNorm] {
+        let w = weights(v);
+        let out = tmpdir().join(format!("result-{v}.glb"));
+        let o = npt(&[
+            "transfer",
+            "--pose",
+            "assets/samples/pose.obj",
+            "--identity",
+            "assets/samples/identity.obj",
+            "-o",
+            out.to_str().unwrap(),
+            "--weights",
+            w.to_str().unwrap(),
+        ]);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            stdout.contains("backend") && stdout.contains(" ms"),
+            "{stdout}"
+        );
+        let identity = load_mesh(&root().join("assets/samples/identity.obj")).unwrap();
+        let result = load_mesh(&out).unwrap();
+        assert_eq!(result.vertex_count(), identity.vertex_count());
+        assert_eq!(result.triangles, identity.triangles);
+        assert_ne!(result.positions, identity.positions);
+    }
+}
+
+#[test]
+fn missing_input_fails_with_its_name() {
+    let w = weights(Variant::MaxPool);
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "no/such/pose.obj",
+        "--identity",
+        "assets/samples/identity.obj",
+        "-o",
+        "/tmp/x.obj",
+        "--weights",
+        w.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no/such/pose.obj"), "{err}");
+}
+
+#[test]
+fn bad_weights_fail_clearly() {
+    let p = tmpdir().join("truncated.safetensors");
+    let good = std::fs::read(weights(Variant::MaxPool)).unwrap();
+    std::fs::write(&p, &good[..good.len() / 2]).unwrap();
+    let o = npt(&["info", p.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("truncated.safetensors"), "{err}");
+}
+
+#[test]
+fn eval_oracle_is_zero_and_noop_is_not() {
+    let w = weights(Variant::MaxPool);
+    let run = |extra: &[&str]| -> serde_json::Value {
+        let mut args = vec![
+            "eval",
+            "--json",
+            "--limit",
+            "2",
+            "--weights",
+            w.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = npt(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let oracle = run(&["--oracle"]);
+    for set in ["seen", "unseen", "wide_unseen"] {
+        assert_eq!(oracle[format!("{set}_pmd_e4")], 0.0, "{oracle}");
+        let noop = oracle["noop"][format!("{set}_pmd_e4")].as_f64().unwrap();
+        assert!(noop > 1.0 && noop.is_finite(), "no-op PMD {noop}");
+        assert_eq!(oracle["pairs"][set], 2);
+    }
+    let model = run(&[]);
+    let pmd = model["seen_pmd_e4"].as_f64().unwrap();
+    assert!(pmd > 0.0 && pmd.is_finite());
+    assert!(model["adapter"].as_str().unwrap().contains("gpu"));
+}
