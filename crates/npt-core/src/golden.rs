@@ -10,6 +10,8 @@ pub const CASES: &[&str] = &[
     "maxpool",
     "instance_norm_diffcount",
     "maxpool_diffcount",
+    // A tiny model after a few steps of `npt_train.train`, on kit meshes (`python -m npt_train.smoke`).
+    "trained_smoke",
 ];
 
 pub struct GoldenCase {
