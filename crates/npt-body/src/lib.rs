@@ -1,0 +1,26 @@
+//! npt-body: the open Anny body kit (`assets/kit/anny_kit.safetensors`, made by
+//! `python -m npt_train.kit.export`): identities, pose sets and the benchmark manifest, posed with Anny's
+//! forward kinematics and linear blend skinning.
+//!
+//! ```no_run
+//! use npt_body::{Kit, PoseRef, PoseSet};
+//! let kit = Kit::load(std::path::Path::new("assets/kit/anny_kit.safetensors"))?;
+//! let test = kit.identity_set("test").unwrap_or_default();
+//! let mesh = kit.posed(test[0], PoseRef::new(PoseSet::Unseen, 3))?;
+//! for pair in kit.benchmark() {
+//!     let (identity, pose) = pair.ground_truth();
+//!     let _gt = kit.posed(identity, pose)?;
+//! }
+//! # Ok::<(), npt_body::KitError>(())
+//! ```
+
+mod benchmark;
+mod error;
+mod kit;
+mod skinning;
+mod tensors;
+
+pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
+pub use error::KitError;
+pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
+pub use skinning::rotvec_to_matrix;
