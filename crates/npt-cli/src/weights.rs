@@ -5,7 +5,7 @@ use npt_core::{Variant, Weights};
 use std::path::{Path, PathBuf};
 
 /// The shipped model the tools use by default (the best one in `assets/weights/`).
-pub const DEFAULT_WEIGHTS: &str = "npt-slim-maxpool.safetensors";
+pub const DEFAULT_WEIGHTS: &str = "npt-tiny-maxpool.safetensors";
 
 /// `--weights`, else `$NPT_WEIGHTS`, else the default model in the repository's `assets/weights/`.
 pub fn resolve(explicit: Option<&Path>) -> PathBuf {

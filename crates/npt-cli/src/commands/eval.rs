@@ -5,6 +5,7 @@ use anyhow::{Context, Result};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkSet, Kit};
+use npt_core::mesh::save_mesh;
 use npt_core::metrics::{mean_vertex_distance, pmd};
 use npt_core::normalize::bbox_diagonal;
 use npt_core::resample::SplitMix64;
@@ -40,12 +41,22 @@ pub struct Args {
     /// Use only the first N pairs of each set.
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Add a baseline row: `dt` = Deformation Transfer (Sumner & Popovic 2004), which also gets the
+    /// "third mesh" (the pose mesh's identity in the identity mesh's pose) and the shared topology.
+    #[arg(long, value_parser = ["dt"])]
+    pub baseline: Option<String>,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
     #[arg(long)]
     pub oracle: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Write pose / identity / result / ground-truth OBJs of the first `--dump-count` pairs of each
+    /// set into this folder (for pictures).
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
+    #[arg(long, default_value_t = 2)]
+    pub dump_count: usize,
     #[command(flatten)]
     pub backend: BackendArgs,
 }
@@ -82,6 +93,9 @@ pub fn run(a: Args) -> Result<()> {
     let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
     let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
 
+    if let Some(d) = &a.dump {
+        std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
+    }
     let mut per_set: BTreeMap<&'static str, usize> = BTreeMap::new();
     let pairs: Vec<_> = kit
         .benchmark()
@@ -107,6 +121,8 @@ pub fn run(a: Args) -> Result<()> {
     let mut model: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut noop: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut copy: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut dt: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut dt_secs = (0.0f64, 0.0f64, 0usize); // factorization, transfer, pairs
     let t0 = std::time::Instant::now();
     for (index, pair) in &pairs {
         let set = pair.set.as_str();
@@ -140,13 +156,47 @@ pub fn run(a: Args) -> Result<()> {
             }
             pred
         };
-        model.entry(set).or_default().add(&pred, &gt.positions)?;
+        let acc = model.entry(set).or_default();
+        if let Some(dir) = a.dump.as_ref().filter(|_| acc.n < a.dump_count) {
+            let tag = format!("{set}_{:02}", acc.n);
+            for (name, m) in [
+                ("pose", pose.clone()),
+                ("identity", identity.clone()),
+                ("result", identity.with_positions(pred.clone())),
+                ("gt", gt.clone()),
+            ] {
+                let p = dir.join(format!("{tag}_{name}.obj"));
+                save_mesh(&m, &p).with_context(|| format!("cannot write {}", p.display()))?;
+            }
+        }
+        acc.add(&pred, &gt.positions)?;
         noop.entry(set)
             .or_default()
             .add(&identity.positions, &gt.positions)?;
         copy.entry(set)
             .or_default()
             .add(&pose.positions, &gt.positions)?;
+        if a.baseline.is_some() {
+            let (third_id, third_pose) = pair.third_mesh();
+            let third = kit.posed(third_id, third_pose)?;
+            let t = std::time::Instant::now();
+            // Skinning leaves a few sliver triangles in the source reference; plain DT blows up on
+            // them, so they are skipped (npt-dt documents the tolerance).
+            let solver = npt_dt::DeformationTransfer::with_options(
+                kit.triangles(),
+                &identity.positions,
+                npt_dt::Options::skip(npt_dt::SLIVER_TOLERANCE),
+            )
+            .with_context(|| format!("deformation transfer setup, pair {index}"))?;
+            let t1 = std::time::Instant::now();
+            let out = solver
+                .transfer(&third.positions, &pose.positions)
+                .with_context(|| format!("deformation transfer, pair {index}"))?;
+            dt_secs.0 += (t1 - t).as_secs_f64();
+            dt_secs.1 += t1.elapsed().as_secs_f64();
+            dt_secs.2 += 1;
+            dt.entry(set).or_default().add(&out, &gt.positions)?;
+        }
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -179,6 +229,20 @@ pub fn run(a: Args) -> Result<()> {
         v["pairs"] = json!(counts);
         v["noop"] = row(&noop);
         v["pose_copy"] = row(&copy);
+        if a.baseline.is_some() {
+            let d = row(&dt);
+            for s in sets {
+                if let Some(x) = d.get(format!("{s}_pmd_e4")) {
+                    v[format!("dt_{s}_pmd_e4")] = x.clone();
+                }
+                if let Some(x) = d.get(format!("{s}_mm")) {
+                    v[format!("dt_{s}_mm")] = x.clone();
+                }
+            }
+            let n = dt_secs.2.max(1) as f64;
+            v["dt_factor_ms"] = json!(dt_secs.0 / n * 1e3);
+            v["dt_transfer_ms"] = json!(dt_secs.1 / n * 1e3);
+        }
         v["backend"] = json!(be.describe());
         v["adapter"] = json!(be.describe());
         v["weights"] = json!(wpath);
@@ -222,6 +286,14 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
         println!();
+    }
+    if dt_secs.2 > 0 {
+        let n = dt_secs.2 as f64;
+        println!(
+            "deformation transfer: {:.1} ms factorization + {:.1} ms transfer per pair",
+            dt_secs.0 / n * 1e3,
+            dt_secs.1 / n * 1e3
+        );
     }
     Ok(())
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 /// Print a weights file's architecture, parameter count and metadata.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example:\n  npt info assets/weights/npt-slim-maxpool.safetensors")]
+#[command(after_help = "Example:\n  npt info assets/weights/npt-tiny-maxpool.safetensors")]
 pub struct Args {
     /// Weights file (safetensors).
     pub weights: PathBuf,
