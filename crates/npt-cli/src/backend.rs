@@ -36,7 +36,11 @@ fn cpu(network: &Network) -> Result<Box<dyn Backend>> {
     ))
 }
 
-pub fn open(args: &BackendArgs, network: &Network, opts: EngineOptions) -> Result<Box<dyn Backend>> {
+pub fn open(
+    args: &BackendArgs,
+    network: &Network,
+    opts: EngineOptions,
+) -> Result<Box<dyn Backend>> {
     match args.backend {
         BackendKind::Reference => Ok(Box::new(CpuReference::new(network.clone()))),
         BackendKind::Cpu => cpu(network),

@@ -45,8 +45,14 @@ fn transfer_writes_identity_topology_and_reports_adapter() {
     for v in [Variant::MaxPool, Variant::InstanceNorm] {
         let w = weights(v);
         let out = tmpdir().join(format!("result-{v}.glb"));
+        let backend = match v {
+            Variant::MaxPool => "gpu",
+            Variant::InstanceNorm => "cpu",
+        };
         let o = npt(&[
             "transfer",
+            "--backend",
+            backend,
             "--pose",
             "assets/samples/pose.obj",
             "--identity",
@@ -124,8 +130,23 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         assert!(noop > 1.0 && noop.is_finite(), "no-op PMD {noop}");
         assert_eq!(oracle["pairs"][set], 2);
     }
-    let model = run(&[]);
-    let pmd = model["seen_pmd_e4"].as_f64().unwrap();
-    assert!(pmd > 0.0 && pmd.is_finite());
-    assert!(model["adapter"].as_str().unwrap().contains("gpu"));
+    // The WGSL engine (lavapipe in CI) and the native CPU backend agree on the benchmark.
+    let gpu = run(&["--backend", "gpu"]);
+    assert!(
+        gpu["adapter"].as_str().unwrap().starts_with("gpu:"),
+        "{gpu}"
+    );
+    let cpu = run(&["--backend", "cpu"]);
+    assert!(
+        cpu["adapter"].as_str().unwrap().starts_with("cpu:"),
+        "{cpu}"
+    );
+    for set in ["seen", "unseen", "wide_unseen"] {
+        let (g, c) = (
+            gpu[format!("{set}_pmd_e4")].as_f64().unwrap(),
+            cpu[format!("{set}_pmd_e4")].as_f64().unwrap(),
+        );
+        assert!(g > 0.0 && g.is_finite());
+        assert!((g - c).abs() <= 1e-3 * g, "{set}: gpu {g} vs cpu {c}");
+    }
 }

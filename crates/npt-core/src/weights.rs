@@ -13,7 +13,7 @@ pub const PROVENANCE_KEY: &str = "provenance";
 
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
-    #[error("{path}: {source}")]
+    #[error("cannot read or write {path}")]
     Io {
         path: PathBuf,
         #[source]

@@ -270,11 +270,15 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     println!();
-    for (name, m) in [
+    let mut rows = vec![
         (label, &model),
         ("no-op (identity mesh)", &noop),
         ("pose copy", &copy),
-    ] {
+    ];
+    if a.baseline.is_some() {
+        rows.push(("deformation transfer", &dt));
+    }
+    for (name, m) in rows {
         print!("{name:<24}");
         for s in sets {
             match m.get(s) {
