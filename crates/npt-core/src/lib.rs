@@ -16,6 +16,7 @@ pub mod network;
 pub mod normalize;
 pub mod reference;
 pub mod resample;
+pub mod testing;
 pub mod transfer;
 pub mod weights;
 

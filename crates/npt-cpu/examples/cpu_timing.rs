@@ -9,24 +9,10 @@
 //! resident memory of that process from the engine's first run on (inputs and engine included).
 
 use glam::Vec3;
-use npt_core::resample::SplitMix64;
+use npt_core::testing::cloud;
 use npt_core::{Backend, ModelConfig, Network, Variant};
 use npt_cpu::{CpuEngine, CpuOptions};
 use std::time::Instant;
-
-fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
-    let mut r = SplitMix64::new(seed);
-    let pts: Vec<Vec3> = (0..n)
-        .map(|_| {
-            Vec3::new(
-                (r.normal() * 0.3) as f32,
-                (r.normal() * 0.2) as f32,
-                (r.normal() * 0.8) as f32,
-            )
-        })
-        .collect();
-    npt_core::normalize::centered(&pts).0
-}
 
 /// Linux only: `VmHWM` (peak RSS) of this process in MiB.
 fn peak_rss_mib() -> Option<f64> {

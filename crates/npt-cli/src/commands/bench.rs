@@ -44,20 +44,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     let net = Network::random(config, 1);
     let mut be = backend::open(&a.backend, &net, EngineOptions::default())?;
-    let mut rng = npt_core::resample::SplitMix64::new(2);
-    let mut cloud = || -> Vec<glam::Vec3> {
-        (0..a.vertices)
-            .map(|_| {
-                glam::Vec3::new(
-                    rng.normal() as f32 * 0.3,
-                    rng.normal() as f32 * 0.2,
-                    rng.normal() as f32 * 0.8,
-                )
-            })
-            .collect()
-    };
-    let identity = cloud();
-    let poses: Vec<Vec<glam::Vec3>> = (0..a.batch).map(|_| cloud()).collect();
+    let identity = npt_core::testing::cloud(a.vertices, 2);
+    let poses: Vec<Vec<glam::Vec3>> = (0..a.batch)
+        .map(|b| npt_core::testing::cloud(a.vertices, 3 + b as u64))
+        .collect();
     let refs: Vec<&[glam::Vec3]> = poses.iter().map(|p| p.as_slice()).collect();
     be.forward(&identity, &refs)?; // warm-up: pipelines, plan, buffers
     let mut times = Vec::with_capacity(a.repeats);
