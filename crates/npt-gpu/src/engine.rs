@@ -111,25 +111,35 @@ impl GpuEngine {
         Ok(())
     }
 
+    /// The plan for these inputs (built or reused) with the inputs uploaded into it.
+    fn prepare(
+        &mut self,
+        identity: &[Vec3],
+        poses: &[&[Vec3]],
+    ) -> Result<(&GpuContext, &Plan), GpuError> {
+        self.ensure_plan(Shape {
+            batch: poses.len(),
+            pose_verts: poses[0].len(),
+            identity_verts: identity.len(),
+        })?;
+        let plan = self
+            .plan
+            .as_ref()
+            .ok_or_else(|| GpuError::Readback("no plan".into()))?;
+        upload_inputs(&self.ctx.queue, plan, identity, poses);
+        Ok((&self.ctx, plan))
+    }
+
     fn run_batch(
         &mut self,
         identity: &[Vec3],
         poses: &[&[Vec3]],
     ) -> Result<Vec<Vec<Vec3>>, GpuError> {
-        let shape = Shape {
-            batch: poses.len(),
-            pose_verts: poses[0].len(),
-            identity_verts: identity.len(),
-        };
-        self.ensure_plan(shape)?;
-        let plan = self
-            .plan
-            .as_ref()
-            .ok_or_else(|| GpuError::Readback("no plan".into()))?;
-        let queue = &self.ctx.queue;
-        upload_inputs(queue, plan, identity, poses);
+        let (ctx, plan) = self.prepare(identity, poses)?;
+        let shape = plan.shape;
+        let queue = &ctx.queue;
 
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
         for b in &plan.clears {
             enc.clear_buffer(b, 0, None);
         }
@@ -154,7 +164,7 @@ impl GpuEngine {
         }
         queue.submit([enc.finish()]);
 
-        let raw: Vec<f32> = read_buffer(&self.ctx.device, &plan.staging)?;
+        let raw: Vec<f32> = read_buffer(&ctx.device, &plan.staging)?;
 
         let vi = shape.identity_verts;
         let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
@@ -203,18 +213,8 @@ impl GpuEngine {
         if !self.ctx.timestamps {
             return Ok(None);
         }
-        let shape = Shape {
-            batch: poses.len(),
-            pose_verts: poses[0].len(),
-            identity_verts: identity.len(),
-        };
-        self.ensure_plan(shape)?;
-        let plan = self
-            .plan
-            .as_ref()
-            .ok_or_else(|| GpuError::Readback("no plan".into()))?;
-        let dev = &self.ctx.device;
-        upload_inputs(&self.ctx.queue, plan, identity, poses);
+        let (ctx, plan) = self.prepare(identity, poses)?;
+        let dev = &ctx.device;
         let n = (plan.dispatches.len() * 2).min(wgpu::QUERY_SET_MAX_QUERIES as usize) as u32;
         let qs = dev.create_query_set(&wgpu::QuerySetDescriptor {
             label: Some("kernel timestamps"),
@@ -254,9 +254,9 @@ impl GpuEngine {
         }
         enc.resolve_query_set(&qs, 0..n, &resolve, 0);
         enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, bytes);
-        self.ctx.queue.submit([enc.finish()]);
+        ctx.queue.submit([enc.finish()]);
         let ticks: Vec<u64> = read_buffer(dev, &read)?;
-        let period = f64::from(self.ctx.queue.get_timestamp_period()) * 1e-6; // ticks -> ms
+        let period = f64::from(ctx.queue.get_timestamp_period()) * 1e-6; // ticks -> ms
         let mut per: Vec<(&'static str, f64)> = Vec::new();
         for (i, d) in plan.dispatches.iter().enumerate().take(n as usize / 2) {
             let ms = ticks[2 * i + 1].saturating_sub(ticks[2 * i]) as f64 * period;
