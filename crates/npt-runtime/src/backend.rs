@@ -1,0 +1,65 @@
+//! Backend choice: `auto` prefers a real GPU and falls back to the native CPU backend.
+
+use npt_core::reference::CpuReference;
+use npt_core::{Backend, Network};
+use npt_cpu::{CpuEngine, CpuOptions};
+use npt_gpu::{EngineOptions, GpuContext, GpuEngine};
+
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error("cannot open a GPU")]
+    Gpu(#[source] npt_gpu::GpuError),
+    #[error("cannot start the CPU backend")]
+    Cpu(#[source] npt_cpu::CpuError),
+    #[error("cannot load weights {path}")]
+    Weights {
+        path: std::path::PathBuf,
+        #[source]
+        source: npt_core::weights::WeightsError,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum BackendKind {
+    /// A real GPU when wgpu finds one; the native CPU backend when the only adapter is a software
+    /// rasterizer (llvmpipe) or there is none: on such machines it is many times faster.
+    #[default]
+    Auto,
+    /// WGSL kernels through wgpu (lavapipe counts: it is a Vulkan device).
+    Gpu,
+    /// Native CPU backend: f32 GEMM with fused normalization, all cores.
+    Cpu,
+    /// The f64 reference loops: slow, the oracle for testing.
+    Reference,
+}
+
+fn cpu(network: &Network) -> Result<Box<dyn Backend + Send>, RuntimeError> {
+    Ok(Box::new(
+        CpuEngine::new(network, CpuOptions::default()).map_err(RuntimeError::Cpu)?,
+    ))
+}
+
+/// Opens the backend `kind` for `network`. `adapter` forces a GPU adapter by a substring of its
+/// name; a forced adapter is honoured by `auto` even when it is a software one.
+pub fn open_backend(
+    kind: BackendKind,
+    adapter: Option<&str>,
+    network: &Network,
+    opts: EngineOptions,
+) -> Result<Box<dyn Backend + Send>, RuntimeError> {
+    match kind {
+        BackendKind::Reference => Ok(Box::new(CpuReference::new(network.clone()))),
+        BackendKind::Cpu => cpu(network),
+        BackendKind::Gpu => {
+            let ctx = GpuContext::new(adapter).map_err(RuntimeError::Gpu)?;
+            Ok(Box::new(GpuEngine::new(ctx, network, opts)))
+        }
+        BackendKind::Auto => match GpuContext::new(adapter) {
+            Ok(ctx) if !ctx.is_software() || adapter.is_some() => {
+                Ok(Box::new(GpuEngine::new(ctx, network, opts)))
+            }
+            _ => cpu(network),
+        },
+    }
+}
