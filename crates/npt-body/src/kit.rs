@@ -258,6 +258,18 @@ impl Kit {
             .collect()
     }
 
+    pub(crate) fn identity_data(&self, identity: usize) -> Result<&IdentityRig, KitError> {
+        Ok(&self.identity(identity)?.rig)
+    }
+
+    pub(crate) fn rig(&self) -> &Rig {
+        &self.rig
+    }
+
+    pub(crate) fn influences(&self) -> &Influences {
+        &self.influences
+    }
+
     fn identity(&self, identity: usize) -> Result<&Identity, KitError> {
         self.identities
             .get(identity)
@@ -286,6 +298,7 @@ impl Kit {
             triangles: self.triangles.clone(),
             normals: None,
             uvs: None,
+            surface: Default::default(),
         }
     }
 }

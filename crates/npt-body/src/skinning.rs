@@ -19,11 +19,11 @@ pub(crate) struct Rig {
 /// One identity's constants for posing.
 pub(crate) struct IdentityRig {
     /// A_c = U_c R_c^T.
-    a: Vec<DMat3>,
+    pub a: Vec<DMat3>,
     /// Rest bone heads h_c.
-    heads: Vec<DVec3>,
+    pub heads: Vec<DVec3>,
     /// q_c = A_p (h_c - h_p); zero for the root.
-    q: Vec<DVec3>,
+    pub q: Vec<DVec3>,
 }
 
 impl IdentityRig {

@@ -1,22 +1,214 @@
-//! Pose transfer in the meshes' own frames: normalize as the reference trains, run, map back.
+//! Pose transfer in the meshes' own frames: bring each mesh into the network's frame (Z up, metres,
+//! bounding-box centred: how the training data looks), run, map results back into the identity's
+//! frame and units.
 
 use crate::backend::{Backend, BackendError};
-use crate::normalize::centered;
+use crate::mesh::Welded;
+use crate::normalize::{bbox_center, bounds};
 use glam::Vec3;
 
-/// Transfers every pose onto `identity`. Both are centred on their bounding-box centres (the
-/// reference's normalization); each result is shifted back into the identity's frame.
+/// Height of the training bodies (metres), what `ScaleMode::Fit` scales to.
+pub const TRAINING_HEIGHT: f32 = 1.7;
+/// Heights `ScaleMode::Auto` accepts as metres; outside it the mesh is scaled to the training height.
+pub const PLAUSIBLE_HEIGHT: std::ops::RangeInclusive<f32> = 0.5..=3.0;
+
+/// Which axis points up in a mesh file. The network's frame is Z up (the Anny body model's), which
+/// is also how npt's OBJ samples are stored; glTF is Y up by specification.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum UpAxis {
+    Y,
+    #[default]
+    Z,
+}
+
+impl UpAxis {
+    /// Rotates a point of a mesh with this up axis into the network's Z-up frame.
+    pub fn to_network(self, p: Vec3) -> Vec3 {
+        match self {
+            UpAxis::Z => p,
+            // +90 degrees about X: up (Y) becomes Z, the glTF front (+Z) becomes -Y.
+            UpAxis::Y => Vec3::new(p.x, -p.z, p.y),
+        }
+    }
+
+    pub fn from_network(self, p: Vec3) -> Vec3 {
+        match self {
+            UpAxis::Z => p,
+            UpAxis::Y => Vec3::new(p.x, p.z, -p.y),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum ScaleMode {
+    /// Meshes whose height is outside 0.5-3 units (centimetres, millimetres, inches) are scaled to
+    /// the training height; others are taken as metres.
+    #[default]
+    Auto,
+    /// Always scale each mesh to the training height (1.7 m).
+    Fit,
+    /// Never scale.
+    None,
+    /// Multiply coordinates by this factor (e.g. 0.01 for centimetres).
+    Factor(f32),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TransferOptions {
+    pub identity_up: UpAxis,
+    pub pose_up: UpAxis,
+    pub scale: ScaleMode,
+    /// Merge vertices at identical positions before the network (see [`Welded`]).
+    pub weld: bool,
+}
+
+impl Default for TransferOptions {
+    fn default() -> Self {
+        Self {
+            identity_up: UpAxis::Z,
+            pose_up: UpAxis::Z,
+            scale: ScaleMode::Auto,
+            weld: true,
+        }
+    }
+}
+
+impl TransferOptions {
+    /// The reference's protocol exactly: bounding-box centring only (no rotation, scale or welding).
+    /// What `npt eval` uses, so benchmark numbers compare with the paper's.
+    pub fn reference() -> Self {
+        Self {
+            identity_up: UpAxis::Z,
+            pose_up: UpAxis::Z,
+            scale: ScaleMode::None,
+            weld: false,
+        }
+    }
+}
+
+/// How one mesh was moved into the network frame: p_net = up(p - centre) * scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    pub up: UpAxis,
+    pub center: Vec3,
+    pub scale: f32,
+}
+
+impl Placement {
+    pub fn new(points: &[Vec3], up: UpAxis, mode: ScaleMode) -> Self {
+        let center = bbox_center(points);
+        let (lo, hi) = bounds(points);
+        let height = (up.to_network(hi - lo)).z.abs();
+        let fit = if height > 0.0 {
+            TRAINING_HEIGHT / height
+        } else {
+            1.0
+        };
+        let scale = match mode {
+            ScaleMode::Auto if !PLAUSIBLE_HEIGHT.contains(&height) => fit,
+            ScaleMode::Auto | ScaleMode::None => 1.0,
+            ScaleMode::Fit => fit,
+            ScaleMode::Factor(f) => f,
+        };
+        Self { up, center, scale }
+    }
+
+    pub fn to_network(&self, points: &[Vec3]) -> Vec<Vec3> {
+        points
+            .iter()
+            .map(|&p| self.up.to_network(p - self.center) * self.scale)
+            .collect()
+    }
+
+    pub fn from_network(&self, points: &[Vec3]) -> Vec<Vec3> {
+        points
+            .iter()
+            .map(|&p| self.up.from_network(p / self.scale) + self.center)
+            .collect()
+    }
+}
+
+/// Transfers every pose onto `identity` with the default options (Z up, auto scale, welding).
 pub fn transfer(
     backend: &mut dyn Backend,
     identity: &[Vec3],
     poses: &[&[Vec3]],
 ) -> Result<Vec<Vec<Vec3>>, BackendError> {
-    let (id, center) = centered(identity);
-    let centred: Vec<Vec<Vec3>> = poses.iter().map(|p| centered(p).0).collect();
-    let refs: Vec<&[Vec3]> = centred.iter().map(|p| p.as_slice()).collect();
-    let out = backend.forward(&id, &refs)?;
+    transfer_with(backend, identity, poses, &TransferOptions::default())
+}
+
+/// Transfers every pose onto `identity`; results are in the identity's frame and vertex order.
+pub fn transfer_with(
+    backend: &mut dyn Backend,
+    identity: &[Vec3],
+    poses: &[&[Vec3]],
+    opts: &TransferOptions,
+) -> Result<Vec<Vec<Vec3>>, BackendError> {
+    let place = Placement::new(identity, opts.identity_up, opts.scale);
+    let id_weld = opts.weld.then(|| Welded::new(identity));
+    let id_points = id_weld.as_ref().map_or(identity, |w| w.points.as_slice());
+    let id_net = place.to_network(id_points);
+    let pose_net: Vec<Vec<Vec3>> = poses
+        .iter()
+        .map(|p| {
+            let pw = opts.weld.then(|| Welded::new(p));
+            let pts = pw.as_ref().map_or(*p, |w| w.points.as_slice());
+            Placement::new(pts, opts.pose_up, opts.scale).to_network(pts)
+        })
+        .collect();
+    // Welding may leave poses of one batch with different counts: run those one by one.
+    let same = pose_net.windows(2).all(|w| w[0].len() == w[1].len());
+    let out: Vec<Vec<Vec3>> = if same {
+        let refs: Vec<&[Vec3]> = pose_net.iter().map(Vec::as_slice).collect();
+        backend.forward(&id_net, &refs)?
+    } else {
+        let mut all = Vec::with_capacity(pose_net.len());
+        for p in &pose_net {
+            all.extend(backend.forward(&id_net, &[p.as_slice()])?);
+        }
+        all
+    };
     Ok(out
         .into_iter()
-        .map(|m| m.into_iter().map(|p| p + center).collect())
+        .map(|m| {
+            let back = place.from_network(&m);
+            match &id_weld {
+                Some(w) => w.unweld(&back),
+                None => back,
+            }
+        })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn placement_round_trips_and_rotates_y_up_to_z_up() {
+        let pts = vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(40.0, 170.0, 20.0)];
+        let p = Placement::new(&pts, UpAxis::Y, ScaleMode::Auto);
+        assert!(
+            (p.scale - 0.01).abs() < 1e-6,
+            "170 cm tall: scaled to 1.7 m"
+        );
+        let net = p.to_network(&pts);
+        let (lo, hi) = bounds(&net);
+        assert!(
+            ((hi - lo).z - 1.7).abs() < 1e-5,
+            "height lands on the network's Z axis"
+        );
+        assert!((bbox_center(&net)).length() < 1e-6);
+        for (a, b) in p.from_network(&net).iter().zip(&pts) {
+            assert!((*a - *b).length() < 1e-4);
+        }
+        let metres = Placement::new(
+            &[Vec3::ZERO, Vec3::new(0.3, 0.2, 1.8)],
+            UpAxis::Z,
+            ScaleMode::Auto,
+        );
+        assert_eq!(metres.scale, 1.0);
+        let none = Placement::new(&pts, UpAxis::Y, ScaleMode::None);
+        assert_eq!(none.scale, 1.0);
+    }
 }

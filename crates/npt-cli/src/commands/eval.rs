@@ -9,7 +9,8 @@ use npt_core::mesh::save_mesh;
 use npt_core::metrics::{mean_vertex_distance, pmd};
 use npt_core::normalize::bbox_diagonal;
 use npt_core::resample::SplitMix64;
-use npt_core::{transfer::transfer, Variant};
+use npt_core::transfer::{transfer_with, TransferOptions};
+use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -148,7 +149,13 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             let id_s = shuffled(&identity.positions, &id_perm);
             let pose_s = shuffled(&pose_pts, &pose_perm);
-            let out = transfer(be.as_mut(), &id_s, &[&pose_s])?.remove(0);
+            let out = transfer_with(
+                be.as_mut(),
+                &id_s,
+                &[&pose_s],
+                &TransferOptions::reference(),
+            )?
+            .remove(0);
             // Un-shuffle: output vertex k belongs to identity vertex id_perm[k].
             let mut pred = vec![Vec3::ZERO; out.len()];
             for (k, &i) in id_perm.iter().enumerate() {

@@ -1,15 +1,21 @@
 //! Triangle meshes: the in-memory type and its file formats.
 
-mod gltf_io;
+pub mod gltf;
+pub mod material;
 mod obj;
+mod sequence;
 mod validate;
+mod weld;
 
 use glam::{Vec2, Vec3};
 use std::path::{Path, PathBuf};
 
-pub use gltf_io::{load_gltf, save_gltf};
+pub use gltf::{load_gltf, save_gltf};
+pub use material::{Image, Material, MaterialGroup, Surface};
 pub use obj::{load_obj, save_obj};
+pub use sequence::{load_pose_sequence, PoseSequence, SequenceOptions};
 pub use validate::{validate_points, MIN_VERTICES};
+pub use weld::Welded;
 
 /// A triangle mesh. Vertex order is significant: the network's output follows the identity mesh's order.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -18,6 +24,8 @@ pub struct Mesh {
     pub triangles: Vec<[u32; 3]>,
     pub normals: Option<Vec<Vec3>>,
     pub uvs: Option<Vec<Vec2>>,
+    /// Materials and which triangles use them, carried from the source file to outputs.
+    pub surface: Surface,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -59,6 +67,7 @@ impl Mesh {
             triangles,
             normals: None,
             uvs: None,
+            surface: Surface::default(),
         };
         mesh.check()?;
         Ok(mesh)
@@ -121,6 +130,7 @@ impl Mesh {
             triangles: self.triangles.clone(),
             normals: None,
             uvs: self.uvs.clone(),
+            surface: self.surface.clone(),
         };
         if self.normals.is_some() {
             out.normals = Some(out.compute_normals());
@@ -150,8 +160,8 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
 pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
     let bytes = match extension(path).as_str() {
         "obj" => obj::to_obj_string(mesh).into_bytes(),
-        "gltf" => gltf_io::to_gltf_bytes(mesh, false),
-        "glb" => gltf_io::to_gltf_bytes(mesh, true),
+        "gltf" => gltf::to_gltf_bytes(mesh, false),
+        "glb" => gltf::to_gltf_bytes(mesh, true),
         _ => {
             return Err(MeshError::UnknownFormat {
                 path: path.to_path_buf(),

@@ -1,5 +1,6 @@
 //! Wavefront OBJ (polygons triangulated, all objects merged into one mesh, file vertex order kept).
 
+use super::material::{Material, Surface};
 use super::{Mesh, MeshError};
 use glam::{Vec2, Vec3};
 use std::fmt::Write as _;
@@ -17,8 +18,8 @@ pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
 ///
 /// A small reader of our own rather than tobj: tobj renumbers vertices in order of first use by a face
 /// (and drops unused ones), while the network's output must keep the identity file's vertex order.
-/// Polygons are triangulated as fans; negative (relative) indices work; lines, points, groups and
-/// materials are ignored. UVs and normals are kept where every vertex has exactly one.
+/// Polygons are triangulated as fans; negative (relative) indices work; lines, points and groups are
+/// ignored; `usemtl` runs and the `mtllib` name are kept so outputs reference the same materials. UVs and normals are kept where every vertex has exactly one.
 pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
     let text = std::str::from_utf8(bytes)
         .map_err(|e| MeshError::parse(path, format!("not UTF-8 text: {e}")))?;
@@ -29,6 +30,9 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
     let (mut corner_v, mut corner_t, mut corner_n) = (Vec::new(), Vec::new(), Vec::new());
     let mut all_t = true;
     let mut all_n = true;
+    let mut surface = Surface::default();
+    let mut current: Option<usize> = None;
+    let mut group_start = 0u32;
     for (ln, line) in text.lines().enumerate() {
         let bad = |m: &str| MeshError::parse(path, format!("line {}: {m}", ln + 1));
         let mut it = line.split_whitespace();
@@ -109,8 +113,38 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
                     }
                 }
             }
+            Some("usemtl") => {
+                let name = it.collect::<Vec<_>>().join(" ");
+                let m = match surface
+                    .materials
+                    .iter()
+                    .position(|m| m.name.as_deref() == Some(&name))
+                {
+                    Some(m) => m,
+                    None => {
+                        surface.materials.push(Material {
+                            name: Some(name),
+                            ..Material::default()
+                        });
+                        surface.materials.len() - 1
+                    }
+                };
+                surface.push_group(group_start, tris.len() as u32 - group_start, current);
+                group_start = tris.len() as u32;
+                current = Some(m);
+            }
+            Some("mtllib") => {
+                let name = it.collect::<Vec<_>>().join(" ");
+                if !name.is_empty() {
+                    surface.obj_mtllib = Some(path.parent().unwrap_or(Path::new("")).join(name));
+                }
+            }
             _ => {}
         }
+    }
+    surface.push_group(group_start, tris.len() as u32 - group_start, current);
+    if surface.materials.is_empty() {
+        surface.groups.clear();
     }
     let nv = positions.len();
     let mut mesh = Mesh {
@@ -118,6 +152,7 @@ pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
         triangles: tris,
         normals: None,
         uvs: None,
+        surface,
     };
     if all_t {
         mesh.uvs = per_vertex::<2>(&texcoords, &corner_t, &corner_v, nv)
@@ -163,6 +198,10 @@ fn per_vertex<const N: usize>(
 pub(crate) fn to_obj_string(mesh: &Mesh) -> String {
     let mut s = String::with_capacity(mesh.positions.len() * 40 + mesh.triangles.len() * 30);
     s.push_str("# written by npt\n");
+    if let Some(lib) = &mesh.surface.obj_mtllib {
+        let lib = std::path::absolute(lib).unwrap_or_else(|_| lib.clone());
+        let _ = writeln!(s, "mtllib {}", lib.display());
+    }
     for p in &mesh.positions {
         let _ = writeln!(s, "v {} {} {}", p.x, p.y, p.z);
     }
@@ -177,7 +216,17 @@ pub(crate) fn to_obj_string(mesh: &Mesh) -> String {
         }
     }
     let (has_uv, has_n) = (mesh.uvs.is_some(), mesh.normals.is_some());
-    for t in &mesh.triangles {
+    let groups = mesh.surface.groups_for(mesh.triangles.len());
+    let mut next_group = groups.iter().peekable();
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if let Some(g) = next_group.next_if(|g| g.first_triangle as usize == i) {
+            if let Some(name) = g
+                .material
+                .and_then(|m| mesh.surface.materials[m].name.as_deref())
+            {
+                let _ = writeln!(s, "usemtl {name}");
+            }
+        }
         s.push('f');
         for &i in t {
             let k = i + 1;

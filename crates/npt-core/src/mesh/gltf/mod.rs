@@ -1,0 +1,68 @@
+//! glTF 2.0 (.gltf / .glb): static meshes, skinned or morphing animations sampled into pose
+//! sequences, and writers for static and morph-target-animated results.
+
+mod anim;
+mod images;
+mod read;
+mod scene;
+mod write;
+
+pub use anim::{list_animations, load_gltf_sequence, AnimationInfo};
+pub use read::{load_gltf, parse_gltf};
+pub(crate) use write::to_gltf_bytes;
+pub use write::{save_gltf, sequence_to_gltf_bytes, GltfBuilder};
+
+use super::MeshError;
+use std::path::{Path, PathBuf};
+
+/// A parsed document with its buffers resolved.
+pub(crate) struct Source {
+    pub doc: gltf::Document,
+    pub buffers: Vec<gltf::buffer::Data>,
+    pub path: PathBuf,
+}
+
+impl Source {
+    pub fn read(path: &Path) -> Result<Self, MeshError> {
+        let bytes = std::fs::read(path).map_err(|source| MeshError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Parses glTF/GLB bytes; external buffers are resolved next to `path`.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, MeshError> {
+        let g = gltf::Gltf::from_slice(bytes)
+            .map_err(|e| MeshError::parse(path, format!("invalid glTF: {e}")))?;
+        let buffers = gltf::import_buffers(&g.document, path.parent(), g.blob.clone())
+            .map_err(|e| MeshError::parse(path, format!("cannot load glTF buffers: {e}")))?;
+        // import_buffers checks declared lengths for external files but a GLB chunk may be short.
+        for b in g.document.buffers() {
+            let have = buffers.get(b.index()).map_or(0, |d| d.0.len());
+            if have < b.length() {
+                return Err(MeshError::invalid(
+                    path,
+                    format!(
+                        "buffer {} holds {have} bytes but declares {}",
+                        b.index(),
+                        b.length()
+                    ),
+                ));
+            }
+        }
+        Ok(Self {
+            doc: g.document,
+            buffers,
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn buffer(&self, b: gltf::Buffer) -> Option<&[u8]> {
+        self.buffers.get(b.index()).map(|d| &d.0[..])
+    }
+
+    pub fn invalid(&self, message: impl Into<String>) -> MeshError {
+        MeshError::invalid(&self.path, message)
+    }
+}
