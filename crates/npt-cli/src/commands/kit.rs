@@ -1,14 +1,16 @@
 //! `npt kit`: look inside the body kit and export posed bodies as meshes.
 
 use anyhow::{bail, Context, Result};
-use npt_body::{Kit, PoseRef, PoseSet};
-use npt_core::mesh::save_mesh;
+use npt_body::{Keyframe, Kit, PoseRef, PoseSet};
+use npt_core::mesh::{extension_of, save_mesh, write_atomic};
+use npt_core::transfer::UpAxis;
 use std::path::PathBuf;
 
 /// Inspect the Anny body kit or export one of its bodies in one of its poses.
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  npt kit info\n  npt kit pose --identity 20 --pose unseen:3 -o body.obj\n  npt kit pose --identity 5 -o rest.glb   # rest shape, no pose"
+    after_help = "Examples:\n  npt kit info\n  npt kit pose --identity 20 --pose unseen:3 -o body.obj\n  npt kit pose --identity 5 -o rest.glb   # rest shape, no pose
+  npt kit animate --identity 22 --poses seen:0,unseen:7,seen:3 -o moves.glb"
 )]
 pub struct Args {
     #[command(subcommand)]
@@ -29,6 +31,18 @@ pub enum KitCommand {
         /// SET:INDEX; without it the rest shape is written.
         #[arg(long)]
         pose: Option<String>,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Write identity N as a rigged, skinned glTF animated through poses (SET:INDEX,SET:INDEX,...),
+    /// one key every `--seconds-per-pose`, interpolated: a pose source for `npt transfer`.
+    Animate {
+        #[arg(long)]
+        identity: usize,
+        #[arg(long)]
+        poses: String,
+        #[arg(long, default_value_t = 1.0)]
+        seconds_per_pose: f32,
         #[arg(short, long)]
         output: PathBuf,
     },
@@ -85,6 +99,10 @@ pub fn run(a: Args) -> Result<()> {
                 None => kit.rest(identity)?,
             };
             let mut mesh = mesh;
+            // The kit is Z up; glTF is Y up by specification.
+            if matches!(extension_of(&output).as_str(), "gltf" | "glb") {
+                mesh.positions = mesh.positions.iter().map(|&p| UpAxis::Y.from_network(p)).collect();
+            }
             mesh.normals = Some(mesh.compute_normals());
             save_mesh(&mesh, &output)
                 .with_context(|| format!("cannot write {}", output.display()))?;
@@ -92,6 +110,45 @@ pub fn run(a: Args) -> Result<()> {
                 "wrote {} ({} vertices)",
                 output.display(),
                 mesh.vertex_count()
+            );
+        }
+        KitCommand::Animate {
+            identity,
+            poses,
+            seconds_per_pose,
+            output,
+        } => {
+            let keys = poses
+                .split(',')
+                .enumerate()
+                .map(|(k, p)| {
+                    Ok(Keyframe {
+                        time: k as f32 * seconds_per_pose,
+                        pose: parse_pose(p.trim())?,
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            if !(seconds_per_pose.is_finite() && seconds_per_pose > 0.0) {
+                bail!("--seconds-per-pose must be positive");
+            }
+            let binary = match extension_of(&output).as_str() {
+                "glb" => true,
+                "gltf" => false,
+                _ => bail!("{}: a rigged animation is written as .glb or .gltf", output.display()),
+            };
+            let name = output
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "poses".into());
+            let bytes = kit.skinned_gltf(identity, &keys, &name, binary)?;
+            write_atomic(&output, &bytes)
+                .with_context(|| format!("cannot write {}", output.display()))?;
+            println!(
+                "wrote {} (identity {identity}, {} bones, {} keys over {:.1} s)",
+                output.display(),
+                kit.bone_count(),
+                keys.len(),
+                (keys.len() - 1) as f32 * seconds_per_pose
             );
         }
     }

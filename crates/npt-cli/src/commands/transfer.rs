@@ -1,79 +1,116 @@
-//! `npt transfer`: one pose mesh onto one identity mesh.
+//! `npt transfer`: one pose source (a mesh, or an animated glTF) onto one identity mesh.
 
 use crate::backend::{self, BackendArgs};
+use crate::convert::{Converter, Layout};
+use crate::options::{FrameArgs, SourceArgs};
 use anyhow::{Context, Result};
-use npt_core::mesh::{load_mesh, save_mesh};
-use npt_core::{transfer::transfer, Variant};
+use indicatif::{ProgressBar, ProgressStyle};
+use npt_core::mesh::load_pose_sequence;
+use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use std::path::PathBuf;
 use std::time::Instant;
 
 /// Put the identity mesh's body into the pose mesh's pose.
 ///
-/// Both meshes are centred on their bounding-box centres for the network (the reference's
-/// normalization); the result is moved back into the identity's frame and keeps the identity's vertex
-/// order, faces and UVs, with normals recomputed. Vertex counts may differ.
+/// The result has the identity's vertices (in its order), faces, UVs and materials, in the pose,
+/// with normals recomputed, in the identity's own frame and units. Vertex counts and topologies
+/// may differ. When the pose source is an animated glTF (skinned, node or morph animation), every
+/// frame is transferred and the output is one .glb/.gltf with one morph target per frame and an
+/// animation that steps through them at the source frame rate; `--split` writes one file per frame.
 #[derive(clap::Args, Debug)]
-#[command(
-    after_help = "Example:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o result.obj"
-)]
+#[command(after_help = "Examples:
+  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o result.obj
+  npt transfer --pose assets/samples/pose_animation.glb --identity assets/samples/identity.obj -o animated.glb
+  npt transfer --pose dance.glb --animation Dance --fps 24 --start 1 --end 3 --identity me.glb -o me_dancing.glb
+  npt transfer --pose dance.glb --identity me.obj -o frames/ --split --format obj")]
 pub struct Args {
-    /// Mesh whose pose is wanted (.obj, .gltf, .glb).
+    /// Pose source: a mesh (.obj, .gltf, .glb) or an animated glTF.
     #[arg(long)]
     pub pose: PathBuf,
     /// Mesh whose body (shape) is wanted (.obj, .gltf, .glb).
     #[arg(long)]
     pub identity: PathBuf,
-    /// Output mesh (.obj, .gltf, .glb); written atomically.
+    /// Output file (.obj, .gltf, .glb), or folder with `--split`; written atomically.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Write one file per frame into the output folder instead of one animated file.
+    #[arg(long)]
+    pub split: bool,
+    /// File type of `--split` frames.
+    #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
+    pub format: String,
+    /// Poses per network call.
+    #[arg(long, default_value_t = 8)]
+    pub batch_size: usize,
     /// Weights file (safetensors); default: the shipped model.
     #[arg(long, env = "NPT_WEIGHTS")]
     pub weights: Option<PathBuf>,
     /// Override the network variant of the weights (instance-norm or maxpool).
     #[arg(long)]
     pub variant: Option<Variant>,
-    /// glTF mesh to use (name or index) when a file holds several.
-    #[arg(long)]
-    pub mesh: Option<String>,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub frame: FrameArgs,
     #[command(flatten)]
     pub backend: BackendArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let load = |p: &PathBuf| -> Result<npt_core::Mesh> {
-        let m = match (&a.mesh, npt_core::mesh::extension_of(p).as_str()) {
-            (Some(sel), "gltf" | "glb") => npt_core::mesh::load_gltf(p, Some(sel)),
-            _ => load_mesh(p),
-        };
-        m.with_context(|| format!("cannot read mesh {}", p.display()))
-    };
-    let pose = load(&a.pose)?;
-    let identity = load(&a.identity)?;
+    let seq = load_pose_sequence(&a.pose, &a.source.sequence_options())
+        .with_context(|| format!("cannot read pose source {}", a.pose.display()))?;
+    let identity = a.source.load_identity(&a.identity)?;
     let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
-    let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
+    let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
+    let mut conv = Converter {
+        backend: be,
+        identity,
+        identity_path: a.identity.clone(),
+        frame: a.frame.clone(),
+        batch: a.batch_size,
+    };
+    let bar = if seq.len() > 1 {
+        ProgressBar::new(seq.len() as u64).with_style(
+            ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        )
+    } else {
+        ProgressBar::hidden()
+    };
     let t = Instant::now();
-    let out = transfer(be.as_mut(), &identity.positions, &[&pose.positions])
-        .context("transfer failed")?;
+    let results = conv.transfer(&a.pose, &seq.frames, |n| bar.inc(n as u64))?;
     let dt = t.elapsed();
-    let result = identity.with_positions(out.into_iter().next().unwrap_or_default());
-    let mut result = result;
-    result.normals = Some(result.compute_normals());
-    save_mesh(&result, &a.output)
-        .with_context(|| format!("cannot write {}", a.output.display()))?;
+    bar.finish_and_clear();
+    let layout = if a.split {
+        Layout::Split {
+            dir: a.output.clone(),
+            ext: a.format.clone(),
+        }
+    } else {
+        Layout::File(a.output.clone())
+    };
+    let written = conv.write(results, &seq, &layout)?;
+    let target = if a.split {
+        format!("{} ({} files)", a.output.display(), written.len())
+    } else {
+        a.output.display().to_string()
+    };
     println!(
-        "{} -> {}: {} vertices, {} triangles (pose {} vertices)",
+        "{} -> {target}: {} vertices, {} triangles, {} frame(s) (pose {} vertices)",
         a.identity.display(),
-        a.output.display(),
-        result.vertex_count(),
-        result.triangles.len(),
-        pose.vertex_count()
+        conv.identity.vertex_count(),
+        conv.identity.triangles.len(),
+        seq.len(),
+        seq.frames.first().map_or(0, Vec::len)
     );
     println!(
         "model {} ({}), backend {}, {:.1} ms",
         wpath.display(),
         weights.config().variant,
-        be.describe(),
+        conv.backend.describe(),
         dt.as_secs_f64() * 1e3
     );
     Ok(())

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 pub use gltf::{load_gltf, save_gltf};
 pub use material::{Image, Material, MaterialGroup, Surface};
-pub use obj::{load_obj, save_obj};
+pub use obj::{load_obj, parse_obj, save_obj, to_obj_string};
 pub use sequence::{load_pose_sequence, PoseSequence, SequenceOptions};
 pub use validate::{validate_points, MIN_VERTICES};
 pub use weld::Welded;

@@ -195,7 +195,7 @@ fn per_vertex<const N: usize>(
         .collect()
 }
 
-pub(crate) fn to_obj_string(mesh: &Mesh) -> String {
+pub fn to_obj_string(mesh: &Mesh) -> String {
     let mut s = String::with_capacity(mesh.positions.len() * 40 + mesh.triangles.len() * 30);
     s.push_str("# written by npt\n");
     if let Some(lib) = &mesh.surface.obj_mtllib {

@@ -226,10 +226,22 @@ pub fn list_animations(path: &Path) -> Result<Vec<AnimationInfo>, MeshError> {
 /// Samples an animation of a glTF file into one posed mesh per frame (CPU skinning with the file's
 /// skin, node animation and morph weights all applied), in scene coordinates.
 pub fn load_gltf_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSequence, MeshError> {
-    let src = Source::read(path)?;
-    let graph = SceneGraph::new(&src)?;
-    let inst = Instance::select(&src, &graph, opts.mesh.as_deref())?;
-    let raw = RawMesh::read(&src, inst.mesh)?;
+    sample(&Source::read(path)?, opts)
+}
+
+/// [`load_gltf_sequence`] on bytes already read; external buffers are resolved next to `path`.
+pub fn parse_gltf_sequence(
+    bytes: &[u8],
+    path: &Path,
+    opts: &SequenceOptions,
+) -> Result<PoseSequence, MeshError> {
+    sample(&Source::parse(bytes, path)?, opts)
+}
+
+fn sample(src: &Source, opts: &SequenceOptions) -> Result<PoseSequence, MeshError> {
+    let graph = SceneGraph::new(src)?;
+    let inst = Instance::select(src, &graph, opts.mesh.as_deref())?;
+    let raw = RawMesh::read(src, inst.mesh)?;
     let anim = match &opts.animation {
         Some(sel) => {
             let by_index = sel.parse::<usize>().ok();
@@ -258,7 +270,7 @@ pub fn load_gltf_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSeq
             .next()
             .ok_or_else(|| src.invalid("file has no animation"))?,
     };
-    let clip = Clip::read(&src, &anim, raw.targets.len())?;
+    let clip = Clip::read(src, &anim, raw.targets.len())?;
     let fps = opts.fps.unwrap_or(30.0);
     if !(fps.is_finite() && fps > 0.0) {
         return Err(src.invalid(format!("frame rate {fps} must be a positive number")));
@@ -293,7 +305,7 @@ pub fn load_gltf_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSeq
             .filter(|w| !w.is_empty())
             .map(Vec::as_slice)
             .or(raw.default_weights.as_deref());
-        let mesh = raw.pose(&src, &inst, &world, weights)?;
+        let mesh = raw.pose(src, &inst, &world, weights)?;
         crate::mesh::validate_points(&mesh.positions)
             .map_err(|e| src.invalid(format!("frame {f} (t = {t} s): {e}")))?;
         frames.push(mesh.positions);

@@ -258,7 +258,7 @@ fn merge_surface(root: &mut Value, doc: Value) {
     }
 }
 
-pub(crate) fn to_gltf_bytes(mesh: &Mesh, binary: bool) -> Vec<u8> {
+pub fn to_gltf_bytes(mesh: &Mesh, binary: bool) -> Vec<u8> {
     let mut b = GltfBuilder::new();
     let (prims, doc) = mesh_primitives(&mut b, mesh, None);
     let mut root = json!({

@@ -1,0 +1,338 @@
+//! `npt batch`: one identity onto many pose sources (files, folders, globs, animations).
+
+use crate::backend::{self, BackendArgs};
+use crate::convert::{Converter, Layout};
+use crate::options::{FrameArgs, SourceArgs};
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic};
+use npt_core::Variant;
+use npt_gpu::EngineOptions;
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Put one identity into every pose of many pose sources.
+///
+/// Each pose source (a mesh, or an animated glTF) gives one output in OUTDIR named after it: a
+/// posed mesh, or an animated .glb for an animation (or a folder of frames with `--split`).
+/// Outputs are written atomically (temporary file, then rename), so a killed run never leaves a
+/// broken file; existing outputs are skipped unless `--overwrite`. A bad input is reported and the
+/// run goes on; a JSON summary lists every item with its status, time and error. Exit status: 0
+/// when every item succeeded or was skipped, 1 when any failed (or the job could not start).
+#[derive(clap::Args, Debug)]
+#[command(after_help = "Examples:
+  npt batch --identity me.obj --poses poses/ -o out/
+  npt batch --identity me.glb --poses 'captures/*.glb' --format glb -o out/ --fps 24
+  npt batch --identity me.obj --poses poses/ -o out/ --shard 3/16     # one of 16 machines
+Sharding: items are sorted by path and shard I of N (0 <= I < N) takes every N-th one, starting at
+I, so N machines (a Slurm array with --shard $SLURM_ARRAY_TASK_ID/N, a Kubernetes indexed Job with
+--shard $JOB_COMPLETION_INDEX/N) split a job without talking to each other.")]
+pub struct Args {
+    /// Identity mesh (.obj, .gltf, .glb).
+    #[arg(long)]
+    pub identity: PathBuf,
+    /// Pose sources: files, folders (their mesh files) or glob patterns ('poses/*.obj').
+    #[arg(long, num_args = 1.., required = true)]
+    pub poses: Vec<PathBuf>,
+    /// Output folder (created).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Output file type.
+    #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
+    pub format: String,
+    /// Look into sub-folders of folder arguments too.
+    #[arg(long)]
+    pub recursive: bool,
+    /// Replace outputs that exist (default: skip them).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// For animations: one file per frame in a folder instead of one animated file.
+    #[arg(long)]
+    pub split: bool,
+    /// Run shard I of N (0-based): every N-th item starting at I, after sorting by path.
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Where the JSON summary goes (default: OUTDIR/npt-batch-summary[-shard-I-of-N].json).
+    #[arg(long)]
+    pub summary: Option<PathBuf>,
+    /// Poses per network call.
+    #[arg(long, default_value_t = 8)]
+    pub batch_size: usize,
+    /// Weights file (safetensors); default: the shipped model.
+    #[arg(long, env = "NPT_WEIGHTS")]
+    pub weights: Option<PathBuf>,
+    #[arg(long)]
+    pub variant: Option<Variant>,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 0/4")?;
+    let i: usize = i.trim().parse().map_err(|_| format!("{i:?} is not a number"))?;
+    let n: usize = n.trim().parse().map_err(|_| format!("{n:?} is not a number"))?;
+    if n == 0 || i >= n {
+        return Err(format!("shard {i}/{n}: need 0 <= I < N"));
+    }
+    Ok((i, n))
+}
+
+const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
+
+fn is_mesh(p: &Path) -> bool {
+    MESH_EXTENSIONS.contains(&extension_of(p).as_str())
+}
+
+/// Expands files, folders and globs into a sorted, de-duplicated list of pose sources.
+pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for a in args {
+        let s = a.to_string_lossy();
+        if s.contains(['*', '?', '[']) {
+            let before = out.len();
+            glob_into(a, &mut out)?;
+            if out.len() == before {
+                bail!("{} matches no mesh file", a.display());
+            }
+        } else if a.is_dir() {
+            walk(a, recursive, &mut out)?;
+        } else {
+            // Missing files are kept: they fail as items, reported in the summary.
+            out.push(a.clone());
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
+fn walk(dir: &Path, recursive: bool, out: &mut Vec<PathBuf>) -> Result<()> {
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    for e in entries {
+        let p = e.with_context(|| format!("cannot list {}", dir.display()))?.path();
+        if p.is_dir() {
+            if recursive {
+                walk(&p, recursive, out)?;
+            }
+        } else if is_mesh(&p) {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// Globs with `*`, `?` and `[...]` in the last path component (shells usually expand these
+/// already; quoting them lets npt do it, which also works on Windows).
+fn glob_into(pattern: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+    let dir = pattern
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let pat = pattern
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    if dir.to_string_lossy().contains(['*', '?', '[']) {
+        bail!("{}: wildcards only work in the file name", pattern.display());
+    }
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p.is_file() && wildcard(pat.as_bytes(), name.as_bytes()) {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+fn wildcard(p: &[u8], s: &[u8]) -> bool {
+    match (p.first(), s.first()) {
+        (None, None) => true,
+        (Some(b'*'), _) => wildcard(&p[1..], s) || (!s.is_empty() && wildcard(p, &s[1..])),
+        (Some(b'?'), Some(_)) => wildcard(&p[1..], &s[1..]),
+        (Some(b'['), Some(&c)) => match p.iter().position(|&x| x == b']') {
+            Some(end) if end > 1 => {
+                let set = &p[1..end];
+                let hit = set.contains(&c)
+                    || set.windows(3).any(|w| w[1] == b'-' && w[0] <= c && c <= w[2]);
+                hit && wildcard(&p[end + 1..], &s[1..])
+            }
+            _ => c == b'[' && wildcard(&p[1..], &s[1..]),
+        },
+        (Some(&a), Some(&b)) => a == b && wildcard(&p[1..], &s[1..]),
+        _ => false,
+    }
+}
+
+struct Item {
+    input: PathBuf,
+    layout: Layout,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let mut sources = collect_sources(&a.poses, a.recursive)?;
+    let total = sources.len();
+    if let Some((i, n)) = a.shard {
+        sources = sources
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| k % n == i)
+            .map(|(_, p)| p)
+            .collect();
+    }
+    std::fs::create_dir_all(&a.output)
+        .with_context(|| format!("cannot create {}", a.output.display()))?;
+    let items: Vec<Item> = sources
+        .into_iter()
+        .map(|input| {
+            let stem = input
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "pose".into());
+            let layout = if a.split {
+                Layout::Split {
+                    dir: a.output.join(&stem),
+                    ext: a.format.clone(),
+                }
+            } else {
+                Layout::File(a.output.join(format!("{stem}.{}", a.format)))
+            };
+            Item { input, layout }
+        })
+        .collect();
+
+    let identity = a.source.load_identity(&a.identity)?;
+    let (weights, _) = crate::weights::load(a.weights.as_deref(), a.variant)?;
+    let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
+    let mut conv = Converter {
+        backend: be,
+        identity,
+        identity_path: a.identity.clone(),
+        frame: a.frame.clone(),
+        batch: a.batch_size,
+    };
+    eprintln!(
+        "{} pose source(s){} onto {} with {}",
+        items.len(),
+        a.shard
+            .map(|(i, n)| format!(" (shard {i}/{n} of {total})"))
+            .unwrap_or_default(),
+        a.identity.display(),
+        conv.backend.describe()
+    );
+    let bar = ProgressBar::new(items.len() as u64).with_style(
+        ProgressStyle::with_template(
+            "{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let opts = a.source.sequence_options();
+    let mut report = Vec::new();
+    let mut claimed: Vec<PathBuf> = Vec::new();
+    let (mut ok, mut skipped, mut failed) = (0usize, 0usize, 0usize);
+    for item in &items {
+        bar.set_message(item.input.display().to_string());
+        let t = Instant::now();
+        let first_out = item.layout.paths(1).remove(0);
+        let out_key = match &item.layout {
+            Layout::File(p) => p.clone(),
+            Layout::Split { dir, .. } => dir.clone(),
+        };
+        let outcome: Result<Option<(usize, Vec<PathBuf>)>> = (|| {
+            if claimed.contains(&out_key) {
+                bail!(
+                    "output {} is already written by another input with the same name",
+                    out_key.display()
+                );
+            }
+            claimed.push(out_key.clone());
+            if !a.overwrite && (first_out.exists() || out_key.is_file()) {
+                return Ok(None);
+            }
+            let seq = load_pose_sequence(&item.input, &opts)
+                .with_context(|| format!("cannot read pose source {}", item.input.display()))?;
+            let results = conv.transfer(&item.input, &seq.frames, |_| {})?;
+            let frames = results.len();
+            let written = conv.write(results, &seq, &item.layout)?;
+            Ok(Some((frames, written)))
+        })();
+        let secs = t.elapsed().as_secs_f64();
+        let entry = match outcome {
+            Ok(Some((frames, written))) => {
+                ok += 1;
+                json!({"input": item.input, "status": "ok", "frames": frames, "seconds": secs,
+                       "outputs": written})
+            }
+            Ok(None) => {
+                skipped += 1;
+                json!({"input": item.input, "status": "skipped", "seconds": secs,
+                       "outputs": [out_key], "reason": "output exists (use --overwrite)"})
+            }
+            Err(e) => {
+                failed += 1;
+                bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display()));
+                json!({"input": item.input, "status": "failed", "seconds": secs,
+                       "error": format!("{e:#}")})
+            }
+        };
+        report.push(entry);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary_path = a.summary.clone().unwrap_or_else(|| {
+        a.output.join(match a.shard {
+            Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
+            None => "npt-batch-summary.json".into(),
+        })
+    });
+    let summary = json!({
+        "identity": a.identity,
+        "shard": a.shard.map(|(i, n)| format!("{i}/{n}")),
+        "items_total": total,
+        "ok": ok, "skipped": skipped, "failed": failed,
+        "backend": conv.backend.describe(),
+        "items": report,
+    });
+    let text = serde_json::to_string_pretty(&summary).context("cannot encode the summary")?;
+    write_atomic(&summary_path, text.as_bytes())
+        .with_context(|| format!("cannot write {}", summary_path.display()))?;
+    println!(
+        "{ok} ok, {skipped} skipped, {failed} failed; summary {}",
+        summary_path.display()
+    );
+    if failed > 0 {
+        bail!("{failed} of {} item(s) failed", items.len());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wildcards_match_like_a_shell() {
+        assert!(wildcard(b"*.obj", b"a.obj"));
+        assert!(!wildcard(b"*.obj", b"a.glb"));
+        assert!(wildcard(b"pose_??.glb", b"pose_07.glb"));
+        assert!(wildcard(b"pose_[0-4].obj", b"pose_3.obj"));
+        assert!(!wildcard(b"pose_[0-4].obj", b"pose_7.obj"));
+        assert!(wildcard(b"*", b""));
+    }
+
+    #[test]
+    fn shards_parse_and_reject_nonsense() {
+        assert_eq!(parse_shard("2/5"), Ok((2, 5)));
+        assert!(parse_shard("5/5").is_err());
+        assert!(parse_shard("1/0").is_err());
+        assert!(parse_shard("x").is_err());
+    }
+}

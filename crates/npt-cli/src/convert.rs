@@ -1,0 +1,117 @@
+//! One identity, many poses: run the network in batches and write results (static meshes, one
+//! animated glTF per sequence, or one file per frame). Shared by `npt transfer` and `npt batch`.
+
+use crate::options::FrameArgs;
+use anyhow::{bail, Context, Result};
+use glam::Vec3;
+use npt_core::mesh::gltf::sequence_to_gltf_bytes;
+use npt_core::mesh::{extension_of, save_mesh, write_atomic, Mesh, PoseSequence};
+use npt_core::transfer::transfer_with;
+use npt_core::Backend;
+use std::path::{Path, PathBuf};
+
+pub struct Converter {
+    pub backend: Box<dyn Backend + Send>,
+    pub identity: Mesh,
+    pub identity_path: PathBuf,
+    pub frame: FrameArgs,
+    /// Poses per network call (the GPU runs a batch in one pass).
+    pub batch: usize,
+}
+
+/// Where a sequence's results go.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Layout {
+    /// One file: a posed mesh for a single frame, an animated glTF for several.
+    File(PathBuf),
+    /// A folder with one file per frame, `frame_00000.EXT`, ...
+    Split { dir: PathBuf, ext: String },
+}
+
+impl Layout {
+    /// Every path this layout writes for `frames` frames (for skip-existing checks).
+    pub fn paths(&self, frames: usize) -> Vec<PathBuf> {
+        match self {
+            Layout::File(p) => vec![p.clone()],
+            Layout::Split { dir, ext } => (0..frames)
+                .map(|k| dir.join(format!("frame_{k:05}.{ext}")))
+                .collect(),
+        }
+    }
+}
+
+impl Converter {
+    /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
+    pub fn transfer(
+        &mut self,
+        pose_path: &Path,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Vec<Vec<Vec3>>> {
+        let opts = self.frame.options(pose_path, &self.identity_path);
+        let mut out = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.batch.max(1)) {
+            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
+            out.extend(
+                transfer_with(self.backend.as_mut(), &self.identity.positions, &refs, &opts)
+                    .context("transfer failed")?,
+            );
+            done(chunk.len());
+        }
+        Ok(out)
+    }
+
+    /// The identity in one result pose: its faces, UVs and materials, normals recomputed.
+    pub fn posed(&self, positions: Vec<Vec3>) -> Mesh {
+        let mut m = self.identity.with_positions(positions);
+        m.normals = Some(m.compute_normals());
+        m
+    }
+
+    /// Writes results of `seq` as `layout` says; every file is written atomically.
+    pub fn write(
+        &self,
+        results: Vec<Vec<Vec3>>,
+        seq: &PoseSequence,
+        layout: &Layout,
+    ) -> Result<Vec<PathBuf>> {
+        match layout {
+            Layout::Split { dir, .. } => {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("cannot create {}", dir.display()))?;
+                let paths = layout.paths(results.len());
+                for (r, p) in results.into_iter().zip(&paths) {
+                    save_mesh(&self.posed(r), p)
+                        .with_context(|| format!("cannot write {}", p.display()))?;
+                }
+                Ok(paths)
+            }
+            Layout::File(path) if results.len() == 1 => {
+                let r = results.into_iter().next().unwrap_or_default();
+                save_mesh(&self.posed(r), path)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                Ok(vec![path.clone()])
+            }
+            Layout::File(path) => {
+                let ext = extension_of(path);
+                let binary = match ext.as_str() {
+                    "glb" => true,
+                    "gltf" => false,
+                    _ => bail!(
+                        "{}: {} frames need an animated .glb or .gltf output (or --split for one file per frame)",
+                        path.display(),
+                        results.len()
+                    ),
+                };
+                let mut base = self.identity.clone();
+                base.normals = Some(base.compute_normals());
+                let name = seq.name.clone().unwrap_or_else(|| "npt_transfer".into());
+                let bytes = sequence_to_gltf_bytes(&base, &results, &seq.times, &name, binary)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                write_atomic(path, &bytes)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                Ok(vec![path.clone()])
+            }
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! Options shared by `npt transfer` and `npt batch`: how meshes are read, normalized and written.
+
+use anyhow::{bail, Context, Result};
+use clap::ValueEnum;
+use npt_core::mesh::{extension_of, load_gltf, load_mesh, Mesh, SequenceOptions};
+use npt_core::transfer::{ScaleMode, TransferOptions, UpAxis};
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Up {
+    /// By file type: Y for glTF (the glTF specification), Z for OBJ (npt's samples and the Anny
+    /// body kit; Blender writes OBJ Y-up by default, pass `--up y` for such files).
+    Auto,
+    Y,
+    Z,
+}
+
+impl Up {
+    fn resolve(self, path: &Path) -> UpAxis {
+        match self {
+            Up::Y => UpAxis::Y,
+            Up::Z => UpAxis::Z,
+            Up::Auto => match extension_of(path).as_str() {
+                "gltf" | "glb" => UpAxis::Y,
+                _ => UpAxis::Z,
+            },
+        }
+    }
+}
+
+/// How meshes are brought into the network's frame (Z up, metres, centred) and back.
+#[derive(clap::Args, Debug, Clone)]
+pub struct FrameArgs {
+    /// Up axis of both meshes (each of `--pose-up` / `--identity-up` overrides it for one side).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub up: Up,
+    #[arg(long, value_enum)]
+    pub pose_up: Option<Up>,
+    #[arg(long, value_enum)]
+    pub identity_up: Option<Up>,
+    /// Scale for the network: "auto" scales meshes whose height is outside 0.5-3 units (cm, mm,
+    /// inches) to the training height of 1.7 m; "fit" always does; "none" never; or a factor
+    /// such as 0.01. Results are scaled back into the identity's units.
+    #[arg(long, default_value = "auto", value_parser = parse_scale)]
+    pub scale: ScaleMode,
+    /// Do not merge vertices at identical positions (glTF seams) before the network.
+    #[arg(long)]
+    pub no_weld: bool,
+}
+
+fn parse_scale(s: &str) -> Result<ScaleMode, String> {
+    match s {
+        "auto" => Ok(ScaleMode::Auto),
+        "fit" => Ok(ScaleMode::Fit),
+        "none" => Ok(ScaleMode::None),
+        f => match f.parse::<f32>() {
+            Ok(x) if x.is_finite() && x > 0.0 => Ok(ScaleMode::Factor(x)),
+            _ => Err(format!("{f:?} is not auto, fit, none or a positive factor")),
+        },
+    }
+}
+
+impl FrameArgs {
+    pub fn options(&self, pose: &Path, identity: &Path) -> TransferOptions {
+        TransferOptions {
+            identity_up: self.identity_up.unwrap_or(self.up).resolve(identity),
+            pose_up: self.pose_up.unwrap_or(self.up).resolve(pose),
+            scale: self.scale,
+            weld: !self.no_weld,
+        }
+    }
+}
+
+/// Which mesh and which stretch of an animation a pose source gives.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SourceArgs {
+    /// glTF mesh of the pose source, by name or index (default: the one with the most vertices).
+    #[arg(long)]
+    pub mesh: Option<String>,
+    /// glTF mesh of the identity, by name or index.
+    #[arg(long)]
+    pub identity_mesh: Option<String>,
+    /// Animation of a glTF pose source, by name or index (default: the first, when it has any).
+    #[arg(long)]
+    pub animation: Option<String>,
+    /// Frames per second at which the animation is sampled.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f32,
+    /// Start of the sampled stretch, seconds (default: the animation's first key).
+    #[arg(long)]
+    pub start: Option<f32>,
+    /// End of the sampled stretch, seconds (default: the animation's last key).
+    #[arg(long)]
+    pub end: Option<f32>,
+}
+
+impl SourceArgs {
+    pub fn sequence_options(&self) -> SequenceOptions {
+        SequenceOptions {
+            mesh: self.mesh.clone(),
+            animation: self.animation.clone(),
+            fps: Some(self.fps),
+            start: self.start,
+            end: self.end,
+        }
+    }
+
+    pub fn load_identity(&self, path: &Path) -> Result<Mesh> {
+        let m = match (&self.identity_mesh, extension_of(path).as_str()) {
+            (Some(sel), "gltf" | "glb") => load_gltf(path, Some(sel)),
+            (Some(_), _) => bail!("--identity-mesh only applies to glTF files"),
+            _ => load_mesh(path),
+        };
+        m.with_context(|| format!("cannot read identity mesh {}", path.display()))
+    }
+}
