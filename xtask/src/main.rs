@@ -2,6 +2,7 @@
 //!
 //! - `ci`: format check, clippy with warnings denied, every Rust test, the Python tests;
 //! - `bench`: the side-by-side benchmark table (npt backends vs PyTorch, one run);
+//! - `screenshot`: the viewer under Xvfb on a kit pair, saved as a PNG (`docs/viewer.png`);
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -59,6 +60,14 @@ fn ci() -> Result<()> {
         "-D",
         "warnings",
     ]))?;
+    let validator = root().join("tools/gltf-validator");
+    if !validator.join("node_modules/gltf-validator").exists() {
+        // The glTF tests run the Khronos validator (npm package, pinned by package-lock.json).
+        run(Command::new("npm")
+            .args(["ci", "--no-audit", "--no-fund", "--prefix"])
+            .arg(&validator))
+        .context("installing the glTF validator needs Node.js and npm")?;
+    }
     run(cargo().args(["test", "--workspace"]))?;
     if !python().exists() {
         bail!(
@@ -137,12 +146,51 @@ fn bench() -> Result<()> {
     Ok(())
 }
 
+/// `cargo xtask screenshot [PATH] [VIEWER ARGS...]`: runs the release viewer in a virtual X server
+/// (software Vulkan where there is no GPU), waits for the first transfer, saves the window as PNG.
+fn screenshot() -> Result<()> {
+    let mut args: Vec<String> = std::env::args().skip(2).collect();
+    let path = if args.first().is_some_and(|a| !a.starts_with('-')) {
+        args.remove(0)
+    } else {
+        "docs/viewer.png".to_string()
+    };
+    if !args
+        .iter()
+        .any(|a| a == "--sample" || a == "--pose" || a == "--identity")
+    {
+        args.extend(["--sample".into(), "random".into()]);
+    }
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");
+    }
+    run(cargo().args(["build", "--release", "-p", "npt-viewer"]))?;
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"));
+    let viewer = target.join("release/npt-viewer");
+    let out = root().join(&path);
+    run(Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(&viewer)
+        .args(["--screenshot".as_ref(), out.as_os_str()])
+        .args(&args))?;
+    if !out.exists() {
+        bail!("the viewer exited without writing {}", out.display());
+    }
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
 fn main() -> Result<()> {
     match std::env::args().nth(1).as_deref() {
         Some("ci") => ci(),
         Some("bench") => bench(),
+        Some("screenshot") => screenshot(),
         _ => {
-            eprintln!("usage: cargo xtask <ci | bench [BACKEND...]>");
+            eprintln!(
+                "usage: cargo xtask <ci | bench [BACKEND...] | screenshot [PATH] [VIEWER ARGS...]>"
+            );
             std::process::exit(2);
         }
     }

@@ -119,7 +119,7 @@ impl Kit {
                 "children": [first_joint],
             }),
         ];
-        for c in 0..bones {
+        for (c, rotation) in rotations.iter().enumerate() {
             let t: Vec3 = match rig.parents[c] {
                 Some(p) => (ident.heads[c] - ident.heads[p]).as_vec3(),
                 None => Vec3::from_slice(&root_t[0..3]),
@@ -131,7 +131,7 @@ impl Kit {
             let mut node = json!({
                 "name": self.bone_labels().get(c).cloned().unwrap_or_else(|| format!("bone_{c}")),
                 "translation": t.to_array(),
-                "rotation": &rotations[c][0..4],
+                "rotation": &rotation[0..4],
             });
             if !children.is_empty() {
                 node["children"] = json!(children);

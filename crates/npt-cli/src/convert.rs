@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{extension_of, save_mesh, write_atomic, Mesh, PoseSequence};
-use npt_core::transfer::transfer_with;
+use npt_core::transfer::{transfer_with, UpAxis};
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
 
@@ -53,19 +53,41 @@ impl Converter {
         for chunk in frames.chunks(self.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
             out.extend(
-                transfer_with(self.backend.as_mut(), &self.identity.positions, &refs, &opts)
-                    .context("transfer failed")?,
+                transfer_with(
+                    self.backend.as_mut(),
+                    &self.identity.positions,
+                    &refs,
+                    &opts,
+                )
+                .context("transfer failed")?,
             );
             done(chunk.len());
         }
         Ok(out)
     }
 
-    /// The identity in one result pose: its faces, UVs and materials, normals recomputed.
-    pub fn posed(&self, positions: Vec<Vec3>) -> Mesh {
-        let mut m = self.identity.with_positions(positions);
+    /// The identity in one result pose: its faces, UVs and materials, normals recomputed. glTF
+    /// outputs are Y up (the specification) whatever the identity's axes; OBJ outputs keep them.
+    pub fn posed(&self, positions: Vec<Vec3>, output: &Path) -> Mesh {
+        let mut m = self
+            .identity
+            .with_positions(self.axes_for(positions, output));
         m.normals = Some(m.compute_normals());
         m
+    }
+
+    fn axes_for(&self, mut positions: Vec<Vec3>, output: &Path) -> Vec<Vec3> {
+        let gltf = matches!(extension_of(output).as_str(), "gltf" | "glb");
+        let up = self
+            .frame
+            .options(&self.identity_path, &self.identity_path)
+            .identity_up;
+        if gltf && up == UpAxis::Z {
+            for p in &mut positions {
+                *p = UpAxis::Y.from_network(*p);
+            }
+        }
+        positions
     }
 
     /// Writes results of `seq` as `layout` says; every file is written atomically.
@@ -81,14 +103,14 @@ impl Converter {
                     .with_context(|| format!("cannot create {}", dir.display()))?;
                 let paths = layout.paths(results.len());
                 for (r, p) in results.into_iter().zip(&paths) {
-                    save_mesh(&self.posed(r), p)
+                    save_mesh(&self.posed(r, p), p)
                         .with_context(|| format!("cannot write {}", p.display()))?;
                 }
                 Ok(paths)
             }
             Layout::File(path) if results.len() == 1 => {
                 let r = results.into_iter().next().unwrap_or_default();
-                save_mesh(&self.posed(r), path)
+                save_mesh(&self.posed(r, path), path)
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 Ok(vec![path.clone()])
             }
@@ -103,8 +125,11 @@ impl Converter {
                         results.len()
                     ),
                 };
-                let mut base = self.identity.clone();
-                base.normals = Some(base.compute_normals());
+                let base = self.posed(self.identity.positions.clone(), path);
+                let results: Vec<Vec<Vec3>> = results
+                    .into_iter()
+                    .map(|r| self.axes_for(r, path))
+                    .collect();
                 let name = seq.name.clone().unwrap_or_else(|| "npt_transfer".into());
                 let bytes = sequence_to_gltf_bytes(&base, &results, &seq.times, &name, binary)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

@@ -74,8 +74,14 @@ pub struct Args {
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 0/4")?;
-    let i: usize = i.trim().parse().map_err(|_| format!("{i:?} is not a number"))?;
-    let n: usize = n.trim().parse().map_err(|_| format!("{n:?} is not a number"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| format!("{i:?} is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| format!("{n:?} is not a number"))?;
     if n == 0 || i >= n {
         return Err(format!("shard {i}/{n}: need 0 <= I < N"));
     }
@@ -115,7 +121,9 @@ fn walk(dir: &Path, recursive: bool, out: &mut Vec<PathBuf>) -> Result<()> {
     let entries =
         std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
     for e in entries {
-        let p = e.with_context(|| format!("cannot list {}", dir.display()))?.path();
+        let p = e
+            .with_context(|| format!("cannot list {}", dir.display()))?
+            .path();
         if p.is_dir() {
             if recursive {
                 walk(&p, recursive, out)?;
@@ -139,7 +147,10 @@ fn glob_into(pattern: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     if dir.to_string_lossy().contains(['*', '?', '[']) {
-        bail!("{}: wildcards only work in the file name", pattern.display());
+        bail!(
+            "{}: wildcards only work in the file name",
+            pattern.display()
+        );
     }
     let entries =
         std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
@@ -162,7 +173,9 @@ fn wildcard(p: &[u8], s: &[u8]) -> bool {
             Some(end) if end > 1 => {
                 let set = &p[1..end];
                 let hit = set.contains(&c)
-                    || set.windows(3).any(|w| w[1] == b'-' && w[0] <= c && c <= w[2]);
+                    || set
+                        .windows(3)
+                        .any(|w| w[1] == b'-' && w[0] <= c && c <= w[2]);
                 hit && wildcard(&p[end + 1..], &s[1..])
             }
             _ => c == b'[' && wildcard(&p[1..], &s[1..]),
@@ -229,10 +242,8 @@ pub fn run(a: Args) -> Result<()> {
         conv.backend.describe()
     );
     let bar = ProgressBar::new(items.len() as u64).with_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let opts = a.source.sequence_options();
     let mut report = Vec::new();

@@ -101,7 +101,11 @@ pub fn run(a: Args) -> Result<()> {
             let mut mesh = mesh;
             // The kit is Z up; glTF is Y up by specification.
             if matches!(extension_of(&output).as_str(), "gltf" | "glb") {
-                mesh.positions = mesh.positions.iter().map(|&p| UpAxis::Y.from_network(p)).collect();
+                mesh.positions = mesh
+                    .positions
+                    .iter()
+                    .map(|&p| UpAxis::Y.from_network(p))
+                    .collect();
             }
             mesh.normals = Some(mesh.compute_normals());
             save_mesh(&mesh, &output)
@@ -134,7 +138,10 @@ pub fn run(a: Args) -> Result<()> {
             let binary = match extension_of(&output).as_str() {
                 "glb" => true,
                 "gltf" => false,
-                _ => bail!("{}: a rigged animation is written as .glb or .gltf", output.display()),
+                _ => bail!(
+                    "{}: a rigged animation is written as .glb or .gltf",
+                    output.display()
+                ),
             };
             let name = output
                 .file_stem()

@@ -72,10 +72,8 @@ pub fn run(a: Args) -> Result<()> {
     };
     let bar = if seq.len() > 1 {
         ProgressBar::new(seq.len() as u64).with_style(
-            ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
         )
     } else {
         ProgressBar::hidden()

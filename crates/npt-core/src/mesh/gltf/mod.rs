@@ -7,7 +7,9 @@ mod read;
 mod scene;
 mod write;
 
-pub use anim::{list_animations, load_gltf_sequence, parse_gltf_sequence, AnimationInfo, MAX_FRAMES};
+pub use anim::{
+    list_animations, load_gltf_sequence, parse_gltf_sequence, AnimationInfo, MAX_FRAMES,
+};
 pub use read::{load_gltf, parse_gltf};
 pub(crate) use write::to_gltf_bytes;
 pub use write::{save_gltf, sequence_to_gltf_bytes, GltfBuilder};

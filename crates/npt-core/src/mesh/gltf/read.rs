@@ -165,8 +165,9 @@ impl RawMesh {
             default_weights: m.weights().map(<[f32]>::to_vec),
         };
         let mut material_of: Vec<(Option<usize>, usize)> = Vec::new();
+        let mut shared: Vec<(usize, u32, usize)> = Vec::new();
         for prim in &tri_prims {
-            raw.append(src, prim, &mut material_of)?;
+            raw.append(src, prim, &mut material_of, &mut shared)?;
         }
         if raw.positions.is_empty() {
             return Err(src.invalid(format!(
@@ -182,15 +183,31 @@ impl RawMesh {
         src: &Source,
         prim: &gltf::Primitive,
         material_of: &mut Vec<(Option<usize>, usize)>,
+        shared: &mut Vec<(usize, u32, usize)>,
     ) -> Result<(), MeshError> {
         let reader = prim.reader(|b| src.buffer(b));
-        let pos: Vec<Vec3> = reader
-            .read_positions()
-            .ok_or_else(|| src.invalid("primitive has no POSITION data"))?
-            .map(Vec3::from)
-            .collect();
-        let n = pos.len();
-        let base = self.positions.len() as u32;
+        // Primitives that share their POSITION accessor (one per material over one vertex array,
+        // as npt and many exporters write) share vertices: append only their triangles.
+        let pos_accessor = prim
+            .get(&gltf::Semantic::Positions)
+            .map(|a| a.index())
+            .ok_or_else(|| src.invalid("primitive has no POSITION data"))?;
+        let reuse = shared.iter().find(|(a, _, _)| *a == pos_accessor).copied();
+        let pos: Vec<Vec3> = match reuse {
+            Some(_) => Vec::new(),
+            None => reader
+                .read_positions()
+                .ok_or_else(|| src.invalid("primitive has no POSITION data"))?
+                .map(Vec3::from)
+                .collect(),
+        };
+        let (base, n) = match reuse {
+            Some((_, base, n)) => (base, n),
+            None => (self.positions.len() as u32, pos.len()),
+        };
+        if reuse.is_none() {
+            shared.push((pos_accessor, base, n));
+        }
         let idx: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().collect(),
             None => (0..n as u32).collect(),
@@ -230,6 +247,9 @@ impl RawMesh {
             .push_group(first, tris.len() as u32, Some(material));
         self.triangles
             .extend(tris.into_iter().map(|t| t.map(|i| i + base)));
+        if reuse.is_some() {
+            return Ok(());
+        }
 
         let normals = reader
             .read_normals()

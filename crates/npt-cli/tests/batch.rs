@@ -1,0 +1,332 @@
+//! Issue-4 workflows end to end: an animated, skinned glTF onto a mesh of another topology (checked
+//! by the Khronos validator), batches that survive bad inputs, skip what exists, and shard.
+
+use glam::Vec3;
+use npt_core::mesh::{load_mesh, save_mesh, Mesh};
+use npt_core::metrics::mean_vertex_distance;
+use npt_core::transfer::UpAxis;
+use serde_json::Value;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("npt-batch-tests-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn npt(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_npt"))
+        .args(args)
+        .current_dir(root())
+        .env_remove("NPT_WEIGHTS")
+        .env("NPT_BACKEND", "cpu")
+        .output()
+        .unwrap()
+}
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// Midpoint subdivision: the same surface with another topology and about four times the vertices.
+fn subdivide(m: &Mesh) -> Mesh {
+    let mut pos = m.positions.clone();
+    let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut tris = Vec::with_capacity(m.triangles.len() * 4);
+    let mut edge = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
+        *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
+            pos.push((pos[a as usize] + pos[b as usize]) * 0.5);
+            (pos.len() - 1) as u32
+        })
+    };
+    for &[a, b, c] in &m.triangles {
+        let (ab, bc, ca) = (
+            edge(a, b, &mut pos),
+            edge(b, c, &mut pos),
+            edge(c, a, &mut pos),
+        );
+        tris.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+    }
+    Mesh::new(pos, tris).unwrap()
+}
+
+/// The Khronos validator's report (installed by `.ci/run` / `cargo xtask ci` with npm).
+fn validate(file: &Path) -> Value {
+    let script = root().join("tools/gltf-validator/validate.mjs");
+    let out = Command::new("node")
+        .arg(&script)
+        .arg(file)
+        .output()
+        .expect("node runs (install Node.js, then `npm ci --prefix tools/gltf-validator`)");
+    let line = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .unwrap_or("")
+        .to_owned();
+    serde_json::from_str(&line).unwrap_or_else(|_| {
+        panic!(
+            "no validator report for {}: {}{}",
+            file.display(),
+            line,
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+fn glb_json(path: &Path) -> Value {
+    let g = gltf::Gltf::open(path).unwrap();
+    serde_json::to_value(g.document.into_json()).unwrap()
+}
+
+#[test]
+fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
+    let dir = tmpdir("anim");
+    let identity = subdivide(&load_mesh(&root().join("assets/samples/identity.obj")).unwrap());
+    let id_path = dir.join("identity_subdivided.obj");
+    save_mesh(&identity, &id_path).unwrap();
+    let out = dir.join("animated.glb");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "assets/samples/pose_animation.glb",
+        "--identity",
+        id_path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--fps",
+        "2",
+        "--end",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report = validate(&out);
+    assert_eq!(report["numErrors"], 0, "validator: {report}");
+
+    let json = glb_json(&out);
+    let prim = &json["meshes"][0]["primitives"][0];
+    assert_eq!(
+        prim["targets"].as_array().map(Vec::len),
+        Some(5),
+        "0..2 s at 2 fps"
+    );
+    let anim = &json["animations"][0];
+    assert_eq!(anim["channels"][0]["target"]["path"], "weights");
+    assert_eq!(anim["samplers"][0]["interpolation"], "STEP");
+    let base = npt_core::mesh::load_gltf(&out, None).unwrap();
+    let rest: Vec<Vec3> = base
+        .positions
+        .iter()
+        .map(|&p| UpAxis::Y.to_network(p))
+        .collect();
+    assert!(
+        mean_vertex_distance(&rest, &identity.positions).unwrap() < 1e-6,
+        "base mesh is the identity"
+    );
+    assert_eq!(base.vertex_count(), identity.vertex_count());
+    assert_eq!(base.triangles, identity.triangles);
+
+    // Frame 2 (t = 1 s) is the second key pose exactly: the same transfer from a static OBJ of
+    // that pose must agree, through the Y-up glTF path and the Z-up OBJ path alike.
+    let frames = npt_core::mesh::load_pose_sequence(
+        &out,
+        &npt_core::mesh::SequenceOptions {
+            fps: Some(2.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let pose_obj = dir.join("key1.obj");
+    let o = npt(&[
+        "kit",
+        "pose",
+        "--identity",
+        "22",
+        "--pose",
+        "unseen:7",
+        "-o",
+        pose_obj.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let single = dir.join("single.obj");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        pose_obj.to_str().unwrap(),
+        "--identity",
+        id_path.to_str().unwrap(),
+        "-o",
+        single.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let single = load_mesh(&single).unwrap();
+    // The glb is Y up (glTF); the OBJ identity and result are Z up.
+    let z_up = |f: &[Vec3]| -> Vec<Vec3> { f.iter().map(|&p| UpAxis::Y.to_network(p)).collect() };
+    let d = mean_vertex_distance(&z_up(&frames.frames[2]), &single.positions).unwrap();
+    assert!(
+        d < 2e-3,
+        "animated frame vs static transfer differ by {d} m on average"
+    );
+    let moved = mean_vertex_distance(&z_up(&frames.frames[0]), &single.positions).unwrap();
+    assert!(moved > 2e-2, "frame 0 is another pose ({moved} m)");
+}
+
+#[test]
+fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
+    let dir = tmpdir("corrupt");
+    let poses = dir.join("poses");
+    std::fs::create_dir_all(&poses).unwrap();
+    for (name, pose) in [("a", "seen:1"), ("b", "unseen:2")] {
+        let p = poses.join(format!("{name}.obj"));
+        let o = npt(&[
+            "kit",
+            "pose",
+            "--identity",
+            "30",
+            "--pose",
+            pose,
+            "-o",
+            p.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let good = std::fs::read(root().join("assets/samples/pose_animation.glb")).unwrap();
+    std::fs::write(poses.join("broken.glb"), &good[..good.len() / 3]).unwrap();
+    std::fs::write(poses.join("notes.txt"), "not a mesh").unwrap();
+    let out = dir.join("out");
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "batch",
+            "--identity",
+            "assets/samples/identity.obj",
+            "--poses",
+            poses.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--format",
+            "obj",
+        ];
+        args.extend_from_slice(extra);
+        npt(&args)
+    };
+    let o = run(&[]);
+    assert!(
+        !o.status.success(),
+        "a failed item makes the exit status non-zero"
+    );
+    assert!(text(&o).contains("broken.glb"), "{}", text(&o));
+    let summary: Value =
+        serde_json::from_slice(&std::fs::read(out.join("npt-batch-summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["ok"], 2, "{summary:#}");
+    assert_eq!(summary["failed"], 1);
+    let items = summary["items"].as_array().unwrap();
+    let bad = items.iter().find(|i| i["status"] == "failed").unwrap();
+    assert!(bad["input"].as_str().unwrap().ends_with("broken.glb"));
+    assert!(
+        bad["error"].as_str().unwrap().contains("broken.glb"),
+        "{bad}"
+    );
+    for name in ["a", "b"] {
+        let m = load_mesh(&out.join(format!("{name}.obj"))).unwrap();
+        assert_eq!(m.vertex_count(), 13718);
+    }
+    assert!(
+        !out.join("broken.obj").exists(),
+        "nothing is written for a failed item"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "no temporary files remain");
+
+    // Second run: outputs are kept (skipped), unless --overwrite.
+    let before = std::fs::metadata(out.join("a.obj"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    let o = run(&[]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("0 ok, 2 skipped, 1 failed"),
+        "{}",
+        text(&o)
+    );
+    assert_eq!(
+        std::fs::metadata(out.join("a.obj"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        before
+    );
+    let o = run(&["--overwrite"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("2 ok, 0 skipped, 1 failed"),
+        "{}",
+        text(&o)
+    );
+}
+
+#[test]
+fn shards_split_a_job_without_overlap() {
+    let dir = tmpdir("shards");
+    let poses = dir.join("poses");
+    std::fs::create_dir_all(&poses).unwrap();
+    for k in 0..5 {
+        let p = poses.join(format!("p{k}.obj"));
+        let o = npt(&[
+            "kit",
+            "pose",
+            "--identity",
+            "31",
+            "--pose",
+            &format!("seen:{k}"),
+            "-o",
+            p.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let out = dir.join("out");
+    let mut seen = Vec::new();
+    for shard in ["0/2", "1/2"] {
+        let o = npt(&[
+            "batch",
+            "--identity",
+            "assets/samples/identity.obj",
+            "--poses",
+            &format!("{}/p*.obj", poses.display()),
+            "-o",
+            out.to_str().unwrap(),
+            "--shard",
+            shard,
+            "--format",
+            "glb",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let name = format!("npt-batch-summary-shard-{}-of-2.json", &shard[..1]);
+        let s: Value = serde_json::from_slice(&std::fs::read(out.join(name)).unwrap()).unwrap();
+        for i in s["items"].as_array().unwrap() {
+            assert_eq!(i["status"], "ok");
+            seen.push(i["input"].as_str().unwrap().to_owned());
+        }
+    }
+    seen.sort();
+    let want: Vec<String> = (0..5)
+        .map(|k| format!("{}/p{k}.obj", poses.display()))
+        .collect();
+    assert_eq!(seen, want, "every item exactly once across shards");
+    let report = validate(&out.join("p3.glb"));
+    assert_eq!(report["numErrors"], 0, "validator: {report}");
+}

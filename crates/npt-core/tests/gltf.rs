@@ -1,0 +1,343 @@
+//! glTF and OBJ beyond static positions: materials, welding, animation sampling, and bad files.
+
+use glam::{Quat, Vec3};
+use npt_core::mesh::gltf::{load_gltf_sequence, GltfBuilder};
+use npt_core::mesh::{load_mesh, save_mesh, Material, Mesh, SequenceOptions, Surface};
+use npt_core::reference::CpuReference;
+use npt_core::transfer::{transfer_with, TransferOptions};
+use npt_core::{ModelConfig, Network, Variant};
+use serde_json::json;
+use std::path::PathBuf;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("npt-core-gltf-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+/// A 1x1 PNG (valid file: signature, IHDR, IDAT, IEND).
+const PNG: &[u8] = &[
+    0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x48, 0x44, 0x52,
+    0x00, 0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x06, 0x00, 0x00, 0x00, 0x1F, 0x15, 0xC4,
+    0x89, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0xF8, 0xCF, 0xC0, 0xF0,
+    0x1F, 0x00, 0x05, 0x00, 0x01, 0xFF, 0x89, 0x99, 0x3D, 0x1D, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45,
+    0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+];
+
+/// Two quads with two materials, one textured.
+pub fn dressed() -> Mesh {
+    let positions = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(1.0, 1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+        Vec3::new(1.0, 0.0, 1.0),
+    ];
+    let mut m = Mesh::new(positions, vec![[0, 1, 2], [0, 2, 3], [0, 1, 5], [0, 5, 4]]).unwrap();
+    m.uvs = Some(
+        (0..6)
+            .map(|i| glam::Vec2::new(i as f32 / 6.0, 0.25))
+            .collect(),
+    );
+    let mut s = Surface::default();
+    s.materials.push(Material {
+        name: Some("skin".into()),
+        base_color_factor: [0.9, 0.7, 0.6, 1.0],
+        roughness_factor: 0.6,
+        metallic_factor: 0.0,
+        base_color_texture: Some(npt_core::mesh::Image {
+            bytes: PNG.to_vec(),
+            mime_type: "image/png".into(),
+        }),
+        ..Material::default()
+    });
+    s.materials.push(Material {
+        name: Some("cloth".into()),
+        double_sided: true,
+        ..Material::default()
+    });
+    s.push_group(0, 2, Some(0));
+    s.push_group(2, 2, Some(1));
+    m.surface = s;
+    m
+}
+
+#[test]
+fn materials_textures_and_uvs_survive_gltf_round_trips() {
+    let m = dressed();
+    for ext in ["glb", "gltf"] {
+        let p = tmp(&format!("dressed.{ext}"));
+        save_mesh(&m, &p).unwrap();
+        let back = load_mesh(&p).unwrap();
+        assert_eq!(back.positions, m.positions);
+        assert_eq!(back.triangles, m.triangles);
+        assert_eq!(back.uvs, m.uvs);
+        assert_eq!(back.surface.groups, m.surface.groups, "{ext}");
+        assert_eq!(back.surface.materials, m.surface.materials, "{ext}");
+    }
+}
+
+#[test]
+fn obj_material_runs_and_library_are_kept() {
+    let dir = tmp("objmat");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = dir.join("in.obj");
+    std::fs::write(
+        &src,
+        "mtllib body.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl skin\nf 1 2 3\nusemtl hair\nf 1 3 4\nusemtl skin\nf 1 2 4\n",
+    )
+    .unwrap();
+    let m = load_mesh(&src).unwrap();
+    assert_eq!(m.surface.materials.len(), 2);
+    assert_eq!(m.surface.groups.len(), 3);
+    let out = dir.join("out.obj");
+    save_mesh(&m, &out).unwrap();
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.contains(&format!("mtllib {}", dir.join("body.mtl").display())),
+        "{text}"
+    );
+    assert_eq!(text.matches("usemtl skin").count(), 2);
+    let again = load_mesh(&out).unwrap();
+    assert_eq!(again.surface.groups, m.surface.groups);
+}
+
+fn small_net() -> Network {
+    let cfg = ModelConfig {
+        variant: Variant::MaxPool,
+        encoder_widths: [8, 16, 32],
+        decoder_widths: [35, 16, 8],
+    };
+    Network::random(cfg, 9)
+}
+
+#[test]
+fn welding_gives_duplicates_one_result_and_matches_the_unsplit_mesh() {
+    let mut rng = npt_core::resample::SplitMix64::new(5);
+    let base: Vec<Vec3> = (0..40)
+        .map(|_| {
+            Vec3::new(
+                rng.uniform() as f32,
+                rng.uniform() as f32,
+                rng.uniform() as f32 * 1.7,
+            )
+        })
+        .collect();
+    // The same points with every fourth one repeated at the end, as a glTF UV seam would do.
+    let mut split = base.clone();
+    split.extend(base.iter().step_by(4));
+    let mut be = CpuReference::new(small_net());
+    let pose = base.iter().map(|p| *p * 1.1).collect::<Vec<_>>();
+    let opts = TransferOptions::default();
+    let plain = transfer_with(&mut be, &base, &[&pose], &opts)
+        .unwrap()
+        .remove(0);
+    let welded = transfer_with(&mut be, &split, &[&pose], &opts)
+        .unwrap()
+        .remove(0);
+    assert_eq!(welded.len(), split.len());
+    for (k, i) in (0..base.len()).step_by(4).enumerate() {
+        assert_eq!(
+            welded[base.len() + k],
+            welded[i],
+            "a copy gets its original's result"
+        );
+    }
+    let err = plain
+        .iter()
+        .zip(&welded)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0f32, f32::max);
+    assert!(err < 1e-5, "welded seams change nothing ({err})");
+    let unwelded = transfer_with(
+        &mut be,
+        &split,
+        &[&pose],
+        &TransferOptions {
+            weld: false,
+            ..opts
+        },
+    )
+    .unwrap()
+    .remove(0);
+    let diff = plain
+        .iter()
+        .zip(&unwelded)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0.0f32, f32::max);
+    assert!(
+        diff > 1e-6,
+        "without welding the duplicates shift the statistics ({diff})"
+    );
+}
+
+/// One triangle under node 1, which is animated (translation LINEAR, rotation STEP, scale
+/// CUBICSPLINE) — `values` lets tests break the file.
+fn animated(times: &[f32], positions: &[Vec3]) -> Vec<u8> {
+    let mut b = GltfBuilder::new();
+    let pos = b.push_vec3(positions, true);
+    let idx = b.push_indices(&[[0, 1, 2], [1, 3, 2]]);
+    let input = b.push_f32(times, "SCALAR", None, true);
+    let n = times.len();
+    let tr: Vec<f32> = (0..n).flat_map(|k| [k as f32, 0.0, 0.0]).collect();
+    let rot: Vec<f32> = (0..n)
+        .flat_map(|k| Quat::from_rotation_z(k as f32 * 0.5).to_array())
+        .collect();
+    // Cubic spline: in-tangent, value, out-tangent per key; zero tangents.
+    let sc: Vec<f32> = (0..n)
+        .flat_map(|k| [0.0, 0.0, 0.0, 1.0 + k as f32, 1.0, 1.0, 0.0, 0.0, 0.0])
+        .collect();
+    let (t, r, s) = (
+        b.push_f32(&tr, "VEC3", None, false),
+        b.push_f32(&rot, "VEC4", None, false),
+        b.push_f32(&sc, "VEC3", None, false),
+    );
+    let root = json!({
+        "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"children": [1], "translation": [0.0, 10.0, 0.0]}, {"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos}, "indices": idx}]}],
+        "animations": [{"name": "move", "samplers": [
+            {"input": input, "output": t, "interpolation": "LINEAR"},
+            {"input": input, "output": r, "interpolation": "STEP"},
+            {"input": input, "output": s, "interpolation": "CUBICSPLINE"}],
+          "channels": [
+            {"sampler": 0, "target": {"node": 1, "path": "translation"}},
+            {"sampler": 1, "target": {"node": 1, "path": "rotation"}},
+            {"sampler": 2, "target": {"node": 1, "path": "scale"}}]}],
+    });
+    b.finish(root, true)
+}
+
+#[test]
+fn node_animation_is_sampled_with_each_interpolation() {
+    let tri = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
+    let p = tmp("anim.glb");
+    std::fs::write(&p, animated(&[0.0, 1.0], &tri)).unwrap();
+    let seq = load_gltf_sequence(
+        &p,
+        &SequenceOptions {
+            fps: Some(4.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(seq.len(), 5);
+    assert_eq!(seq.times, vec![0.0, 0.25, 0.5, 0.75, 1.0]);
+    for (f, &t) in seq.times.iter().enumerate() {
+        // Translation linear in t, rotation stepped (0 until the last key), scale x Hermite with
+        // zero tangents: 1 + (3u^2 - 2u^3); parent node lifts by 10 in y.
+        let sx = 1.0 + (3.0 * t * t - 2.0 * t * t * t);
+        let rot = if t < 1.0 { 0.0 } else { 0.5 };
+        let m = glam::Mat4::from_translation(Vec3::new(0.0, 10.0, 0.0))
+            * glam::Mat4::from_scale_rotation_translation(
+                Vec3::new(sx, 1.0, 1.0),
+                Quat::from_rotation_z(rot),
+                Vec3::new(t, 0.0, 0.0),
+            );
+        for (v, q) in seq.frames[f].iter().zip(&tri) {
+            assert!(
+                (*v - m.transform_point3(*q)).length() < 1e-5,
+                "frame {f}: {v} vs {}",
+                m.transform_point3(*q)
+            );
+        }
+    }
+    let part = load_gltf_sequence(
+        &p,
+        &SequenceOptions {
+            fps: Some(10.0),
+            start: Some(0.2),
+            end: Some(0.5),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(part.len(), 4, "0.2, 0.3, 0.4, 0.5 s");
+}
+
+fn err_of(name: &str, bytes: &[u8], opts: &SequenceOptions) -> String {
+    let p = tmp(name);
+    std::fs::write(&p, bytes).unwrap();
+    let e = load_gltf_sequence(&p, opts).unwrap_err().to_string();
+    assert!(e.contains(name), "error names the file: {e}");
+    e
+}
+
+#[test]
+fn bad_animations_and_meshes_are_clear_errors() {
+    let tri = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
+    let d = SequenceOptions::default();
+    let e = err_of("backwards.glb", &animated(&[1.0, 0.5], &tri), &d);
+    assert!(e.contains("increasing"), "{e}");
+    let e = err_of(
+        "noanim.glb",
+        &animated(&[0.0, 1.0], &tri),
+        &SequenceOptions {
+            animation: Some("dance".into()),
+            ..d.clone()
+        },
+    );
+    assert!(
+        e.contains("no animation \"dance\"") && e.contains("move"),
+        "{e}"
+    );
+    let e = err_of(
+        "fps.glb",
+        &animated(&[0.0, 1.0], &tri),
+        &SequenceOptions {
+            fps: Some(0.0),
+            ..d.clone()
+        },
+    );
+    assert!(e.contains("frame rate"), "{e}");
+    let e = err_of("many.glb", &animated(&[0.0, 1.0e6], &tri), &d);
+    assert!(e.contains("more than"), "{e}");
+    let e = err_of(
+        "nan.glb",
+        &animated(&[0.0, 1.0], &[Vec3::ZERO, Vec3::NAN, Vec3::Y, Vec3::ONE]),
+        &d,
+    );
+    assert!(e.contains("non-finite"), "{e}");
+
+    // Lines only: no triangles to transfer.
+    let mut b = GltfBuilder::new();
+    let pos = b.push_vec3(&tri, true);
+    let lines = b.finish(
+        json!({"scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos}, "mode": 1}]}]}),
+        true,
+    );
+    let p = tmp("lines.glb");
+    std::fs::write(&p, lines).unwrap();
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains("lines.glb") && e.contains("no triangle"), "{e}");
+
+    // Index out of range.
+    let mut b = GltfBuilder::new();
+    let pos = b.push_vec3(&tri, true);
+    let idx = b.push_indices(&[[0, 1, 2], [0, 1, 7]]);
+    let bad = b.finish(
+        json!({"scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos}, "indices": idx}]}]}),
+        true,
+    );
+    let p = tmp("range.glb");
+    std::fs::write(&p, bad).unwrap();
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains("range.glb") && e.contains("out of range"), "{e}");
+
+    // A skinned vertex naming a joint the skin does not have.
+    let mut b = GltfBuilder::new();
+    let pos = b.push_vec3(&tri, true);
+    let joints: Vec<u16> = vec![0, 0, 0, 0, 5, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0];
+    let j = b.push_ints(bytemuck::cast_slice(&joints), 5123, "VEC4", 4, None);
+    let w = b.push_f32(&[1.0, 0.0, 0.0, 0.0].repeat(4), "VEC4", None, false);
+    let skinned = b.finish(json!({"scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0, "skin": 0}, {}],
+        "skins": [{"joints": [1]}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": j, "WEIGHTS_0": w}}]}]}), true);
+    let p = tmp("joint.glb");
+    std::fs::write(&p, skinned).unwrap();
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains("joint.glb") && e.contains("joint 5"), "{e}");
+}
