@@ -2,7 +2,7 @@
 //! by the Khronos validator), batches that survive bad inputs, skip what exists, and shard.
 
 use glam::Vec3;
-use npt_core::mesh::{load_mesh, save_mesh, Mesh};
+use npt_core::mesh::{load_mesh, save_mesh, Image, Material, Mesh, Surface};
 use npt_core::metrics::mean_vertex_distance;
 use npt_core::transfer::UpAxis;
 use serde_json::Value;
@@ -329,4 +329,62 @@ fn shards_split_a_job_without_overlap() {
     assert_eq!(seen, want, "every item exactly once across shards");
     let report = validate(&out.join("p3.glb"));
     assert_eq!(report["numErrors"], 0, "validator: {report}");
+}
+
+#[test]
+fn materials_and_textures_of_a_gltf_identity_reach_a_valid_output() {
+    let dir = tmpdir("materials");
+    let mut id = load_mesh(&root().join("assets/samples/identity.obj")).unwrap();
+    // Planar UVs and two materials (upper and lower half of the triangle list), one textured.
+    id.uvs = Some(
+        id.positions
+            .iter()
+            .map(|p| glam::Vec2::new(p.x + 0.5, p.z * 0.5))
+            .collect(),
+    );
+    let half = (id.triangles.len() / 2) as u32;
+    let mut s = Surface::default();
+    s.materials.push(Material {
+        name: Some("skin".into()),
+        base_color_texture: Some(Image {
+            bytes: include_bytes!("../../../tests/data/texture.png").to_vec(),
+            mime_type: "image/png".into(),
+        }),
+        ..Material::default()
+    });
+    s.materials.push(Material {
+        name: Some("suit".into()),
+        base_color_factor: [0.1, 0.2, 0.8, 1.0],
+        ..Material::default()
+    });
+    s.push_group(0, half, Some(0));
+    s.push_group(half, id.triangles.len() as u32 - half, Some(1));
+    id.surface = s;
+    // glTF is Y up.
+    id.positions = id
+        .positions
+        .iter()
+        .map(|&p| UpAxis::Y.from_network(p))
+        .collect();
+    let id_path = dir.join("dressed.glb");
+    save_mesh(&id, &id_path).unwrap();
+    assert_eq!(validate(&id_path)["numErrors"], 0);
+    let out = dir.join("posed.glb");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "assets/samples/pose.obj",
+        "--identity",
+        id_path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report = validate(&out);
+    assert_eq!(report["numErrors"], 0, "validator: {report}");
+    let back = load_mesh(&out).unwrap();
+    assert_eq!(back.surface.materials, id.surface.materials);
+    assert_eq!(back.surface.groups, id.surface.groups);
+    assert_eq!(back.uvs, id.uvs);
+    assert_eq!(back.triangles, id.triangles);
 }

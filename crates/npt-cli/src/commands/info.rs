@@ -1,14 +1,17 @@
-//! `npt info`: what a weights file holds.
+//! `npt info`: what a weights file or a mesh file holds.
 
 use anyhow::{Context, Result};
 use npt_core::weights::TensorFile;
 use std::path::PathBuf;
 
-/// Print a weights file's architecture, parameter count and metadata.
+/// Print a weights file's architecture, parameter count and metadata, or a mesh file's meshes,
+/// materials and animations (the names `--mesh` and `--animation` take).
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example:\n  npt info assets/weights/npt-tiny-maxpool.safetensors")]
+#[command(
+    after_help = "Examples:\n  npt info assets/weights/npt-tiny-maxpool.safetensors\n  npt info assets/samples/pose_animation.glb"
+)]
 pub struct Args {
-    /// Weights file (safetensors).
+    /// Weights file (safetensors), or a mesh file (.obj, .gltf, .glb).
     pub weights: PathBuf,
     /// Print JSON instead of text.
     #[arg(long)]
@@ -16,6 +19,12 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if matches!(
+        npt_core::mesh::extension_of(&a.weights).as_str(),
+        "obj" | "gltf" | "glb"
+    ) {
+        return mesh_info(&a);
+    }
     let file = TensorFile::read(&a.weights)
         .with_context(|| format!("cannot read {}", a.weights.display()))?;
     let (config, from_meta) = file
@@ -72,6 +81,84 @@ pub fn run(a: Args) -> Result<()> {
     }
     if !extra.is_empty() {
         println!("unused tensors: {}", extra.join(", "));
+    }
+    Ok(())
+}
+
+fn mesh_info(a: &Args) -> Result<()> {
+    let path = &a.weights;
+    let ext = npt_core::mesh::extension_of(path);
+    let (meshes, animations) = if ext == "obj" {
+        (Vec::new(), Vec::new())
+    } else {
+        let meshes = npt_core::mesh::gltf::list_meshes(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let anims = npt_core::mesh::gltf::list_animations(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        (meshes, anims)
+    };
+    let mesh = npt_core::mesh::load_mesh(path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let (lo, hi) = mesh.bounds();
+    let materials: Vec<String> = mesh
+        .surface
+        .materials
+        .iter()
+        .enumerate()
+        .map(|(i, m)| m.name.clone().unwrap_or_else(|| format!("material {i}")))
+        .collect();
+    if a.json {
+        let v = serde_json::json!({
+            "file": path,
+            "default_mesh": {"vertices": mesh.vertex_count(), "triangles": mesh.triangles.len(),
+                "uvs": mesh.uvs.is_some(), "materials": materials,
+                "bounds": [lo.to_array(), hi.to_array()]},
+            "meshes": meshes.iter().map(|m| serde_json::json!({"index": m.index, "name": m.name,
+                "vertices": m.vertices, "primitives": m.primitives, "morph_targets": m.morph_targets,
+                "skinned": m.skinned})).collect::<Vec<_>>(),
+            "animations": animations.iter().map(|x| serde_json::json!({"index": x.index,
+                "name": x.name, "start": x.start, "end": x.end, "channels": x.channels}))
+                .collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!(
+        "{}: {} vertices, {} triangles, UVs {}, bounds {:?} .. {:?}",
+        path.display(),
+        mesh.vertex_count(),
+        mesh.triangles.len(),
+        if mesh.uvs.is_some() { "yes" } else { "no" },
+        lo.to_array(),
+        hi.to_array()
+    );
+    if !materials.is_empty() {
+        println!("  materials: {}", materials.join(", "));
+    }
+    for m in &meshes {
+        println!(
+            "  mesh {} {:?}: {} vertices, {} primitive(s){}{}",
+            m.index,
+            m.name.as_deref().unwrap_or("unnamed"),
+            m.vertices,
+            m.primitives,
+            if m.skinned { ", skinned" } else { "" },
+            if m.morph_targets > 0 {
+                format!(", {} morph targets", m.morph_targets)
+            } else {
+                String::new()
+            }
+        );
+    }
+    for x in &animations {
+        println!(
+            "  animation {} {:?}: {:.3} .. {:.3} s, {} channels",
+            x.index,
+            x.name.as_deref().unwrap_or("unnamed"),
+            x.start,
+            x.end,
+            x.channels
+        );
     }
     Ok(())
 }

@@ -10,7 +10,7 @@ mod write;
 pub use anim::{
     list_animations, load_gltf_sequence, parse_gltf_sequence, AnimationInfo, MAX_FRAMES,
 };
-pub use read::{load_gltf, parse_gltf};
+pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
 pub(crate) use write::to_gltf_bytes;
 pub use write::{save_gltf, sequence_to_gltf_bytes, GltfBuilder};
 

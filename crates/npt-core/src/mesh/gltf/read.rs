@@ -169,6 +169,9 @@ impl RawMesh {
         for prim in &tri_prims {
             raw.append(src, prim, &mut material_of, &mut shared)?;
         }
+        if raw.surface.materials.is_empty() {
+            raw.surface.groups.clear();
+        }
         if raw.positions.is_empty() {
             return Err(src.invalid(format!(
                 "mesh {:?} has no triangle primitives",
@@ -231,20 +234,21 @@ impl RawMesh {
                 .collect(),
         };
         // Material: one entry per source material, in first-use order.
-        let key = prim.material().index();
-        let material = match material_of.iter().find(|(k, _)| *k == key) {
-            Some(&(_, m)) => m,
-            None => {
-                self.surface
-                    .materials
-                    .push(convert_material(src, &prim.material()));
-                material_of.push((key, self.surface.materials.len() - 1));
-                self.surface.materials.len() - 1
-            }
+        // Materials: one entry per source material, in first-use order; none for the default one.
+        let material = match prim.material().index() {
+            None => None,
+            Some(key) => Some(match material_of.iter().find(|(k, _)| *k == Some(key)) {
+                Some(&(_, m)) => m,
+                None => {
+                    let m = convert_material(src, &prim.material());
+                    self.surface.materials.push(m);
+                    material_of.push((Some(key), self.surface.materials.len() - 1));
+                    self.surface.materials.len() - 1
+                }
+            }),
         };
         let first = self.triangles.len() as u32;
-        self.surface
-            .push_group(first, tris.len() as u32, Some(material));
+        self.surface.push_group(first, tris.len() as u32, material);
         self.triangles
             .extend(tris.into_iter().map(|t| t.map(|i| i + base)));
         if reuse.is_some() {
@@ -437,4 +441,38 @@ fn convert_material(src: &Source, m: &gltf::Material) -> Material {
         .into(),
         alpha_cutoff: m.alpha_cutoff(),
     }
+}
+
+/// What `npt info` shows about each mesh of a glTF file (to pick one with `--mesh`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshInfo {
+    pub index: usize,
+    pub name: Option<String>,
+    pub vertices: usize,
+    pub primitives: usize,
+    pub morph_targets: usize,
+    /// Whether a node draws it with a skin.
+    pub skinned: bool,
+}
+
+pub fn list_meshes(path: &Path) -> Result<Vec<MeshInfo>, MeshError> {
+    let src = Source::read(path)?;
+    let skinned: Vec<usize> = src
+        .doc
+        .nodes()
+        .filter(|n| n.skin().is_some())
+        .filter_map(|n| n.mesh().map(|m| m.index()))
+        .collect();
+    Ok(src
+        .doc
+        .meshes()
+        .map(|m| MeshInfo {
+            index: m.index(),
+            name: m.name().map(str::to_owned),
+            vertices: vertex_count(&m),
+            primitives: m.primitives().len(),
+            morph_targets: m.primitives().next().map_or(0, |p| p.morph_targets().len()),
+            skinned: skinned.contains(&m.index()),
+        })
+        .collect())
 }
