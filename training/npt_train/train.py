@@ -54,6 +54,9 @@ def parse_args(argv=None):
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--init", default=None,
+                   help="start a new run from the weights of another run's checkpoint.pt (warm restart: "
+                        "fresh optimizer and schedule; provenance records the parent's steps and time)")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     return p.parse_args(argv)
 
@@ -132,6 +135,13 @@ def main(argv=None):
 
     ckpt_path = run / "checkpoint.pt"
     step, elapsed, best = 0, 0.0, float("inf")
+    parent = {}
+    if args.init and not ckpt_path.exists():
+        pk = torch.load(args.init, map_location=device, weights_only=False)
+        model.load_state_dict(pk["model"])
+        parent = {"init_from": str(args.init), "init_steps": pk["step"] + pk.get("parent", {}).get("init_steps", 0),
+                  "init_wall_time_s": round(pk["elapsed"] + pk.get("parent", {}).get("init_wall_time_s", 0))}
+        print(f"initialized from {args.init} (step {pk['step']})", flush=True)
     if ckpt_path.exists():
         ck = torch.load(ckpt_path, map_location=device, weights_only=False)
         model.load_state_dict(ck["model"])
@@ -139,6 +149,7 @@ def main(argv=None):
         sampler.set_state(ck["sampler_rng"])
         torch.set_rng_state(ck["torch_rng"])
         step, elapsed, best = ck["step"], ck["elapsed"], ck["best"]
+        parent = ck.get("parent", {})
         print(f"resumed {run} at step {step} ({elapsed / 3600:.2f} h trained, best val PMD {best:.3f})", flush=True)
     with open(run / "args.json", "w") as f:
         json.dump(vars(args), f, indent=1)
@@ -157,7 +168,7 @@ def main(argv=None):
         torch.save(
             {"model": model.state_dict(), "optimizer": opt.state_dict(), "sampler_rng": sampler.state(),
              "torch_rng": torch.get_rng_state(), "step": step, "elapsed": elapsed, "best": best,
-             "args": vars(args)},
+             "args": vars(args), "parent": parent},
             tmp,
         )
         os.replace(tmp, ckpt_path)
@@ -168,6 +179,7 @@ def main(argv=None):
             "steps": step, "batch": args.batch, "subset_vertices": args.subset, "lr": args.lr,
             "edge_weight": args.edge_weight, "hardware": hardware, "wall_time_s": round(elapsed),
             "val_pmd_e4": round(val, 4), "trainer": "npt_train.train", "seed": args.seed,
+            **parent,
         }
         save_weights(model, config, path, prov)
 
