@@ -29,6 +29,14 @@ pub enum Layout {
 }
 
 impl Layout {
+    /// The file or folder this layout owns (what skip-existing and name clashes look at).
+    pub fn key(&self) -> PathBuf {
+        match self {
+            Layout::File(p) => p.clone(),
+            Layout::Split { dir, .. } => dir.clone(),
+        }
+    }
+
     /// Every path this layout writes for `frames` frames (for skip-existing checks).
     pub fn paths(&self, frames: usize) -> Vec<PathBuf> {
         match self {

@@ -329,6 +329,24 @@ fn shards_split_a_job_without_overlap() {
     assert_eq!(seen, want, "every item exactly once across shards");
     let report = validate(&out.join("p3.glb"));
     assert_eq!(report["numErrors"], 0, "validator: {report}");
+    // Items ran through the network in batches; each result equals a transfer of that pose alone.
+    let alone = dir.join("alone.glb");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        poses.join("p3.obj").to_str().unwrap(),
+        "--identity",
+        "assets/samples/identity.obj",
+        "-o",
+        alone.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (a, b) = (
+        load_mesh(&alone).unwrap(),
+        load_mesh(&out.join("p3.glb")).unwrap(),
+    );
+    let d = mean_vertex_distance(&a.positions, &b.positions).unwrap();
+    assert!(d < 1e-5, "batched and single transfers differ by {d}");
 }
 
 #[test]

@@ -5,7 +5,7 @@ use crate::convert::{Converter, Layout};
 use crate::options::{FrameArgs, SourceArgs};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic};
+use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
 use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use serde_json::json;
@@ -190,6 +190,82 @@ struct Item {
     layout: Layout,
 }
 
+enum Outcome {
+    Ok {
+        frames: usize,
+        written: Vec<PathBuf>,
+    },
+    Skipped,
+    Failed(anyhow::Error),
+}
+
+fn finish(
+    bar: &ProgressBar,
+    outcomes: &mut [Option<(Outcome, f64)>],
+    k: usize,
+    item: &Item,
+    outcome: Outcome,
+    secs: f64,
+) {
+    if let Outcome::Failed(e) = &outcome {
+        bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display()));
+    }
+    outcomes[k] = Some((outcome, secs));
+    bar.inc(1);
+}
+
+fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
+    let r = conv
+        .transfer(&item.input, &seq.frames, |_| {})
+        .and_then(|results| {
+            let frames = results.len();
+            Ok((frames, conv.write(results, seq, &item.layout)?))
+        });
+    match r {
+        Ok((frames, written)) => Outcome::Ok { frames, written },
+        Err(e) => Outcome::Failed(e),
+    }
+}
+
+/// Runs the waiting single-pose items as one network batch and writes them; if the batch fails,
+/// each item runs alone so that the error lands on the item that caused it.
+fn flush(
+    conv: &mut Converter,
+    items: &[Item],
+    group: &mut Vec<(usize, PoseSequence, f64)>,
+    bar: &ProgressBar,
+    outcomes: &mut [Option<(Outcome, f64)>],
+) {
+    if group.is_empty() {
+        return;
+    }
+    let t = Instant::now();
+    let frames: Vec<Vec<glam::Vec3>> = group.iter().map(|g| g.1.frames[0].clone()).collect();
+    let first = &items[group[0].0].input;
+    let batch = if group.len() > 1 {
+        conv.transfer(first, &frames, |_| {}).ok()
+    } else {
+        None
+    };
+    let share = t.elapsed().as_secs_f64() / group.len() as f64;
+    for (pos, (k, seq, load_secs)) in group.drain(..).enumerate() {
+        let item = &items[k];
+        let t = Instant::now();
+        let outcome = match &batch {
+            Some(results) => match results.get(pos).cloned() {
+                Some(r) => match conv.write(vec![r], &seq, &item.layout) {
+                    Ok(written) => Outcome::Ok { frames: 1, written },
+                    Err(e) => Outcome::Failed(e),
+                },
+                None => run_one(conv, item, &seq),
+            },
+            None => run_one(conv, item, &seq),
+        };
+        let secs = load_secs + share + t.elapsed().as_secs_f64();
+        finish(bar, outcomes, k, item, outcome, secs);
+    }
+}
+
 pub fn run(a: Args) -> Result<()> {
     let mut sources = collect_sources(&a.poses, a.recursive)?;
     let total = sources.len();
@@ -246,57 +322,89 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let opts = a.source.sequence_options();
-    let mut report = Vec::new();
+    let mut outcomes: Vec<Option<(Outcome, f64)>> = (0..items.len()).map(|_| None).collect();
     let mut claimed: Vec<PathBuf> = Vec::new();
-    let (mut ok, mut skipped, mut failed) = (0usize, 0usize, 0usize);
-    for item in &items {
+    // Single-pose items with the same vertex count wait here to run through the network together.
+    let mut group: Vec<(usize, PoseSequence, f64)> = Vec::new();
+    for (k, item) in items.iter().enumerate() {
         bar.set_message(item.input.display().to_string());
         let t = Instant::now();
-        let first_out = item.layout.paths(1).remove(0);
-        let out_key = match &item.layout {
-            Layout::File(p) => p.clone(),
-            Layout::Split { dir, .. } => dir.clone(),
+        let out_key = item.layout.key();
+        if claimed.contains(&out_key) {
+            let e = anyhow::anyhow!(
+                "output {} is already written by another input with the same name",
+                out_key.display()
+            );
+            finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), 0.0);
+            continue;
+        }
+        claimed.push(out_key.clone());
+        if !a.overwrite && (item.layout.paths(1)[0].exists() || out_key.is_file()) {
+            finish(&bar, &mut outcomes, k, item, Outcome::Skipped, 0.0);
+            continue;
+        }
+        let seq = match load_pose_sequence(&item.input, &opts)
+            .with_context(|| format!("cannot read pose source {}", item.input.display()))
+        {
+            Ok(seq) => seq,
+            Err(e) => {
+                let secs = t.elapsed().as_secs_f64();
+                finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), secs);
+                continue;
+            }
         };
-        let outcome: Result<Option<(usize, Vec<PathBuf>)>> = (|| {
-            if claimed.contains(&out_key) {
-                bail!(
-                    "output {} is already written by another input with the same name",
-                    out_key.display()
-                );
+        let load_secs = t.elapsed().as_secs_f64();
+        let batchable = seq.len() == 1 && !a.split;
+        let fits = group
+            .first()
+            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len());
+        if !batchable || !fits {
+            flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
+        }
+        if batchable {
+            group.push((k, seq, load_secs));
+            if group.len() >= a.batch_size.max(1) {
+                flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
             }
-            claimed.push(out_key.clone());
-            if !a.overwrite && (first_out.exists() || out_key.is_file()) {
-                return Ok(None);
-            }
-            let seq = load_pose_sequence(&item.input, &opts)
-                .with_context(|| format!("cannot read pose source {}", item.input.display()))?;
-            let results = conv.transfer(&item.input, &seq.frames, |_| {})?;
-            let frames = results.len();
-            let written = conv.write(results, &seq, &item.layout)?;
-            Ok(Some((frames, written)))
-        })();
-        let secs = t.elapsed().as_secs_f64();
-        let entry = match outcome {
-            Ok(Some((frames, written))) => {
+        } else {
+            let outcome = run_one(&mut conv, item, &seq);
+            finish(
+                &bar,
+                &mut outcomes,
+                k,
+                item,
+                outcome,
+                t.elapsed().as_secs_f64(),
+            );
+        }
+    }
+    flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
+    let (mut ok, mut skipped, mut failed) = (0usize, 0usize, 0usize);
+    let report: Vec<serde_json::Value> = items
+        .iter()
+        .zip(outcomes)
+        .map(|(item, o)| match o {
+            Some((Outcome::Ok { frames, written }, secs)) => {
                 ok += 1;
                 json!({"input": item.input, "status": "ok", "frames": frames, "seconds": secs,
                        "outputs": written})
             }
-            Ok(None) => {
+            Some((Outcome::Skipped, secs)) => {
                 skipped += 1;
                 json!({"input": item.input, "status": "skipped", "seconds": secs,
-                       "outputs": [out_key], "reason": "output exists (use --overwrite)"})
+                       "outputs": [item.layout.key()], "reason": "output exists (use --overwrite)"})
             }
-            Err(e) => {
+            Some((Outcome::Failed(e), secs)) => {
                 failed += 1;
-                bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display()));
                 json!({"input": item.input, "status": "failed", "seconds": secs,
                        "error": format!("{e:#}")})
             }
-        };
-        report.push(entry);
-        bar.inc(1);
-    }
+            None => {
+                failed += 1;
+                json!({"input": item.input, "status": "failed", "error": "not processed"})
+            }
+        })
+        .collect();
     bar.finish_and_clear();
     let summary_path = a.summary.clone().unwrap_or_else(|| {
         a.output.join(match a.shard {
