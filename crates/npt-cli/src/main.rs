@@ -32,7 +32,10 @@ enum Command {
     Eval(commands::eval::Args),
     Bench(commands::bench::Args),
     Kit(commands::kit::Args),
-    /// List the GPU adapters wgpu can see, best first.
+    /// List the GPU adapters wgpu can see, best first (the first is what `--backend gpu` takes).
+    #[command(
+        after_help = "Examples:\n  npt adapters\n  npt transfer --adapter nvidia ...   # pick one by a substring of its name\n  WGPU_BACKEND=vulkan npt adapters     # only Vulkan adapters"
+    )]
     Adapters,
 }
 

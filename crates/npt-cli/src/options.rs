@@ -34,8 +34,10 @@ pub struct FrameArgs {
     /// Up axis of both meshes (each of `--pose-up` / `--identity-up` overrides it for one side).
     #[arg(long, value_enum, default_value = "auto")]
     pub up: Up,
+    /// Up axis of the pose source only.
     #[arg(long, value_enum)]
     pub pose_up: Option<Up>,
+    /// Up axis of the identity only (the result keeps it).
     #[arg(long, value_enum)]
     pub identity_up: Option<Up>,
     /// Scale for the network: "auto" scales meshes whose height is outside 0.5-3 units (cm, mm,

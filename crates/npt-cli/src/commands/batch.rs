@@ -62,6 +62,7 @@ pub struct Args {
     /// Weights file (safetensors); default: the shipped model.
     #[arg(long, env = "NPT_WEIGHTS")]
     pub weights: Option<PathBuf>,
+    /// Override the network variant of the weights (instance-norm or maxpool).
     #[arg(long)]
     pub variant: Option<Variant>,
     #[command(flatten)]

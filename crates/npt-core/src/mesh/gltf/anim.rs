@@ -12,6 +12,8 @@ use std::path::Path;
 
 /// The most frames one sequence may have (guards against `--fps 1e9`).
 pub const MAX_FRAMES: usize = 100_000;
+/// The most frames x vertices one sequence may hold (12 bytes each: 3 GB).
+pub const MAX_FRAME_VERTICES: usize = 250_000_000;
 
 /// What `npt info` and the viewer show about a file's animations.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,7 +43,7 @@ struct Clip {
 }
 
 impl Clip {
-    fn read(src: &Source, anim: &gltf::Animation, morph_width: usize) -> Result<Self, MeshError> {
+    fn read(src: &Source, anim: &gltf::Animation) -> Result<Self, MeshError> {
         let mut channels = Vec::new();
         for ch in anim.channels() {
             let reader = ch.reader(|b| src.buffer(b));
@@ -49,6 +51,12 @@ impl Clip {
                 .read_inputs()
                 .ok_or_else(|| src.invalid("animation channel has no input times"))?
                 .collect();
+            let interpolation = ch.sampler().interpolation();
+            let per_key = if interpolation == Interpolation::CubicSpline {
+                3
+            } else {
+                1
+            };
             let (values, width): (Vec<f32>, usize) = match reader.read_outputs() {
                 Some(gltf::animation::util::ReadOutputs::Translations(it)) => {
                     (it.flatten().collect(), 3)
@@ -58,7 +66,10 @@ impl Clip {
                     (r.into_f32().flatten().collect(), 4)
                 }
                 Some(gltf::animation::util::ReadOutputs::MorphTargetWeights(w)) => {
-                    (w.into_f32().collect(), morph_width.max(1))
+                    // One weight per morph target of the node's mesh, per key.
+                    let v: Vec<f32> = w.into_f32().collect();
+                    let width = v.len() / (times.len() * per_key).max(1);
+                    (v, width.max(1))
                 }
                 None => return Err(src.invalid("animation channel has no output values")),
             };
@@ -211,7 +222,7 @@ pub fn list_animations(path: &Path) -> Result<Vec<AnimationInfo>, MeshError> {
     src.doc
         .animations()
         .map(|a| {
-            let clip = Clip::read(&src, &a, 1)?;
+            let clip = Clip::read(&src, &a)?;
             Ok(AnimationInfo {
                 index: a.index(),
                 name: clip.name.clone(),
@@ -270,7 +281,7 @@ fn sample(src: &Source, opts: &SequenceOptions) -> Result<PoseSequence, MeshErro
             .next()
             .ok_or_else(|| src.invalid("file has no animation"))?,
     };
-    let clip = Clip::read(src, &anim, raw.targets.len())?;
+    let clip = Clip::read(src, &anim)?;
     let fps = opts.fps.unwrap_or(30.0);
     if !(fps.is_finite() && fps > 0.0) {
         return Err(src.invalid(format!("frame rate {fps} must be a positive number")));
@@ -290,6 +301,14 @@ fn sample(src: &Source, opts: &SequenceOptions) -> Result<PoseSequence, MeshErro
         )));
     }
     let count = count as usize;
+    // All frames are held in memory: keep them to a few GB.
+    if count.saturating_mul(raw.positions.len()) > MAX_FRAME_VERTICES {
+        return Err(src.invalid(format!(
+            "{count} frames of {} vertices is too much to hold at once; lower --fps or narrow \
+             --start/--end",
+            raw.positions.len()
+        )));
+    }
     let mut frames = Vec::with_capacity(count);
     let mut times = Vec::with_capacity(count);
     let node_count = src.doc.nodes().len();

@@ -49,10 +49,11 @@ impl Instance {
         select: Option<&str>,
     ) -> Result<Self, MeshError> {
         let doc = &src.doc;
+        let nodes: Vec<gltf::Node> = doc.nodes().collect();
         let mut all: Vec<Instance> = graph
             .order
             .iter()
-            .filter_map(|&i| doc.nodes().nth(i))
+            .filter_map(|&i| nodes.get(i).cloned())
             .filter_map(|n| {
                 n.mesh().map(|m| Instance {
                     mesh: m.index(),
@@ -62,8 +63,9 @@ impl Instance {
             })
             .collect();
         // Meshes referenced by no node in the scene still load, untransformed.
+        let placed: std::collections::HashSet<usize> = all.iter().map(|i| i.mesh).collect();
         for m in doc.meshes() {
-            if !all.iter().any(|i| i.mesh == m.index()) {
+            if !placed.contains(&m.index()) {
                 all.push(Instance {
                     mesh: m.index(),
                     node: None,
@@ -71,7 +73,8 @@ impl Instance {
                 });
             }
         }
-        let mesh_of = |i: &Instance| doc.meshes().nth(i.mesh);
+        let meshes: Vec<gltf::Mesh> = doc.meshes().collect();
+        let mesh_of = |i: &Instance| meshes.get(i.mesh).cloned();
         let chosen = match select {
             Some(sel) => {
                 let by_index = sel.parse::<usize>().ok();

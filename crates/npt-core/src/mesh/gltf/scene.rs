@@ -49,6 +49,7 @@ impl SceneGraph {
             Some(s) => s.nodes().map(|n| n.index()).collect(),
             None => (0..n).filter(|&i| parents[i].is_none()).collect(),
         };
+        let nodes: Vec<gltf::Node> = doc.nodes().collect();
         let mut order = Vec::with_capacity(n);
         let mut seen = vec![false; n];
         let mut stack: Vec<usize> = roots.into_iter().rev().collect();
@@ -57,7 +58,7 @@ impl SceneGraph {
                 return Err(src.invalid("node hierarchy has a cycle"));
             }
             order.push(i);
-            if let Some(node) = doc.nodes().nth(i) {
+            if let Some(node) = nodes.get(i) {
                 stack.extend(node.children().map(|c| c.index()));
             }
         }

@@ -1,0 +1,210 @@
+//! Orbit camera: yaw/pitch/distance around a target, with a pan offset.
+//!
+//! Each viewport orbits its own mesh's centre (pose, identity and result sit in different frames),
+//! so a linked view shares the camera's angles, distance and pan, not its absolute target.
+
+use glam::{Mat4, Vec3};
+
+pub use npt_core::transfer::UpAxis;
+
+/// What the camera needs of an up axis (the type is the transfer's, so display and network agree).
+pub trait UpAxisExt {
+    fn vector(self) -> Vec3;
+    /// Direction from the target towards a viewer facing the body's front at yaw 0: Anny bodies
+    /// face -Y (Z up); Y-up files (glTF) face +Z.
+    fn front(self) -> Vec3;
+    /// Height of `v` along the up axis.
+    fn height(self, v: Vec3) -> f32;
+    /// Largest horizontal component of `v`.
+    fn across(self, v: Vec3) -> f32;
+}
+
+impl UpAxisExt for UpAxis {
+    fn vector(self) -> Vec3 {
+        match self {
+            UpAxis::Y => Vec3::Y,
+            UpAxis::Z => Vec3::Z,
+        }
+    }
+
+    fn front(self) -> Vec3 {
+        match self {
+            UpAxis::Y => Vec3::Z,
+            UpAxis::Z => -Vec3::Y,
+        }
+    }
+
+    fn height(self, v: Vec3) -> f32 {
+        match self {
+            UpAxis::Y => v.y,
+            UpAxis::Z => v.z,
+        }
+    }
+
+    fn across(self, v: Vec3) -> f32 {
+        match self {
+            UpAxis::Y => v.x.abs().max(v.z.abs()),
+            UpAxis::Z => v.x.abs().max(v.y.abs()),
+        }
+    }
+}
+
+/// Vertical field of view (radians).
+pub const FOV_Y: f32 = 0.6;
+
+/// Orbit parameters, relative to each viewport's own up axis and mesh centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrbitCamera {
+    /// Rotation about the up axis (radians); 0 looks at the body's front.
+    pub yaw: f32,
+    /// Elevation above the horizontal plane (radians).
+    pub pitch: f32,
+    pub distance: f32,
+    /// Offset of the orbit target from the mesh centre, along the view's right and up directions
+    /// (world units), so it means the same in viewports with different up axes.
+    pub pan: glam::Vec2,
+}
+
+impl Default for OrbitCamera {
+    fn default() -> Self {
+        Self {
+            yaw: 0.35,
+            pitch: 0.12,
+            distance: 3.0,
+            pan: glam::Vec2::ZERO,
+        }
+    }
+}
+
+impl OrbitCamera {
+    /// A camera that frames a body of half-height `height` and horizontal half-extent `across`
+    /// in a viewport of `aspect` (width / height), from the default angles.
+    pub fn framing(height: f32, across: f32, aspect: f32) -> Self {
+        let tan_y = (FOV_Y * 0.5).tan();
+        let tan_x = tan_y * aspect.max(0.1);
+        // 1.1: a margin so hands and feet do not touch the viewport border; `+ across` puts the
+        // eye outside the body's depth.
+        let distance = (height / tan_y).max(across / tan_x) * 1.1 + across;
+        Self {
+            distance: distance.max(1e-3),
+            ..Self::default()
+        }
+    }
+
+    /// Unit vector from the target to the eye.
+    pub fn eye_direction(&self, up: UpAxis) -> Vec3 {
+        let u = up.vector();
+        let front = up.front();
+        let right = u.cross(front);
+        let (sy, cy) = self.yaw.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        (front * cy + right * sy) * cp + u * sp
+    }
+
+    /// Screen-right and screen-up directions in the world.
+    pub fn screen_axes(&self, up: UpAxis) -> (Vec3, Vec3) {
+        let dir = self.eye_direction(up);
+        let right = up.vector().cross(dir).normalize_or_zero();
+        (right, dir.cross(right).normalize_or_zero())
+    }
+
+    /// View and projection for a mesh centred at `center`, and the eye position.
+    pub fn matrices(&self, center: Vec3, up: UpAxis, aspect: f32) -> (Mat4, Mat4, Vec3) {
+        let (right, screen_up) = self.screen_axes(up);
+        let target = center + right * self.pan.x + screen_up * self.pan.y;
+        let eye = target + self.eye_direction(up) * self.distance;
+        let view = Mat4::look_at_rh(eye, target, up.vector());
+        let near = (self.distance * 0.01).max(1e-4);
+        let far = self.distance * 20.0;
+        let proj = Mat4::perspective_rh(FOV_Y, aspect.max(1e-3), near, far);
+        (view, proj, eye)
+    }
+
+    /// Mouse drag in points: rotate.
+    pub fn orbit(&mut self, dx: f32, dy: f32) {
+        self.yaw -= dx * 0.01;
+        self.pitch = (self.pitch + dy * 0.01).clamp(-1.5, 1.5);
+    }
+
+    /// Mouse drag in points: move the target in the screen plane, scaled so the mesh follows the
+    /// cursor. `viewport_height` is in points.
+    pub fn pan_by(&mut self, dx: f32, dy: f32, viewport_height: f32) {
+        let world_per_point = 2.0 * self.distance * (FOV_Y * 0.5).tan() / viewport_height.max(1.0);
+        self.pan += glam::Vec2::new(-dx, dy) * world_per_point;
+    }
+
+    /// Scroll in points (positive = towards the target).
+    pub fn zoom(&mut self, scroll: f32) {
+        self.zoom_factor((-scroll * 0.002).exp());
+    }
+
+    pub fn zoom_factor(&mut self, factor: f32) {
+        if factor.is_finite() && factor > 0.0 {
+            self.distance = (self.distance * factor).clamp(1e-3, 1e5);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_zero_looks_at_the_front_of_the_body() {
+        let cam = OrbitCamera {
+            yaw: 0.0,
+            pitch: 0.0,
+            ..OrbitCamera::default()
+        };
+        // Anny bodies face -Y: the eye must sit on the -Y side; glTF bodies face +Z.
+        assert!(cam.eye_direction(UpAxis::Z).y < -0.99);
+        assert!(cam.eye_direction(UpAxis::Y).z > 0.99);
+        let (view, _, eye) = cam.matrices(Vec3::ZERO, UpAxis::Z, 1.0);
+        assert!((eye.length() - cam.distance).abs() < 1e-4);
+        let t = view.transform_point3(Vec3::ZERO);
+        assert!(t.x.abs() < 1e-5 && t.y.abs() < 1e-5 && t.z < 0.0);
+        // Screen right is the body's left (+X) in both conventions.
+        assert!(cam.screen_axes(UpAxis::Z).0.x > 0.99);
+        assert!(cam.screen_axes(UpAxis::Y).0.x > 0.99);
+    }
+
+    #[test]
+    fn framing_keeps_a_tall_box_inside_the_view() {
+        let cam = OrbitCamera::framing(0.9, 0.4, 0.7);
+        let cam = OrbitCamera {
+            yaw: 0.0,
+            pitch: 0.0,
+            ..cam
+        };
+        let (view, proj, _) = cam.matrices(Vec3::ZERO, UpAxis::Z, 0.7);
+        for corner in [Vec3::new(0.4, 0.0, 0.9), Vec3::new(-0.4, 0.0, -0.9)] {
+            let p = proj.project_point3(view.transform_point3(corner));
+            assert!(p.x.abs() < 1.0 && p.y.abs() < 1.0, "{p}");
+        }
+    }
+
+    #[test]
+    fn pan_moves_the_target_across_the_screen() {
+        let mut cam = OrbitCamera {
+            yaw: 0.0,
+            pitch: 0.0,
+            ..OrbitCamera::default()
+        };
+        let before = cam.matrices(Vec3::ZERO, UpAxis::Z, 1.0).0;
+        cam.pan_by(10.0, 0.0, 100.0);
+        let after = cam.matrices(Vec3::ZERO, UpAxis::Z, 1.0).0;
+        // Dragging right moves the scene right: the origin's view-space x grows.
+        assert!(after.transform_point3(Vec3::ZERO).x > before.transform_point3(Vec3::ZERO).x);
+    }
+
+    #[test]
+    fn zoom_ignores_nonsense() {
+        let mut cam = OrbitCamera::default();
+        let d = cam.distance;
+        cam.zoom_factor(f32::NAN);
+        cam.zoom_factor(0.0);
+        assert_eq!(cam.distance, d);
+        cam.zoom(100.0);
+        assert!(cam.distance < d);
+    }
+}

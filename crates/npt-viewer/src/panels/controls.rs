@@ -1,0 +1,349 @@
+//! The control panel: inputs, kit samples, animation, transfer, the model-insight experiments,
+//! view options and export.
+
+use crate::app::{BackendStatus, UpChoice, ViewerApp};
+use crate::inputs::{KitBody, Slot};
+use crate::samples::{KitSelection, Samples};
+use npt_body::{PoseRef, PoseSet};
+use std::path::PathBuf;
+
+pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    egui::ScrollArea::vertical().show(ui, |ui| {
+        ui.heading("npt viewer");
+        ui.label("Puts the identity's body into the pose's pose (Neural Pose Transfer).");
+        ui.add_space(4.0);
+        section(ui, "Inputs", |ui| inputs(app, ui));
+        section(ui, "Body kit samples", |ui| kit_samples(app, ui));
+        section(ui, "Animation", |ui| animation(app, ui));
+        section(ui, "Transfer", |ui| transfer(app, ui));
+        section(ui, "Understanding the model", |ui| insight(app, ui));
+        section(ui, "View", |ui| view(app, ui));
+        section(ui, "Export", |ui| export(app, ui));
+    });
+}
+
+fn section(ui: &mut egui::Ui, title: &str, body: impl FnOnce(&mut egui::Ui)) {
+    egui::CollapsingHeader::new(title)
+        .default_open(true)
+        .show(ui, body);
+}
+
+fn inputs(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        if ui.button("Open pose…").clicked() {
+            app.loader.pick_mesh(Slot::Pose);
+        }
+        if ui.button("Open identity…").clicked() {
+            app.loader.pick_mesh(Slot::Identity);
+        }
+    });
+    ui.weak("OBJ, glTF or GLB; or drop files onto the pose / identity view.");
+    // A typed path works where no file dialog can open (no desktop portal, no zenity).
+    ui.horizontal(|ui| {
+        ui.add(
+            egui::TextEdit::singleline(&mut app.path_input)
+                .hint_text("path/to/mesh.obj")
+                .desired_width(ui.available_width() - 4.0),
+        );
+    });
+    ui.horizontal(|ui| {
+        let path = app.path_input.trim().to_string();
+        let ok = !path.is_empty();
+        if ui.add_enabled(ok, egui::Button::new("Load as pose")).clicked() {
+            app.loader.load_mesh(Slot::Pose, PathBuf::from(&path));
+        }
+        if ui.add_enabled(ok, egui::Button::new("Load as identity")).clicked() {
+            app.loader.load_mesh(Slot::Identity, PathBuf::from(&path));
+        }
+    });
+}
+
+fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    let samples = match &app.samples {
+        Ok(s) => s.clone(),
+        Err(e) => {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+            return;
+        }
+    };
+    ui.horizontal(|ui| {
+        if ui.button("Random pair").clicked() {
+            app.random_pair();
+        }
+        let n = samples.kit.benchmark().len();
+        let mut i = app.benchmark_index;
+        ui.label("benchmark pair");
+        let r = ui.add(egui::DragValue::new(&mut i).range(0..=n.saturating_sub(1)));
+        if r.changed() {
+            app.benchmark_pair(i);
+        }
+    });
+    let mut sel = app.selection.unwrap_or(KitSelection {
+        identity: KitBody {
+            identity: 0,
+            pose: None,
+        },
+        pose: KitBody {
+            identity: 1,
+            pose: Some(PoseRef::new(PoseSet::Unseen, 0)),
+        },
+    });
+    let before = sel;
+    ui.label("Identity");
+    body_combo(ui, &samples, "identity body", &mut sel.identity.identity);
+    pose_picker(ui, &samples, "identity pose", &mut sel.identity.pose, true);
+    ui.label("Pose");
+    body_combo(ui, &samples, "pose body", &mut sel.pose.identity);
+    pose_picker(ui, &samples, "pose", &mut sel.pose.pose, false);
+    if sel != before || (app.selection.is_none() && ui.button("Show these bodies").clicked()) {
+        app.set_selection(sel);
+    }
+}
+
+fn body_combo(ui: &mut egui::Ui, samples: &Samples, id: &str, value: &mut usize) {
+    egui::ComboBox::from_id_salt(id)
+        .selected_text(samples.body_label(*value))
+        .width(ui.available_width() - 8.0)
+        .show_ui(ui, |ui| {
+            for i in 0..samples.kit.identity_count() {
+                ui.selectable_value(value, i, samples.body_label(i));
+            }
+        });
+}
+
+fn pose_picker(
+    ui: &mut egui::Ui,
+    samples: &Samples,
+    id: &str,
+    value: &mut Option<PoseRef>,
+    allow_rest: bool,
+) {
+    ui.horizontal(|ui| {
+        let label = value.map_or("rest shape", |p| p.set.as_str());
+        egui::ComboBox::from_id_salt(id)
+            .selected_text(label)
+            .show_ui(ui, |ui| {
+                if allow_rest {
+                    ui.selectable_value(value, None, "rest shape");
+                }
+                for (set, _) in samples.pose_sets() {
+                    let index = value.filter(|p| p.set == set).map_or(0, |p| p.index);
+                    ui.selectable_value(value, Some(PoseRef::new(set, index)), set.as_str());
+                }
+            });
+        if let Some(p) = value.as_mut() {
+            let n = samples.kit.pose_set_len(p.set);
+            ui.add(egui::DragValue::new(&mut p.index).range(0..=n.saturating_sub(1)));
+        }
+    });
+}
+
+fn animation(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        if ui.button("Open animated glTF…").clicked() {
+            app.loader.pick_sequence();
+        }
+        let kit_ok = app.samples.is_ok();
+        if ui
+            .add_enabled(kit_ok, egui::Button::new("Kit pose walk"))
+            .on_hover_text("The pose body moving through four kit poses")
+            .clicked()
+        {
+            app.kit_animation();
+        }
+    });
+    let mut frame_to = None;
+    let mut close = false;
+    if let Some(a) = app.animation.as_mut() {
+        ui.label(format!("{} · {} frames · {} fps", a.sequence.name, a.len(), a.sequence.fps));
+        ui.horizontal(|ui| {
+            let label = if a.playing { "Pause" } else { "Play" };
+            if ui.button(label).clicked() {
+                a.playing = !a.playing;
+            }
+            let mut f = a.frame;
+            let last = a.len().saturating_sub(1);
+            if ui
+                .add(egui::Slider::new(&mut f, 0..=last).text("frame"))
+                .changed()
+            {
+                a.playing = false;
+                frame_to = Some(f);
+            }
+        });
+        let (done, n) = (a.done(), a.len());
+        ui.add(
+            egui::ProgressBar::new(done as f32 / n.max(1) as f32)
+                .text(format!("transferred {done} / {n} frames")),
+        );
+        if ui.button("Close animation").clicked() {
+            close = true;
+        }
+    } else {
+        ui.weak("No animation: open a skinned glTF with an animation, or try the kit pose walk.");
+    }
+    if let Some(f) = frame_to {
+        app.set_frame(f);
+    }
+    if close {
+        app.close_animation();
+    }
+}
+
+fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        let can = app.network_identity().is_some() && app.derived.pose.is_some();
+        if ui.add_enabled(can, egui::Button::new("Transfer now")).clicked() {
+            app.transfer_now();
+        }
+        ui.checkbox(&mut app.settings.auto_transfer, "automatically");
+        if app.pending.is_some() {
+            ui.spinner();
+        }
+    });
+    match app.backend() {
+        BackendStatus::Starting => {
+            ui.weak("starting the network…");
+        }
+        BackendStatus::Ready {
+            backend,
+            weights,
+            note,
+        } => {
+            ui.label(format!("runs on {backend}"));
+            ui.weak(format!("model {weights}"));
+            if let Some(n) = note {
+                ui.weak(n);
+            }
+        }
+        BackendStatus::Unavailable(e) => {
+            ui.colored_label(ui.visuals().error_fg_color, e);
+        }
+    }
+    // Time per transfer and vertex counts are in the status bar.
+}
+
+fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    if ui
+        .checkbox(&mut app.settings.color_by_index, "Colour by vertex index")
+        .on_hover_text(
+            "Rainbow by vertex number (paper Fig. 8): the result takes the identity's vertex order",
+        )
+        .changed()
+    {
+        app.refresh_display();
+    }
+    if ui
+        .checkbox(&mut app.settings.shuffle_identity, "Shuffle identity vertex order")
+        .on_hover_text("A random permutation of the identity's vertices (faces remapped): the result's shape should not change")
+        .changed()
+    {
+        app.refresh_inputs(false);
+    }
+    if ui
+        .checkbox(&mut app.settings.shuffle_pose, "Shuffle pose vertex order")
+        .on_hover_text("The pose mesh needs no correspondence either")
+        .changed()
+    {
+        app.refresh_pose_settings();
+    }
+    ui.label("Pose noise (σ, % of bbox diagonal)");
+    if ui
+        .add(egui::Slider::new(&mut app.settings.noise_percent, 0.0..=3.0).step_by(0.05))
+        .on_hover_text("Gaussian noise on the pose vertices (paper Fig. 12)")
+        .changed()
+    {
+        app.refresh_pose_settings();
+    }
+    let has_gt = app.has_ground_truth();
+    if ui
+        .add_enabled(
+            has_gt,
+            egui::Checkbox::new(&mut app.settings.heat_map, "Error heat map"),
+        )
+        .on_hover_text("Distance of each result vertex from the ground truth (kit pairs only)")
+        .on_disabled_hover_text("Needs a kit pair: then the identity's body in the pose is known")
+        .changed()
+    {
+        app.refresh_display();
+    }
+    if let Some(r) = app.result() {
+        if let (Some(pmd), Some(mean)) = (r.pmd, r.mean_distance) {
+            ui.label(format!(
+                "PMD {:.2} ×1e-4 · mean vertex error {:.1} mm",
+                pmd * 1e4,
+                mean * 1e3
+            ));
+        }
+    }
+    if !has_gt {
+        ui.weak("Ground truth is known for kit pairs only.");
+    }
+}
+
+fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        if ui.checkbox(&mut app.settings.wireframe, "Wireframe").changed() {
+            app.refresh_display();
+        }
+        if ui.checkbox(&mut app.settings.grid, "Ground grid").changed() {
+            app.refresh_display();
+        }
+    });
+    ui.horizontal(|ui| {
+        if ui.checkbox(&mut app.settings.linked, "Link cameras").changed() && !app.settings.linked
+        {
+            // Unlinking starts every view from the shared camera.
+            app.cameras = [app.cameras[0]; 3];
+        }
+        if ui.button("Reset view").clicked() {
+            app.reset_view();
+        }
+    });
+    // Up axes matter to the network too (it was trained Z up): a changed axis re-runs the transfer.
+    for (label, id, which) in [("Pose up", "pose up", 0), ("Identity up", "identity up", 1)] {
+        ui.horizontal(|ui| {
+            ui.label(label);
+            let value = if which == 0 {
+                &mut app.settings.pose_up
+            } else {
+                &mut app.settings.identity_up
+            };
+            let before = *value;
+            ui.push_id(id, |ui| {
+                for (v, name) in [(UpChoice::Auto, "by file"), (UpChoice::Y, "Y"), (UpChoice::Z, "Z")]
+                {
+                    ui.selectable_value(value, v, name);
+                }
+            });
+            if *value != before {
+                app.refresh_inputs(false);
+                app.reset_view();
+            }
+        });
+    }
+    ui.weak("Drag: orbit · right/middle or shift-drag: pan · scroll: zoom · double-click: reset");
+}
+
+fn export(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        let result = app.result().map(|r| r.mesh.clone());
+        if ui
+            .add_enabled(result.is_some(), egui::Button::new("Export result…"))
+            .on_hover_text("OBJ, glTF or GLB, by the file name's extension")
+            .clicked()
+        {
+            if let Some(m) = result {
+                app.loader.export(m, "result.obj".into());
+            }
+        }
+        if ui.button("Screenshot").clicked() {
+            let path = app.screenshots.next_path();
+            let ctx = ui.ctx().clone();
+            app.screenshots.request(&ctx, path);
+        }
+    });
+    if let Some(p) = app.screenshots.saved.last() {
+        ui.weak(format!("last screenshot: {}", p.display()));
+    }
+}

@@ -1,0 +1,187 @@
+//! What one viewport draws, prepared on the CPU: interleaved vertices, faces, edges, ground grid.
+
+use crate::camera::{UpAxis, UpAxisExt};
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use npt_core::Mesh;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct MeshVertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub color: [f32; 3],
+}
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct LineVertex {
+    pub position: [f32; 3],
+    /// rgb: linear colour; a: 1 when the line is lifted towards the eye (wireframe).
+    pub color: [f32; 4],
+}
+
+const WIRE_COLOR: [f32; 4] = [0.02, 0.02, 0.03, 1.0];
+
+/// A mesh ready for upload. `version` changes whenever the contents do, so the GPU side re-uploads
+/// only then.
+#[derive(Debug)]
+pub struct DrawMesh {
+    pub version: u64,
+    pub vertices: Vec<MeshVertex>,
+    pub indices: Vec<u32>,
+    /// Wireframe as a line list; empty unless asked for (it costs a sort of all edges).
+    pub wire: Vec<LineVertex>,
+    pub grid: Vec<LineVertex>,
+    pub center: Vec3,
+    pub half_extent: Vec3,
+}
+
+fn next_version() -> u64 {
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
+}
+
+impl DrawMesh {
+    /// `colors` are per-vertex linear RGB; `None` draws the viewport's base colour.
+    pub fn new(mesh: &Mesh, colors: Option<&[[f32; 3]]>, wireframe: bool, up: UpAxis) -> Self {
+        let normals = mesh.compute_normals();
+        let vertices = mesh
+            .positions
+            .iter()
+            .zip(&normals)
+            .enumerate()
+            .map(|(i, (p, n))| MeshVertex {
+                position: p.to_array(),
+                normal: n.to_array(),
+                color: colors
+                    .and_then(|c| c.get(i).copied())
+                    .unwrap_or([1.0, 1.0, 1.0]),
+            })
+            .collect();
+        let indices = mesh.triangles.iter().flatten().copied().collect();
+        let wire = if wireframe {
+            edges(&mesh.triangles)
+                .into_iter()
+                .flat_map(|(a, b)| [a, b])
+                .map(|i| LineVertex {
+                    position: mesh.positions[i as usize].to_array(),
+                    color: WIRE_COLOR,
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (lo, hi) = mesh.bounds();
+        let center = (lo + hi) * 0.5;
+        let half_extent = (hi - lo) * 0.5;
+        let grid = ground_grid(center, half_extent, up);
+        Self {
+            version: next_version(),
+            vertices,
+            indices,
+            wire,
+            grid,
+            center,
+            half_extent,
+        }
+    }
+}
+
+/// Each undirected edge of the faces once.
+fn edges(triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
+    let mut e: Vec<(u32, u32)> = triangles
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    e.sort_unstable();
+    e.dedup();
+    e
+}
+
+/// A square grid on the floor under the mesh (the plane through its lowest point, normal to up),
+/// with a spacing of a round number (1, 2 or 5 times a power of ten) near a tenth of the mesh size.
+fn ground_grid(center: Vec3, half: Vec3, up: UpAxis) -> Vec<LineVertex> {
+    let size = half.max_element().max(1e-6) * 2.0;
+    let spacing = nice_step(size / 8.0);
+    let (u, v, w) = match up {
+        UpAxis::Y => (Vec3::X, Vec3::Z, Vec3::Y),
+        UpAxis::Z => (Vec3::X, Vec3::Y, Vec3::Z),
+    };
+    let floor = up.height(center - half);
+    let n = ((size * 0.9 / spacing).ceil() as i32).clamp(2, 60);
+    // Lines on multiples of the spacing, so the grid does not slide when the mesh moves a little.
+    let cu = (center.dot(u) / spacing).round() * spacing;
+    let cv = (center.dot(v) / spacing).round() * spacing;
+    let extent = n as f32 * spacing;
+    let at = |a: f32, b: f32| (u * a + v * b + w * floor).to_array();
+    let mut lines = Vec::with_capacity(8 * n as usize + 4);
+    for k in -n..=n {
+        let t = k as f32 * spacing;
+        let c = if k == 0 {
+            [0.30, 0.30, 0.33, 0.0]
+        } else {
+            [0.13, 0.13, 0.15, 0.0]
+        };
+        for (p, q) in [
+            (at(cu + t, cv - extent), at(cu + t, cv + extent)),
+            (at(cu - extent, cv + t), at(cu + extent, cv + t)),
+        ] {
+            lines.push(LineVertex { position: p, color: c });
+            lines.push(LineVertex { position: q, color: c });
+        }
+    }
+    lines
+}
+
+fn nice_step(x: f32) -> f32 {
+    let p = 10f32.powf(x.max(1e-9).log10().floor());
+    let m = x / p;
+    p * if m < 1.5 {
+        1.0
+    } else if m < 3.5 {
+        2.0
+    } else if m < 7.5 {
+        5.0
+    } else {
+        10.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edges_are_shared_once() {
+        let e = edges(&[[0, 1, 2], [0, 2, 3]]);
+        assert_eq!(e, vec![(0, 1), (0, 2), (0, 3), (1, 2), (2, 3)]);
+    }
+
+    #[test]
+    fn grid_spacing_is_round() {
+        assert_eq!(nice_step(0.23), 0.2);
+        assert_eq!(nice_step(0.9), 1.0);
+        assert!((nice_step(0.06) - 0.05).abs() < 1e-6);
+    }
+
+    #[test]
+    fn draw_mesh_matches_the_mesh() {
+        let m = Mesh::new(
+            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 0.0, 2.0)],
+            vec![[0, 1, 2]],
+        )
+        .expect("valid");
+        let d = DrawMesh::new(&m, None, true, UpAxis::Z);
+        assert_eq!(d.vertices.len(), 3);
+        assert_eq!(d.indices, vec![0, 1, 2]);
+        assert_eq!(d.wire.len(), 6);
+        assert!(d.grid.iter().all(|l| l.position[2] == 0.0));
+        assert_eq!(d.center, Vec3::new(0.5, 0.0, 1.0));
+        let d2 = DrawMesh::new(&m, None, false, UpAxis::Z);
+        assert_ne!(d.version, d2.version);
+        assert!(d2.wire.is_empty());
+    }
+}

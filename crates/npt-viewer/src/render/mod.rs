@@ -1,0 +1,9 @@
+//! The viewer's own wgpu rendering, drawn inside egui through paint callbacks.
+
+mod callback;
+mod draw_mesh;
+mod pipeline;
+
+pub use callback::ViewportCallback;
+pub use draw_mesh::{DrawMesh, LineVertex, MeshVertex};
+pub use pipeline::{CameraUniform, ViewFrame, ViewerRenderer};

@@ -1,0 +1,268 @@
+//! The transfer worker: one thread owns the network backend, so the UI thread never waits on it.
+//!
+//! The UI sends jobs tagged with an increasing id; the worker always runs the newest single
+//! transfer first (it is what the user is looking at) and works through an animation batch a few
+//! frames at a time in between, dropping any job that a newer one of its kind has replaced.
+
+use glam::Vec3;
+use npt_core::transfer::{transfer_with, TransferOptions};
+use npt_core::Backend;
+use npt_runtime::{load_weights, open_backend, BackendKind};
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Frames per forward pass of an animation batch: large enough to use the backend's batching,
+/// small enough that a new single transfer waits at most one chunk.
+const BATCH_CHUNK: usize = 4;
+
+#[derive(Debug, Clone, Default)]
+pub struct WorkerConfig {
+    pub backend: BackendKind,
+    pub adapter: Option<String>,
+    pub weights: Option<PathBuf>,
+}
+
+pub enum Job {
+    /// One pose onto the identity.
+    Single {
+        id: u64,
+        identity: Arc<Vec<Vec3>>,
+        pose: Arc<Vec<Vec3>>,
+        options: TransferOptions,
+    },
+    /// Every frame of an animation onto the identity, reported frame by frame.
+    Batch {
+        id: u64,
+        identity: Arc<Vec<Vec3>>,
+        frames: Arc<Vec<Vec<Vec3>>>,
+        options: TransferOptions,
+    },
+    /// Drops the running batch (the animation was closed).
+    CancelBatch,
+}
+
+#[derive(Debug)]
+pub enum Reply {
+    /// The backend is open: what runs the network, and a note about the weights when there is one.
+    Ready {
+        backend: String,
+        weights: String,
+        note: Option<String>,
+    },
+    /// The backend could not be opened; no job will ever finish.
+    Unavailable(String),
+    Single {
+        id: u64,
+        positions: Vec<Vec3>,
+        elapsed: Duration,
+    },
+    Frames {
+        id: u64,
+        first: usize,
+        positions: Vec<Vec<Vec3>>,
+        elapsed: Duration,
+    },
+    Failed {
+        id: u64,
+        message: String,
+    },
+}
+
+/// The UI's end of the worker.
+pub struct Worker {
+    jobs: Sender<Job>,
+    replies: Receiver<Reply>,
+}
+
+impl Worker {
+    /// Starts the thread. `wake` is called after every reply (the app passes egui's
+    /// `request_repaint`), so results show up without user input.
+    pub fn spawn(config: WorkerConfig, wake: impl Fn() + Send + 'static) -> Self {
+        let (jobs, job_rx) = mpsc::channel();
+        let (reply_tx, replies) = mpsc::channel();
+        let spawned = std::thread::Builder::new()
+            .name("npt-transfer".into())
+            .spawn(move || run(config, job_rx, reply_tx, wake));
+        if let Err(e) = spawned {
+            // The channel is still open on our side; the UI shows the reason.
+            let (tx, rx) = mpsc::channel();
+            let _ = tx.send(Reply::Unavailable(format!(
+                "cannot start the transfer thread: {e}"
+            )));
+            return Self { jobs, replies: rx };
+        }
+        Self { jobs, replies }
+    }
+
+    pub fn send(&self, job: Job) -> bool {
+        self.jobs.send(job).is_ok()
+    }
+
+    pub fn try_recv(&self) -> Option<Reply> {
+        self.replies.try_recv().ok()
+    }
+
+    pub fn recv_timeout(&self, timeout: Duration) -> Option<Reply> {
+        match self.replies.recv_timeout(timeout) {
+            Ok(r) => Some(r),
+            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
+        }
+    }
+}
+
+struct BatchState {
+    id: u64,
+    identity: Arc<Vec<Vec3>>,
+    frames: Arc<Vec<Vec<Vec3>>>,
+    options: TransferOptions,
+    next: usize,
+}
+
+type SingleJob = (u64, Arc<Vec<Vec3>>, Arc<Vec<Vec3>>, TransferOptions);
+
+fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: impl Fn()) {
+    let send = |r: Reply| {
+        let ok = replies.send(r).is_ok();
+        wake();
+        ok
+    };
+    let mut backend = match open(&config) {
+        Ok((b, weights, note)) => {
+            send(Reply::Ready {
+                backend: b.describe(),
+                weights,
+                note,
+            });
+            b
+        }
+        Err(message) => {
+            send(Reply::Unavailable(message));
+            return;
+        }
+    };
+
+    let mut single: Option<SingleJob> = None;
+    let mut batch: Option<BatchState> = None;
+    loop {
+        // Block only when there is nothing to do; otherwise just collect what has arrived.
+        let first = if single.is_none() && batch.is_none() {
+            match jobs.recv() {
+                Ok(j) => Some(j),
+                Err(_) => return,
+            }
+        } else {
+            None
+        };
+        let mut incoming: Vec<Job> = first.into_iter().collect();
+        loop {
+            match jobs.try_recv() {
+                Ok(j) => incoming.push(j),
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => return,
+            }
+        }
+        for job in incoming {
+            match job {
+                Job::Single {
+                    id,
+                    identity,
+                    pose,
+                    options,
+                } => single = Some((id, identity, pose, options)),
+                Job::Batch {
+                    id,
+                    identity,
+                    frames,
+                    options,
+                } => {
+                    batch = Some(BatchState {
+                        id,
+                        identity,
+                        frames,
+                        options,
+                        next: 0,
+                    })
+                }
+                Job::CancelBatch => batch = None,
+            }
+        }
+
+        if let Some((id, identity, pose, options)) = single.take() {
+            let t = Instant::now();
+            let reply = match transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options)
+            {
+                Ok(mut out) if !out.is_empty() => Reply::Single {
+                    id,
+                    positions: out.swap_remove(0),
+                    elapsed: t.elapsed(),
+                },
+                Ok(_) => Reply::Failed {
+                    id,
+                    message: "the backend returned no result".into(),
+                },
+                Err(e) => Reply::Failed {
+                    id,
+                    message: e.to_string(),
+                },
+            };
+            if !send(reply) {
+                return;
+            }
+            continue;
+        }
+
+        if let Some(b) = batch.as_mut() {
+            let end = (b.next + BATCH_CHUNK).min(b.frames.len());
+            let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
+            let t = Instant::now();
+            let reply = match transfer_with(backend.as_mut(), &b.identity, &chunk, &b.options) {
+                Ok(out) => Reply::Frames {
+                    id: b.id,
+                    first: b.next,
+                    positions: out,
+                    elapsed: t.elapsed(),
+                },
+                Err(e) => Reply::Failed {
+                    id: b.id,
+                    message: e.to_string(),
+                },
+            };
+            let failed = matches!(reply, Reply::Failed { .. });
+            b.next = end;
+            if failed || b.next >= b.frames.len() {
+                batch = None;
+            }
+            if !send(reply) {
+                return;
+            }
+        }
+    }
+}
+
+type Opened = (Box<dyn Backend + Send>, String, Option<String>);
+
+fn open(config: &WorkerConfig) -> Result<Opened, String> {
+    let loaded = load_weights(config.weights.as_deref(), None).map_err(|e| chain(&e))?;
+    let backend = open_backend(
+        config.backend,
+        config.adapter.as_deref(),
+        &loaded.weights.network,
+        npt_gpu::EngineOptions::default(),
+    )
+    .map_err(|e| chain(&e))?;
+    Ok((backend, loaded.path.display().to_string(), loaded.note))
+}
+
+/// An error with its causes, "a: b: c", for the status line.
+pub fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(c) = src {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        src = c.source();
+    }
+    s
+}

@@ -1,0 +1,141 @@
+//! The viewer rendered headless (egui_kittest + wgpu on lavapipe, paint callbacks included): a kit
+//! pair is loaded, transferred on the worker, and the rendered image is checked.
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use image::RgbaImage;
+use npt_viewer::{SampleChoice, ViewerApp, ViewerOptions};
+use std::time::Duration;
+
+/// Transfer on the CPU backend of a 2-core machine takes about a second; a cold start of the
+/// backend and a loaded machine can take much longer.
+const WAIT: Duration = Duration::from_secs(180);
+const SIZE: egui::Vec2 = egui::Vec2::new(1180.0, 620.0);
+
+fn harness(sample: usize) -> Harness<'static, ViewerApp> {
+    let options = ViewerOptions {
+        sample: Some(SampleChoice::Benchmark(sample)),
+        ..Default::default()
+    };
+    let mut h = Harness::builder()
+        .with_size(SIZE)
+        .with_pixels_per_point(1.0)
+        .wgpu()
+        .build_eframe(|cc| ViewerApp::new(cc, options).expect("viewer app on a wgpu render state"));
+    settle(&mut h);
+    h
+}
+
+/// Waits for the worker, then runs frames until egui is idle.
+fn settle(h: &mut Harness<'static, ViewerApp>) {
+    h.state_mut().wait_idle(WAIT).expect("transfer finished");
+    h.run();
+}
+
+/// Pixels of `rect` (points; the harness runs at 1 pixel per point).
+fn crop(img: &RgbaImage, rect: egui::Rect) -> RgbaImage {
+    let x = rect.left().round().max(0.0) as u32;
+    let y = rect.top().round().max(0.0) as u32;
+    let w = (rect.width().round() as u32).min(img.width() - x);
+    let h = (rect.height().round() as u32).min(img.height() - y);
+    image::imageops::crop_imm(img, x, y, w, h).to_image()
+}
+
+/// Fraction of pixels that differ from the top-left pixel (the viewport background) by more
+/// than a faint grid line does.
+fn covered(img: &RgbaImage) -> f64 {
+    let bg = *img.get_pixel(2, 2);
+    let n = img
+        .pixels()
+        .filter(|p| (0..3).map(|c| (p[c] as i32 - bg[c] as i32).abs()).sum::<i32>() > 60)
+        .count();
+    n as f64 / (img.width() * img.height()) as f64
+}
+
+/// Mean absolute difference per channel (0-255) of two same-sized images.
+fn mean_diff(a: &RgbaImage, b: &RgbaImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let sum: u64 = a
+        .pixels()
+        .zip(b.pixels())
+        .map(|(p, q)| (0..3).map(|c| (p[c] as i64 - q[c] as i64).unsigned_abs()).sum::<u64>())
+        .sum();
+    sum as f64 / (3 * a.width() * a.height()) as f64
+}
+
+#[test]
+fn kit_pair_transfer_renders_the_result() {
+    let mut h = harness(0);
+    let app = h.state();
+    let result = app.result().expect("a result after the transfer");
+    let identity = app.network_identity().expect("identity loaded");
+    assert_eq!(result.mesh.vertex_count(), identity.vertex_count());
+    assert!(result.pmd.is_some(), "kit pairs have a ground truth");
+    let layout = app.layout();
+
+    let img = h.render().expect("render");
+    let [pose, ident, res] = layout.viewports.map(|r| crop(&img, r));
+    for (name, v) in [("pose", &pose), ("identity", &ident), ("result", &res)] {
+        let c = covered(v);
+        // A body fills roughly a fifth to a half of a viewport; the empty view is the grid only.
+        assert!(c > 0.08, "{name} viewport looks empty ({:.1}% covered)", c * 100.0);
+    }
+    // The result is the identity's body in another pose, and heat-mapped: it must not look like
+    // the identity viewport.
+    let d = mean_diff(&ident, &res);
+    assert!(d > 8.0, "result viewport too close to the identity's (mean diff {d:.1})");
+
+    // Timings in the status bar change from run to run.
+    h.mask(layout.status.expand(2.0));
+    // Per-pixel YIQ threshold as kittest's default; a few hundred pixels (about 0.05% of the
+    // window) may differ, for the CPU backend's threaded sums rounding differently.
+    h.snapshot_options(
+        "kit_pair_0",
+        &SnapshotOptions::new().threshold(0.6).max_failed_pixels(400),
+    );
+}
+
+#[test]
+fn colour_by_vertex_index_toggle_changes_the_image() {
+    let mut h = harness(1);
+    let before = h.render().expect("render");
+    assert!(!h.state().settings().color_by_index);
+
+    h.get_by_label("Colour by vertex index").click();
+    h.run();
+    assert!(h.state().settings().color_by_index, "the checkbox toggled the setting");
+    let after = h.render().expect("render");
+
+    let layout = h.state().layout();
+    for (slot, name) in [(0, "pose"), (1, "identity")] {
+        let r = layout.viewports[slot];
+        let d = mean_diff(&crop(&before, r), &crop(&after, r));
+        assert!(d > 3.0, "{name} viewport did not change colour (mean diff {d:.2})");
+    }
+}
+
+#[test]
+fn shuffling_the_identity_order_keeps_the_result_shape() {
+    let mut h = harness(2);
+    let plain = h.state().result().expect("result").mesh.positions.clone();
+    let identity = h.state().network_identity().expect("identity").positions.clone();
+
+    h.get_by_label("Shuffle identity vertex order").click();
+    h.run();
+    settle(&mut h);
+    let app = h.state();
+    let shuffled_identity = &app.network_identity().expect("identity").positions;
+    let shuffled = &app.result().expect("result").mesh.positions;
+    assert_ne!(&identity, shuffled_identity, "the order really changed");
+
+    // Shuffled vertex j is original vertex perm[j]: the result must follow exactly that order.
+    let perm = app.identity_permutation().expect("a permutation while shuffled");
+    let mut worst = 0f32;
+    for (j, &i) in perm.iter().enumerate() {
+        assert_eq!(shuffled_identity[j], identity[i as usize]);
+        worst = worst.max((shuffled[j] - plain[i as usize]).length());
+    }
+    // The max-pool network is permutation-equivariant in the identity; only float summation
+    // order differs.
+    assert!(worst < 1e-3, "result moved by {worst} when the identity order was shuffled");
+}
