@@ -113,6 +113,6 @@ impl SourceArgs {
             (Some(_), _) => bail!("--identity-mesh only applies to glTF files"),
             _ => load_mesh(path),
         };
-        m.with_context(|| format!("cannot read identity mesh {}", path.display()))
+        m.context("cannot read the identity mesh")
     }
 }

@@ -406,3 +406,60 @@ fn materials_and_textures_of_a_gltf_identity_reach_a_valid_output() {
     assert_eq!(back.uvs, id.uvs);
     assert_eq!(back.triangles, id.triangles);
 }
+
+#[test]
+fn bad_inputs_are_clear_errors_naming_file_and_problem() {
+    let dir = tmpdir("bad");
+    let good = std::fs::read(root().join("assets/samples/pose_animation.glb")).unwrap();
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("truncated.glb", good[..good.len() / 2].to_vec(), "gltf"),
+        (
+            "missing_buffer.gltf",
+            br#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":48,"uri":"gone.bin"}],
+              "bufferViews":[{"buffer":0,"byteLength":48}],
+              "accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3","min":[0,0,0],"max":[1,1,1]}],
+              "meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}]}"#
+                .to_vec(),
+            "buffer",
+        ),
+        ("lines.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nl 1 2\nl 3 4\n".to_vec(), "no triangles"),
+        ("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n".to_vec(), "non-finite"),
+        ("inf.obj", b"v 0 0 0\nv inf 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 3\n".to_vec(), "non-finite"),
+        ("empty.obj", b"# nothing\n".to_vec(), "vertices"),
+        ("range.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n".to_vec(), "out of range"),
+        ("one_vertex.obj", b"v 0 0 0\nf 1 1 1\n".to_vec(), "at least"),
+    ];
+    for (name, bytes, problem) in cases {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        for role in ["--pose", "--identity"] {
+            let other = if role == "--pose" {
+                "--identity"
+            } else {
+                "--pose"
+            };
+            let out = dir.join("out.obj");
+            let o = npt(&[
+                "transfer",
+                role,
+                p.to_str().unwrap(),
+                other,
+                "assets/samples/identity.obj",
+                "-o",
+                out.to_str().unwrap(),
+            ]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(1), "{name} as {role}: {err}");
+            assert!(!err.contains("panicked"), "{name}: {err}");
+            assert!(
+                err.contains(name),
+                "{name} as {role}: error names the file: {err}"
+            );
+            assert!(
+                err.to_lowercase().contains(problem),
+                "{name} as {role}: says {problem:?}: {err}"
+            );
+            assert!(!out.exists(), "no output for bad input");
+        }
+    }
+}

@@ -166,10 +166,19 @@ pub(crate) struct View {
 }
 
 /// Screen rects of the last frame, for tests and the drop target.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub struct Layout {
     pub viewports: [egui::Rect; 3],
     pub status: egui::Rect,
+}
+
+impl Default for Layout {
+    fn default() -> Self {
+        Self {
+            viewports: [egui::Rect::NOTHING; 3],
+            status: egui::Rect::NOTHING,
+        }
+    }
 }
 
 const SHUFFLE_IDENTITY_SEED: u64 = 0x1D;
@@ -448,8 +457,7 @@ impl ViewerApp {
         let first = Mesh {
             positions: sequence.frames[0].clone(),
             triangles: sequence.triangles.clone(),
-            normals: None,
-            uvs: None,
+            ..Mesh::default()
         };
         if let Err(e) = first.check() {
             self.message(Level::Error, format!("{}: {e}", sequence.name));

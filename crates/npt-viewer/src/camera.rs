@@ -113,10 +113,11 @@ impl OrbitCamera {
         let (right, screen_up) = self.screen_axes(up);
         let target = center + right * self.pan.x + screen_up * self.pan.y;
         let eye = target + self.eye_direction(up) * self.distance;
-        let view = Mat4::look_at_rh(eye, target, up.vector());
+        let view = glam::camera::rh::view::look_at_mat4(eye, target, up.vector());
         let near = (self.distance * 0.01).max(1e-4);
         let far = self.distance * 20.0;
-        let proj = Mat4::perspective_rh(FOV_Y, aspect.max(1e-3), near, far);
+        // wgpu clip space: depth in [0, 1], y up (the DirectX convention).
+        let proj = glam::camera::rh::proj::directx::perspective(FOV_Y, aspect.max(1e-3), near, far);
         (view, proj, eye)
     }
 

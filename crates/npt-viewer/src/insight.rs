@@ -31,6 +31,8 @@ pub fn permute_mesh(mesh: &Mesh, perm: &[u32]) -> Mesh {
             .uvs
             .as_ref()
             .map(|uv| perm.iter().map(|&o| uv[o as usize]).collect()),
+        // Materials refer to triangles, whose order is unchanged.
+        surface: mesh.surface.clone(),
     }
 }
 

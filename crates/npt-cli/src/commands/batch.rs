@@ -344,16 +344,15 @@ pub fn run(a: Args) -> Result<()> {
             finish(&bar, &mut outcomes, k, item, Outcome::Skipped, 0.0);
             continue;
         }
-        let seq = match load_pose_sequence(&item.input, &opts)
-            .with_context(|| format!("cannot read pose source {}", item.input.display()))
-        {
-            Ok(seq) => seq,
-            Err(e) => {
-                let secs = t.elapsed().as_secs_f64();
-                finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), secs);
-                continue;
-            }
-        };
+        let seq =
+            match load_pose_sequence(&item.input, &opts).context("cannot read the pose source") {
+                Ok(seq) => seq,
+                Err(e) => {
+                    let secs = t.elapsed().as_secs_f64();
+                    finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), secs);
+                    continue;
+                }
+            };
         let load_secs = t.elapsed().as_secs_f64();
         let batchable = seq.len() == 1 && !a.split;
         let fits = group

@@ -59,7 +59,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let seq = load_pose_sequence(&a.pose, &a.source.sequence_options())
-        .with_context(|| format!("cannot read pose source {}", a.pose.display()))?;
+        .context("cannot read the pose source")?;
     let identity = a.source.load_identity(&a.identity)?;
     let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
     let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;

@@ -263,18 +263,6 @@ impl ViewerRenderer {
         }
     }
 
-    fn target(&mut self, device: &wgpu::Device, slot: usize, size: [u32; 2]) -> &mut ViewTarget {
-        let size = [size[0].max(1), size[1].max(1)];
-        let stale = self.views.get(&slot).is_none_or(|v| v.size != size);
-        if stale {
-            let mesh = self.views.remove(&slot).and_then(|v| v.mesh);
-            let view = self.create_target(device, size, mesh);
-            self.views.insert(slot, view);
-        }
-        // Just inserted or already present.
-        self.views.get_mut(&slot).expect("view target exists")
-    }
-
     fn create_target(
         &self,
         device: &wgpu::Device,
@@ -360,7 +348,16 @@ impl ViewerRenderer {
         size: [u32; 2],
         frame: &ViewFrame<'_>,
     ) {
-        let target = self.target(device, slot, size);
+        let (mesh_pipeline, line_pipeline) = (&self.mesh_pipeline, &self.line_pipeline);
+        let stale = self.views.get(&slot).is_none_or(|v| v.size != size.map(|s| s.max(1)));
+        if stale {
+            let mesh = self.views.remove(&slot).and_then(|v| v.mesh);
+            let view = self.create_target(device, size.map(|s| s.max(1)), mesh);
+            self.views.insert(slot, view);
+        }
+        let Some(target) = self.views.get_mut(&slot) else {
+            return;
+        };
         match frame.mesh {
             None => target.mesh = None,
             Some(m) if target.mesh.as_ref().map(|g| g.version) != Some(m.version) => {
@@ -405,11 +402,11 @@ impl ViewerRenderer {
             return;
         };
         pass.set_bind_group(0, &target.camera_group, &[]);
-        pass.set_pipeline(&self.mesh_pipeline);
+        pass.set_pipeline(mesh_pipeline);
         pass.set_vertex_buffer(0, mesh.vertices.slice(..));
         pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..mesh.index_count, 0, 0..1);
-        pass.set_pipeline(&self.line_pipeline);
+        pass.set_pipeline(line_pipeline);
         if frame.grid {
             pass.set_vertex_buffer(0, mesh.grid.slice(..));
             pass.draw(0..mesh.grid_count, 0..1);

@@ -43,7 +43,7 @@ pub(crate) fn encoded(src: &Source, image: &gltf::Image) -> Option<Image> {
 }
 
 /// URIs in glTF are percent-encoded ("my%20texture.png").
-fn percent_decode(uri: &str) -> String {
+pub(crate) fn percent_decode(uri: &str) -> String {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;

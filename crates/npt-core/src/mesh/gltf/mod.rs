@@ -35,8 +35,40 @@ impl Source {
 
     /// Parses glTF/GLB bytes; external buffers are resolved next to `path`.
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, MeshError> {
+        if let Some(header) = bytes.get(..12).filter(|h| h.starts_with(b"glTF")) {
+            let declared = u32::from_le_bytes([header[8], header[9], header[10], header[11]]);
+            if (declared as usize) > bytes.len() {
+                return Err(MeshError::parse(
+                    path,
+                    format!(
+                        "truncated GLB: the header says {declared} bytes, the file has {}",
+                        bytes.len()
+                    ),
+                ));
+            }
+        }
         let g = gltf::Gltf::from_slice(bytes)
             .map_err(|e| MeshError::parse(path, format!("invalid glTF: {e}")))?;
+        for b in g.document.buffers() {
+            if let gltf::buffer::Source::Uri(uri) = b.source() {
+                if !uri.starts_with("data:") {
+                    let file = path
+                        .parent()
+                        .unwrap_or(Path::new(""))
+                        .join(images::percent_decode(uri));
+                    if !file.exists() {
+                        return Err(MeshError::invalid(
+                            path,
+                            format!(
+                                "buffer {} is stored in {uri:?}, which does not exist (looked for {})",
+                                b.index(),
+                                file.display()
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
         let buffers = gltf::import_buffers(&g.document, path.parent(), g.blob.clone())
             .map_err(|e| MeshError::parse(path, format!("cannot load glTF buffers: {e}")))?;
         // import_buffers checks declared lengths for external files but a GLB chunk may be short.
