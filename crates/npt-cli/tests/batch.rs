@@ -412,7 +412,7 @@ fn bad_inputs_are_clear_errors_naming_file_and_problem() {
     let dir = tmpdir("bad");
     let good = std::fs::read(root().join("assets/samples/pose_animation.glb")).unwrap();
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        ("truncated.glb", good[..good.len() / 2].to_vec(), "gltf"),
+        ("truncated.glb", good[..good.len() / 2].to_vec(), "truncated"),
         (
             "missing_buffer.gltf",
             br#"{"asset":{"version":"2.0"},"buffers":[{"byteLength":48,"uri":"gone.bin"}],
