@@ -169,11 +169,11 @@ mod tests {
 
     #[test]
     fn draw_mesh_matches_the_mesh() {
-        let m = Mesh::new(
-            vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 0.0, 2.0)],
-            vec![[0, 1, 2]],
-        )
-        .expect("valid");
+        let m = Mesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 0.0, 2.0)],
+            triangles: vec![[0, 1, 2]],
+            ..Mesh::default()
+        };
         let d = DrawMesh::new(&m, None, true, UpAxis::Z);
         assert_eq!(d.vertices.len(), 3);
         assert_eq!(d.indices, vec![0, 1, 2]);

@@ -9,10 +9,10 @@ mod write;
 
 pub use anim::{
     list_animations, load_gltf_sequence, parse_gltf_sequence, AnimationInfo, MAX_FRAMES,
+    MAX_FRAME_VERTICES,
 };
 pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
-pub(crate) use write::to_gltf_bytes;
-pub use write::{save_gltf, sequence_to_gltf_bytes, GltfBuilder};
+pub use write::{save_gltf, sequence_to_gltf_bytes, to_gltf_bytes, GltfBuilder};
 
 use super::MeshError;
 use std::path::{Path, PathBuf};
