@@ -86,11 +86,7 @@ impl Converter {
 
     fn axes_for(&self, mut positions: Vec<Vec3>, output: &Path) -> Vec<Vec3> {
         let gltf = matches!(extension_of(output).as_str(), "gltf" | "glb");
-        let up = self
-            .frame
-            .options(&self.identity_path, &self.identity_path)
-            .identity_up;
-        if gltf && up == UpAxis::Z {
+        if gltf && self.frame.identity_axis(&self.identity_path) == UpAxis::Z {
             for p in &mut positions {
                 *p = UpAxis::Y.from_network(*p);
             }

@@ -63,9 +63,14 @@ fn parse_scale(s: &str) -> Result<ScaleMode, String> {
 }
 
 impl FrameArgs {
+    /// The identity's up axis (results are in the identity's frame).
+    pub fn identity_axis(&self, identity: &Path) -> UpAxis {
+        self.identity_up.unwrap_or(self.up).resolve(identity)
+    }
+
     pub fn options(&self, pose: &Path, identity: &Path) -> TransferOptions {
         TransferOptions {
-            identity_up: self.identity_up.unwrap_or(self.up).resolve(identity),
+            identity_up: self.identity_axis(identity),
             pose_up: self.pose_up.unwrap_or(self.up).resolve(pose),
             scale: self.scale,
             weld: !self.no_weld,
