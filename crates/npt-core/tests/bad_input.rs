@@ -211,3 +211,22 @@ fn one_vertex_pose_is_rejected_clearly() {
     let e = check_inputs(&id, &[&nan]).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
 }
+
+/// Inputs that once crashed a reader (found by `cargo fuzz`, see docs/FUZZING.md) now give errors.
+#[test]
+fn fuzz_regressions_give_errors_not_panics() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/fuzz");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let bytes = std::fs::read(&p).unwrap();
+        let fake = std::path::Path::new("/nonexistent-npt/input.glb");
+        let r = match npt_core::mesh::extension_of(&p).as_str() {
+            "obj" => npt_core::mesh::parse_obj(&bytes, fake).map(|_| ()),
+            _ => npt_core::mesh::gltf::parse_gltf(&bytes, fake, None).map(|_| ()),
+        };
+        assert!(r.is_err(), "{} should be rejected", p.display());
+        n += 1;
+    }
+    assert!(n > 0);
+}

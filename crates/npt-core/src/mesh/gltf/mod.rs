@@ -17,6 +17,36 @@ pub use write::{save_gltf, sequence_to_gltf_bytes, to_gltf_bytes, GltfBuilder};
 use super::MeshError;
 use std::path::{Path, PathBuf};
 
+/// `gltf::Gltf::from_slice`, minus a panic: gltf-json 1.4's validation indexes the accessor list
+/// with a primitive's POSITION index before checking it (found by `cargo fuzz`), so that index is
+/// checked here first.
+fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
+    let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
+    let root = raw.document.into_json();
+    let accessors = root.accessors.len();
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            for (semantic, index) in &prim.attributes {
+                if index.value() >= accessors {
+                    let name = match semantic {
+                        gltf::json::validation::Checked::Valid(s) => format!("{s:?}"),
+                        gltf::json::validation::Checked::Invalid => "(unknown)".into(),
+                    };
+                    return Err(format!(
+                        "mesh {m} primitive {p}: attribute {name} uses accessor {}, the file has {accessors}",
+                        index.value()
+                    ));
+                }
+            }
+        }
+    }
+    let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
+    Ok(gltf::Gltf {
+        document,
+        blob: raw.blob,
+    })
+}
+
 /// A parsed document with its buffers resolved.
 pub(crate) struct Source {
     pub doc: gltf::Document,
@@ -47,7 +77,7 @@ impl Source {
                 ));
             }
         }
-        let g = gltf::Gltf::from_slice(bytes)
+        let g = parse_validated(bytes)
             .map_err(|e| MeshError::parse(path, format!("invalid glTF: {e}")))?;
         for b in g.document.buffers() {
             if let gltf::buffer::Source::Uri(uri) = b.source() {
