@@ -28,8 +28,10 @@ pub fn load_sequence(path: &Path) -> Result<Sequence, String> {
         return Err(format!("{}: no frames", path.display()));
     }
     let name = seq.name.clone().unwrap_or_else(|| {
-        path.file_name()
-            .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned())
+        path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        )
     });
     Ok(Sequence {
         name,
@@ -72,9 +74,7 @@ pub fn kit_pose_walk(
                 .map(|(a, b)| [0, 1, 2].map(|i| a[i] + (b[i] - a[i]) * w))
                 .collect();
             let tr = [0, 1, 2].map(|i| ta[i] + (tb[i] - ta[i]) * w);
-            let mesh = kit
-                .posed_with(body, &rot, tr)
-                .map_err(|e| e.to_string())?;
+            let mesh = kit.posed_with(body, &rot, tr).map_err(|e| e.to_string())?;
             frames.push(mesh.positions);
         }
     }

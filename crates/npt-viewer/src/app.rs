@@ -109,7 +109,7 @@ impl Default for Settings {
             shuffle_identity: false,
             shuffle_pose: false,
             noise_percent: 0.0,
-            heat_map: true,
+            heat_map: false,
             wireframe: false,
             grid: true,
             linked: true,
@@ -170,6 +170,8 @@ pub(crate) struct View {
 pub struct Layout {
     pub viewports: [egui::Rect; 3],
     pub status: egui::Rect,
+    /// The control panel's lines naming the backend and model (they differ between machines).
+    pub backend: egui::Rect,
 }
 
 impl Default for Layout {
@@ -177,6 +179,7 @@ impl Default for Layout {
         Self {
             viewports: [egui::Rect::NOTHING; 3],
             status: egui::Rect::NOTHING,
+            backend: egui::Rect::NOTHING,
         }
     }
 }
@@ -266,7 +269,10 @@ impl ViewerApp {
             Some(SampleChoice::Benchmark(i)) => app.benchmark_pair(i),
             None => {}
         }
-        for (slot, path) in [(Slot::Pose, &options.pose), (Slot::Identity, &options.identity)] {
+        for (slot, path) in [
+            (Slot::Pose, &options.pose),
+            (Slot::Identity, &options.identity),
+        ] {
             if let Some(p) = path {
                 match crate::inputs::load_input(p) {
                     Ok(input) => app.set_input(slot, input),
@@ -395,7 +401,11 @@ impl ViewerApp {
             }
         }
         // A file replaces a kit body: the lists no longer describe what is shown.
-        let both_kit = self.pose.as_ref().and_then(|p| p.kit).zip(self.identity.as_ref().and_then(|i| i.kit));
+        let both_kit = self
+            .pose
+            .as_ref()
+            .and_then(|p| p.kit)
+            .zip(self.identity.as_ref().and_then(|i| i.kit));
         self.selection = both_kit.map(|(pose, identity)| KitSelection { identity, pose });
         self.refresh_inputs(true);
     }
@@ -635,9 +645,7 @@ impl ViewerApp {
         let identity = self.identity.as_ref()?.kit?;
         let pose = self.pose.as_ref()?.kit?;
         let samples = self.samples.as_ref().ok()?;
-        samples
-            .ground_truth(KitSelection { identity, pose })?
-            .ok()
+        samples.ground_truth(KitSelection { identity, pose })?.ok()
     }
 
     /// Both inputs (or a setting that affects both) changed.
@@ -774,7 +782,8 @@ impl ViewerApp {
         let gt = self.derived.ground_truth.as_deref();
         let errors = gt.and_then(|g| insight::vertex_errors(&mesh.positions, g));
         let pmd = gt.and_then(|g| npt_core::metrics::pmd(&mesh.positions, g));
-        let mean_distance = gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
+        let mean_distance =
+            gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
         let error_scale = errors.as_deref().map_or(0.0, insight::error_scale);
         self.result = Some(TransferResult {
             mesh,
@@ -888,11 +897,16 @@ impl ViewerApp {
                     );
                     self.set_input(slot, input);
                 }
-                Err(e) => self.message(Level::Error, format!("cannot load the {}: {e}", slot.name())),
+                Err(e) => self.message(
+                    Level::Error,
+                    format!("cannot load the {}: {e}", slot.name()),
+                ),
             },
             Loaded::Sequence { result, path } => match result {
                 Ok(seq) => self.set_animation(seq),
-                Err(e) => self.message(Level::Error, format!("cannot load {}: {e}", path.display())),
+                Err(e) => {
+                    self.message(Level::Error, format!("cannot load {}: {e}", path.display()))
+                }
             },
             Loaded::Exported { path, result } => match result {
                 Ok(()) => self.message(Level::Info, format!("exported {}", path.display())),
@@ -927,7 +941,9 @@ impl ViewerApp {
             let half = (hi - lo) * 0.5;
             (up.height(half), up.across(half))
         })
-        .fold((0.0, 0.0), |(h, a), (h2, a2)| (f32::max(h, h2), f32::max(a, a2)))
+        .fold((0.0, 0.0), |(h, a), (h2, a2)| {
+            (f32::max(h, h2), f32::max(a, a2))
+        })
     }
 
     /// Frames every viewport on the largest input, from the default angles.

@@ -4,8 +4,8 @@
 //! disk, a large glTF or a modal dialog never stalls the UI.
 
 use crate::animation::Sequence;
-use npt_core::transfer::UpAxis;
 use npt_core::mesh::load_mesh;
+use npt_core::transfer::UpAxis;
 use npt_core::Mesh;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, Sender};

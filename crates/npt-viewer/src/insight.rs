@@ -2,8 +2,8 @@
 //! (Fig. 12) and the per-vertex error against a known ground truth.
 
 use glam::Vec3;
-use npt_core::resample::SplitMix64;
 use npt_core::normalize::bbox_diagonal;
+use npt_core::resample::SplitMix64;
 use npt_core::Mesh;
 
 /// A random vertex order for a mesh: `perm[new] = old`.
@@ -107,7 +107,11 @@ pub fn heat(t: f32) -> [f32; 3] {
         [0.98, 0.85, 0.20],
         [0.85, 0.12, 0.10],
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 1.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
     let x = t * (STOPS.len() - 1) as f32;
     let i = (x as usize).min(STOPS.len() - 2);
     let f = x - i as f32;
@@ -207,7 +211,10 @@ mod tests {
 
     #[test]
     fn colour_ramps_stay_in_range() {
-        for c in index_colors(100).into_iter().chain((0..=10).map(|i| heat(i as f32 / 10.0))) {
+        for c in index_colors(100)
+            .into_iter()
+            .chain((0..=10).map(|i| heat(i as f32 / 10.0)))
+        {
             assert!(c.iter().all(|&x| (0.0..=1.0).contains(&x)), "{c:?}");
         }
         assert_eq!(heat(f32::NAN), heat(1.0));

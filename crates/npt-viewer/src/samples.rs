@@ -18,7 +18,9 @@ pub fn resolve_kit(explicit: Option<&Path>) -> PathBuf {
     if local.exists() {
         return local;
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..").join(KIT_FILE)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(KIT_FILE)
 }
 
 /// What the kit lists in the UI pick: the identity body (and its own pose), and the body that
@@ -130,7 +132,10 @@ impl Samples {
 
     /// The identity's body in the selection's pose: what a perfect transfer would output, in the
     /// kit's vertex order (which every kit mesh shares).
-    pub fn ground_truth(&self, selection: KitSelection) -> Option<Result<Vec<glam::Vec3>, KitError>> {
+    pub fn ground_truth(
+        &self,
+        selection: KitSelection,
+    ) -> Option<Result<Vec<glam::Vec3>, KitError>> {
         let pose = selection.target_pose()?;
         Some(
             self.kit

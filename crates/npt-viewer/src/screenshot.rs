@@ -89,7 +89,10 @@ impl Screenshots {
             self.pending = self.pending.saturating_sub(1);
             match save_png(&image, &path) {
                 Ok(()) => {
-                    out.push((Level::Info, format!("screenshot saved to {}", path.display())));
+                    out.push((
+                        Level::Info,
+                        format!("screenshot saved to {}", path.display()),
+                    ));
                     self.saved.push(path.clone());
                 }
                 Err(e) => out.push((Level::Error, crate::worker::chain(&e))),
@@ -109,8 +112,8 @@ pub fn save_png(image: &ColorImage, path: &Path) -> Result<(), ScreenshotError> 
         .iter()
         .flat_map(|c| c.to_srgba_unmultiplied())
         .collect();
-    let img = image::RgbaImage::from_raw(w as u32, h as u32, bytes)
-        .ok_or(ScreenshotError::Size(w, h))?;
+    let img =
+        image::RgbaImage::from_raw(w as u32, h as u32, bytes).ok_or(ScreenshotError::Size(w, h))?;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         // A missing folder surfaces as the write error below.
         let _ = std::fs::create_dir_all(dir);

@@ -9,7 +9,7 @@ use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_core::Backend;
 use npt_runtime::{load_weights, open_backend, BackendKind};
 use std::path::PathBuf;
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -105,10 +105,7 @@ impl Worker {
     }
 
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Reply> {
-        match self.replies.recv_timeout(timeout) {
-            Ok(r) => Some(r),
-            Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => None,
-        }
+        self.replies.recv_timeout(timeout).ok()
     }
 }
 
@@ -191,22 +188,22 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
 
         if let Some((id, identity, pose, options)) = single.take() {
             let t = Instant::now();
-            let reply = match transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options)
-            {
-                Ok(mut out) if !out.is_empty() => Reply::Single {
-                    id,
-                    positions: out.swap_remove(0),
-                    elapsed: t.elapsed(),
-                },
-                Ok(_) => Reply::Failed {
-                    id,
-                    message: "the backend returned no result".into(),
-                },
-                Err(e) => Reply::Failed {
-                    id,
-                    message: e.to_string(),
-                },
-            };
+            let reply =
+                match transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options) {
+                    Ok(mut out) if !out.is_empty() => Reply::Single {
+                        id,
+                        positions: out.swap_remove(0),
+                        elapsed: t.elapsed(),
+                    },
+                    Ok(_) => Reply::Failed {
+                        id,
+                        message: "the backend returned no result".into(),
+                    },
+                    Err(e) => Reply::Failed {
+                        id,
+                        message: e.to_string(),
+                    },
+                };
             if !send(reply) {
                 return;
             }
@@ -252,7 +249,13 @@ fn open(config: &WorkerConfig) -> Result<Opened, String> {
         npt_gpu::EngineOptions::default(),
     )
     .map_err(|e| chain(&e))?;
-    Ok((backend, loaded.path.display().to_string(), loaded.note))
+    // The file name and variant: a full path would push the panel wide and differ per machine.
+    let name = loaded.path.file_name().map_or_else(
+        || loaded.path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let label = format!("{name} ({})", loaded.weights.config().variant);
+    Ok((backend, label, loaded.note))
 }
 
 /// An error with its causes, "a: b: c", for the status line.

@@ -4,7 +4,8 @@
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use image::RgbaImage;
-use npt_viewer::{SampleChoice, ViewerApp, ViewerOptions};
+use npt_runtime::BackendKind;
+use npt_viewer::{SampleChoice, ViewerApp, ViewerOptions, WorkerConfig};
 use std::time::Duration;
 
 /// Transfer on the CPU backend of a 2-core machine takes about a second; a cold start of the
@@ -15,6 +16,12 @@ const SIZE: egui::Vec2 = egui::Vec2::new(1180.0, 620.0);
 fn harness(sample: usize) -> Harness<'static, ViewerApp> {
     let options = ViewerOptions {
         sample: Some(SampleChoice::Benchmark(sample)),
+        // The native CPU backend everywhere (a GPU machine would pick its GPU): same numbers
+        // for the snapshot on every machine.
+        worker: WorkerConfig {
+            backend: BackendKind::Cpu,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let mut h = Harness::builder()
@@ -47,7 +54,12 @@ fn covered(img: &RgbaImage) -> f64 {
     let bg = *img.get_pixel(2, 2);
     let n = img
         .pixels()
-        .filter(|p| (0..3).map(|c| (p[c] as i32 - bg[c] as i32).abs()).sum::<i32>() > 60)
+        .filter(|p| {
+            (0..3)
+                .map(|c| (p[c] as i32 - bg[c] as i32).abs())
+                .sum::<i32>()
+                > 60
+        })
         .count();
     n as f64 / (img.width() * img.height()) as f64
 }
@@ -58,7 +70,11 @@ fn mean_diff(a: &RgbaImage, b: &RgbaImage) -> f64 {
     let sum: u64 = a
         .pixels()
         .zip(b.pixels())
-        .map(|(p, q)| (0..3).map(|c| (p[c] as i64 - q[c] as i64).unsigned_abs()).sum::<u64>())
+        .map(|(p, q)| {
+            (0..3)
+                .map(|c| (p[c] as i64 - q[c] as i64).unsigned_abs())
+                .sum::<u64>()
+        })
         .sum();
     sum as f64 / (3 * a.width() * a.height()) as f64
 }
@@ -78,15 +94,23 @@ fn kit_pair_transfer_renders_the_result() {
     for (name, v) in [("pose", &pose), ("identity", &ident), ("result", &res)] {
         let c = covered(v);
         // A body fills roughly a fifth to a half of a viewport; the empty view is the grid only.
-        assert!(c > 0.08, "{name} viewport looks empty ({:.1}% covered)", c * 100.0);
+        assert!(
+            c > 0.08,
+            "{name} viewport looks empty ({:.1}% covered)",
+            c * 100.0
+        );
     }
     // The result is the identity's body in another pose, and heat-mapped: it must not look like
     // the identity viewport.
     let d = mean_diff(&ident, &res);
-    assert!(d > 8.0, "result viewport too close to the identity's (mean diff {d:.1})");
+    assert!(
+        d > 8.0,
+        "result viewport too close to the identity's (mean diff {d:.1})"
+    );
 
-    // Timings in the status bar change from run to run.
+    // Timings in the status bar change from run to run; the backend line names the machine's CPU.
     h.mask(layout.status.expand(2.0));
+    h.mask(layout.backend.expand(2.0));
     // Per-pixel YIQ threshold as kittest's default; a few hundred pixels (about 0.05% of the
     // window) may differ, for the CPU backend's threaded sums rounding differently.
     h.snapshot_options(
@@ -103,33 +127,56 @@ fn colour_by_vertex_index_toggle_changes_the_image() {
 
     h.get_by_label("Colour by vertex index").click();
     h.run();
-    assert!(h.state().settings().color_by_index, "the checkbox toggled the setting");
+    assert!(
+        h.state().settings().color_by_index,
+        "the checkbox toggled the setting"
+    );
     let after = h.render().expect("render");
 
     let layout = h.state().layout();
-    for (slot, name) in [(0, "pose"), (1, "identity")] {
+    for (slot, name) in [(0, "pose"), (1, "identity"), (2, "result")] {
         let r = layout.viewports[slot];
         let d = mean_diff(&crop(&before, r), &crop(&after, r));
-        assert!(d > 3.0, "{name} viewport did not change colour (mean diff {d:.2})");
+        assert!(
+            d > 3.0,
+            "{name} viewport did not change colour (mean diff {d:.2})"
+        );
     }
+    h.mask(layout.status.expand(2.0));
+    h.mask(layout.backend.expand(2.0));
+    h.snapshot_options(
+        "colour_by_index_1",
+        &SnapshotOptions::new().threshold(0.6).max_failed_pixels(400),
+    );
 }
 
 #[test]
 fn shuffling_the_identity_order_keeps_the_result_shape() {
     let mut h = harness(2);
     let plain = h.state().result().expect("result").mesh.positions.clone();
-    let identity = h.state().network_identity().expect("identity").positions.clone();
+    let identity = h
+        .state()
+        .network_identity()
+        .expect("identity")
+        .positions
+        .clone();
 
     h.get_by_label("Shuffle identity vertex order").click();
-    h.run();
+    // A few frames (not `run`: the spinner repaints while the transfer is out), then wait.
+    h.run_steps(2);
     settle(&mut h);
     let app = h.state();
     let shuffled_identity = &app.network_identity().expect("identity").positions;
     let shuffled = &app.result().expect("result").mesh.positions;
-    assert_ne!(&identity, shuffled_identity, "the order really changed");
+    assert!(
+        &identity != shuffled_identity,
+        "the identity order did not change"
+    );
 
     // Shuffled vertex j is original vertex perm[j]: the result must follow exactly that order.
-    let perm = app.identity_permutation().expect("a permutation while shuffled");
+    let perm = app
+        .identity_permutation()
+        .expect("a permutation while shuffled");
     let mut worst = 0f32;
     for (j, &i) in perm.iter().enumerate() {
         assert_eq!(shuffled_identity[j], identity[i as usize]);
@@ -137,5 +184,8 @@ fn shuffling_the_identity_order_keeps_the_result_shape() {
     }
     // The max-pool network is permutation-equivariant in the identity; only float summation
     // order differs.
-    assert!(worst < 1e-3, "result moved by {worst} when the identity order was shuffled");
+    assert!(
+        worst < 1e-3,
+        "result moved by {worst} when the identity order was shuffled"
+    );
 }

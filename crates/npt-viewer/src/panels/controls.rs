@@ -9,14 +9,12 @@ use std::path::PathBuf;
 
 pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
     egui::ScrollArea::vertical().show(ui, |ui| {
-        ui.heading("npt viewer");
-        ui.label("Puts the identity's body into the pose's pose (Neural Pose Transfer).");
-        ui.add_space(4.0);
+        ui.add_space(2.0);
         section(ui, "Inputs", |ui| inputs(app, ui));
         section(ui, "Body kit samples", |ui| kit_samples(app, ui));
-        section(ui, "Animation", |ui| animation(app, ui));
-        section(ui, "Transfer", |ui| transfer(app, ui));
         section(ui, "Understanding the model", |ui| insight(app, ui));
+        section(ui, "Transfer", |ui| transfer(app, ui));
+        section(ui, "Animation", |ui| animation(app, ui));
         section(ui, "View", |ui| view(app, ui));
         section(ui, "Export", |ui| export(app, ui));
     });
@@ -37,7 +35,7 @@ fn inputs(app: &mut ViewerApp, ui: &mut egui::Ui) {
             app.loader.pick_mesh(Slot::Identity);
         }
     });
-    ui.weak("OBJ, glTF or GLB; or drop files onto the pose / identity view.");
+    ui.weak("OBJ / glTF / GLB, or drop files on a view.");
     // A typed path works where no file dialog can open (no desktop portal, no zenity).
     ui.horizontal(|ui| {
         ui.add(
@@ -49,10 +47,16 @@ fn inputs(app: &mut ViewerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         let path = app.path_input.trim().to_string();
         let ok = !path.is_empty();
-        if ui.add_enabled(ok, egui::Button::new("Load as pose")).clicked() {
+        if ui
+            .add_enabled(ok, egui::Button::new("Load as pose"))
+            .clicked()
+        {
             app.loader.load_mesh(Slot::Pose, PathBuf::from(&path));
         }
-        if ui.add_enabled(ok, egui::Button::new("Load as identity")).clicked() {
+        if ui
+            .add_enabled(ok, egui::Button::new("Load as identity"))
+            .clicked()
+        {
             app.loader.load_mesh(Slot::Identity, PathBuf::from(&path));
         }
     });
@@ -73,7 +77,9 @@ fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
         let n = samples.kit.benchmark().len();
         let mut i = app.benchmark_index;
         ui.label("benchmark pair");
-        let r = ui.add(egui::DragValue::new(&mut i).range(0..=n.saturating_sub(1)));
+        let r = ui
+            .add(egui::DragValue::new(&mut i).range(0..=n.saturating_sub(1)))
+            .accessible_name("benchmark pair");
         if r.changed() {
             app.benchmark_pair(i);
         }
@@ -108,7 +114,9 @@ fn body_combo(ui: &mut egui::Ui, samples: &Samples, id: &str, value: &mut usize)
             for i in 0..samples.kit.identity_count() {
                 ui.selectable_value(value, i, samples.body_label(i));
             }
-        });
+        })
+        .response
+        .accessible_name(id);
 }
 
 fn pose_picker(
@@ -130,10 +138,13 @@ fn pose_picker(
                     let index = value.filter(|p| p.set == set).map_or(0, |p| p.index);
                     ui.selectable_value(value, Some(PoseRef::new(set, index)), set.as_str());
                 }
-            });
+            })
+            .response
+            .accessible_name(format!("{id} set"));
         if let Some(p) = value.as_mut() {
             let n = samples.kit.pose_set_len(p.set);
-            ui.add(egui::DragValue::new(&mut p.index).range(0..=n.saturating_sub(1)));
+            ui.add(egui::DragValue::new(&mut p.index).range(0..=n.saturating_sub(1)))
+                .accessible_name(format!("{id} number"));
         }
     });
 }
@@ -155,7 +166,12 @@ fn animation(app: &mut ViewerApp, ui: &mut egui::Ui) {
     let mut frame_to = None;
     let mut close = false;
     if let Some(a) = app.animation.as_mut() {
-        ui.label(format!("{} · {} frames · {} fps", a.sequence.name, a.len(), a.sequence.fps));
+        ui.label(format!(
+            "{} · {} frames · {} fps",
+            a.sequence.name,
+            a.len(),
+            a.sequence.fps
+        ));
         ui.horizontal(|ui| {
             let label = if a.playing { "Pause" } else { "Play" };
             if ui.button(label).clicked() {
@@ -193,7 +209,10 @@ fn animation(app: &mut ViewerApp, ui: &mut egui::Ui) {
 fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
         let can = app.network_identity().is_some() && app.derived.pose.is_some();
-        if ui.add_enabled(can, egui::Button::new("Transfer now")).clicked() {
+        if ui
+            .add_enabled(can, egui::Button::new("Transfer now"))
+            .clicked()
+        {
             app.transfer_now();
         }
         ui.checkbox(&mut app.settings.auto_transfer, "automatically");
@@ -201,7 +220,7 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ui.spinner();
         }
     });
-    match app.backend() {
+    let r = ui.vertical(|ui| match app.backend() {
         BackendStatus::Starting => {
             ui.weak("starting the network…");
         }
@@ -219,7 +238,8 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
         BackendStatus::Unavailable(e) => {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
-    }
+    });
+    app.layout.backend = r.response.rect;
     // Time per transfer and vertex counts are in the status bar.
 }
 
@@ -283,7 +303,10 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
 
 fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
-        if ui.checkbox(&mut app.settings.wireframe, "Wireframe").changed() {
+        if ui
+            .checkbox(&mut app.settings.wireframe, "Wireframe")
+            .changed()
+        {
             app.refresh_display();
         }
         if ui.checkbox(&mut app.settings.grid, "Ground grid").changed() {
@@ -291,7 +314,10 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
         }
     });
     ui.horizontal(|ui| {
-        if ui.checkbox(&mut app.settings.linked, "Link cameras").changed() && !app.settings.linked
+        if ui
+            .checkbox(&mut app.settings.linked, "Link cameras")
+            .changed()
+            && !app.settings.linked
         {
             // Unlinking starts every view from the shared camera.
             app.cameras = [app.cameras[0]; 3];
@@ -311,8 +337,11 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
             };
             let before = *value;
             ui.push_id(id, |ui| {
-                for (v, name) in [(UpChoice::Auto, "by file"), (UpChoice::Y, "Y"), (UpChoice::Z, "Z")]
-                {
+                for (v, name) in [
+                    (UpChoice::Auto, "by file"),
+                    (UpChoice::Y, "Y"),
+                    (UpChoice::Z, "Z"),
+                ] {
                     ui.selectable_value(value, v, name);
                 }
             });

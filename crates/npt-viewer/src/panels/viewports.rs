@@ -15,7 +15,8 @@ pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
     let avail = ui.available_size();
     let gap = ui.spacing().item_spacing.x;
     let width = ((avail.x - 2.0 * gap) / 3.0).max(50.0);
-    let header = 2.0 * ui.text_style_height(&egui::TextStyle::Body) + 2.0 * ui.spacing().item_spacing.y;
+    let header =
+        2.0 * ui.text_style_height(&egui::TextStyle::Body) + 2.0 * ui.spacing().item_spacing.y;
     let height = (avail.y - header).max(50.0);
     app.aspect = width / height;
 
@@ -173,7 +174,9 @@ fn uniform(
     CameraUniform {
         view_proj: (proj * view).to_cols_array_2d(),
         eye: eye.extend(1.0).to_array(),
-        light: light.extend(if vertex_colors { 1.0 } else { 0.0 }).to_array(),
+        light: light
+            .extend(if vertex_colors { 1.0 } else { 0.0 })
+            .to_array(),
         base: [r, g, b, 1.0],
         params: [0.0015, 0.0, 0.0, 0.0],
     }
@@ -226,7 +229,13 @@ fn heat_legend(app: &ViewerApp, painter: &egui::Painter, rect: Rect) {
     }
     let text = Color32::from_gray(210);
     let font = egui::FontId::proportional(12.0);
-    painter.text(bar.left_bottom() + Vec2::new(0.0, 2.0), egui::Align2::LEFT_TOP, "0", font.clone(), text);
+    painter.text(
+        bar.left_bottom() + Vec2::new(0.0, 2.0),
+        egui::Align2::LEFT_TOP,
+        "0",
+        font.clone(),
+        text,
+    );
     painter.text(
         bar.right_bottom() + Vec2::new(0.0, 2.0),
         egui::Align2::RIGHT_TOP,

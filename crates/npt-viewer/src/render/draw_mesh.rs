@@ -129,8 +129,14 @@ fn ground_grid(center: Vec3, half: Vec3, up: UpAxis) -> Vec<LineVertex> {
             (at(cu + t, cv - extent), at(cu + t, cv + extent)),
             (at(cu - extent, cv + t), at(cu + extent, cv + t)),
         ] {
-            lines.push(LineVertex { position: p, color: c });
-            lines.push(LineVertex { position: q, color: c });
+            lines.push(LineVertex {
+                position: p,
+                color: c,
+            });
+            lines.push(LineVertex {
+                position: q,
+                color: c,
+            });
         }
     }
     lines

@@ -349,7 +349,10 @@ impl ViewerRenderer {
         frame: &ViewFrame<'_>,
     ) {
         let (mesh_pipeline, line_pipeline) = (&self.mesh_pipeline, &self.line_pipeline);
-        let stale = self.views.get(&slot).is_none_or(|v| v.size != size.map(|s| s.max(1)));
+        let stale = self
+            .views
+            .get(&slot)
+            .is_none_or(|v| v.size != size.map(|s| s.max(1)));
         if stale {
             let mesh = self.views.remove(&slot).and_then(|v| v.mesh);
             let view = self.create_target(device, size.map(|s| s.max(1)), mesh);
@@ -465,6 +468,10 @@ fn upload(device: &wgpu::Device, m: &DrawMesh) -> GpuMesh {
             )
         }),
         grid: buffer("npt-viewer grid", bytemuck::cast_slice(&grid), vertex),
-        grid_count: if m.grid.is_empty() { 0 } else { grid.len() as u32 },
+        grid_count: if m.grid.is_empty() {
+            0
+        } else {
+            grid.len() as u32
+        },
     }
 }
