@@ -46,6 +46,7 @@ impl Clip {
     fn read(src: &Source, anim: &gltf::Animation) -> Result<Self, MeshError> {
         let mut channels = Vec::new();
         for ch in anim.channels() {
+            super::accessors::check_channel(src, &ch)?;
             let reader = ch.reader(|b| src.buffer(b));
             let times: Vec<f32> = reader
                 .read_inputs()

@@ -1,6 +1,7 @@
 //! glTF 2.0 (.gltf / .glb): static meshes, skinned or morphing animations sampled into pose
 //! sequences, and writers for static and morph-target-animated results.
 
+mod accessors;
 mod anim;
 mod images;
 mod read;

@@ -170,6 +170,7 @@ impl RawMesh {
         let mut material_of: Vec<(Option<usize>, usize)> = Vec::new();
         let mut shared: Vec<(usize, u32, usize)> = Vec::new();
         for prim in &tri_prims {
+            super::accessors::check_primitive(src, prim)?;
             raw.append(src, prim, &mut material_of, &mut shared)?;
         }
         if raw.surface.materials.is_empty() {
@@ -396,6 +397,7 @@ impl RawMesh {
         if self.influences == 0 {
             return Ok(None);
         }
+        super::accessors::check_skin(src, &skin)?;
         let ibm: Vec<Mat4> = match skin.reader(|b| src.buffer(b)).read_inverse_bind_matrices() {
             Some(it) => it.map(|m| Mat4::from_cols_array_2d(&m)).collect(),
             None => vec![Mat4::IDENTITY; skin.joints().len()],
