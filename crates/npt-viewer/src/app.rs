@@ -194,7 +194,6 @@ pub struct ViewerApp {
     pub(crate) backend: BackendStatus,
     pub(crate) loader: Loader,
     pub(crate) samples: Result<Samples, String>,
-    pub(crate) selection: Option<KitSelection>,
     pub(crate) benchmark_index: usize,
     rng: SplitMix64,
     pub(crate) pose: Option<Input>,
@@ -209,6 +208,8 @@ pub struct ViewerApp {
     pub(crate) views: [View; 3],
     pub(crate) cameras: [OrbitCamera; 3],
     fitted: Option<f32>,
+    /// Set when the cameras should be refitted; done by the viewports once they know their aspect.
+    pub(crate) fit_pending: bool,
     pub(crate) aspect: f32,
     pub(crate) messages: Vec<(Level, String)>,
     pub(crate) path_input: String,
@@ -239,7 +240,6 @@ impl ViewerApp {
             backend: BackendStatus::Starting,
             loader: Loader::new(wake),
             samples: Samples::load(options.kit.as_deref()),
-            selection: None,
             benchmark_index: 0,
             rng: SplitMix64::new(options.seed),
             pose: None,
@@ -254,6 +254,7 @@ impl ViewerApp {
             views: Default::default(),
             cameras: [OrbitCamera::default(); 3],
             fitted: None,
+            fit_pending: false,
             aspect: 0.75,
             messages: Vec::new(),
             path_input: String::new(),
@@ -400,13 +401,6 @@ impl ViewerApp {
                 self.identity = Some(input);
             }
         }
-        // A file replaces a kit body: the lists no longer describe what is shown.
-        let both_kit = self
-            .pose
-            .as_ref()
-            .and_then(|p| p.kit)
-            .zip(self.identity.as_ref().and_then(|i| i.kit));
-        self.selection = both_kit.map(|(pose, identity)| KitSelection { identity, pose });
         self.refresh_inputs(true);
     }
 
@@ -428,9 +422,19 @@ impl ViewerApp {
                 }
                 self.pose = Some(pair.pose);
                 self.identity = Some(pair.identity);
-                self.selection = Some(selection);
                 self.refresh_inputs(true);
             }
+            Err(e) => self.message(Level::Error, crate::worker::chain(&e)),
+        }
+    }
+
+    /// Shows one kit body as the pose or the identity; the other input stays.
+    pub fn set_kit_body(&mut self, slot: Slot, body: crate::inputs::KitBody) {
+        let Ok(samples) = &self.samples else {
+            return;
+        };
+        match samples.body(body) {
+            Ok(input) => self.set_input(slot, input),
             Err(e) => self.message(Level::Error, crate::worker::chain(&e)),
         }
     }
@@ -488,7 +492,6 @@ impl ViewerApp {
             kit: None,
             up: sequence.up,
         });
-        self.selection = None;
         self.animation = Some(Animation::new(sequence));
         self.refresh_inputs(true);
     }
@@ -498,10 +501,10 @@ impl ViewerApp {
         let Ok(samples) = &self.samples else {
             return;
         };
-        let body = self.selection.map_or(0, |s| s.pose.identity);
-        let start = self
-            .selection
-            .and_then(|s| s.pose.pose)
+        let kit_pose = self.pose.as_ref().and_then(|p| p.kit);
+        let body = kit_pose.map_or(0, |b| b.identity);
+        let start = kit_pose
+            .and_then(|b| b.pose)
             .unwrap_or(npt_body::PoseRef::new(npt_body::PoseSet::Unseen, 0));
         let n = samples.kit.pose_set_len(start.set).max(1);
         let poses: Vec<_> = (0..4)
@@ -924,7 +927,7 @@ impl ViewerApp {
             .fitted
             .is_none_or(|f| !(0.5..=2.0).contains(&(size / f.max(1e-9))));
         if size > 0.0 && far_off {
-            self.reset_view();
+            self.fit_pending = true;
         }
     }
 
@@ -952,6 +955,7 @@ impl ViewerApp {
         let cam = OrbitCamera::framing(height, across, self.aspect);
         self.cameras = [cam; 3];
         self.fitted = Some(height.max(across));
+        self.fit_pending = false;
     }
 
     pub(crate) fn draw_mesh(&mut self, slot: usize) -> Option<Arc<DrawMesh>> {

@@ -82,9 +82,9 @@ impl OrbitCamera {
     pub fn framing(height: f32, across: f32, aspect: f32) -> Self {
         let tan_y = (FOV_Y * 0.5).tan();
         let tan_x = tan_y * aspect.max(0.1);
-        // 1.1: a margin so hands and feet do not touch the viewport border; `+ across` puts the
-        // eye outside the body's depth.
-        let distance = (height / tan_y).max(across / tan_x) * 1.1 + across;
+        // 1.08: a margin so hands and feet do not touch the viewport border; the last term
+        // moves the eye back by the body's depth, a fraction of its width.
+        let distance = (height / tan_y).max(across / tan_x) * 1.08 + 0.3 * across;
         Self {
             distance: distance.max(1e-3),
             ..Self::default()

@@ -189,3 +189,120 @@ fn shuffling_the_identity_order_keeps_the_result_shape() {
         "result moved by {worst} when the identity order was shuffled"
     );
 }
+
+#[test]
+fn animation_frames_transfer_in_the_background_and_scrub() {
+    let mut h = harness(3);
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/samples/pose_animation.glb"
+    );
+    let mut seq = npt_viewer::animation::load_sequence(std::path::Path::new(path))
+        .expect("the shipped animated sample loads");
+    assert!(seq.frames.len() > 6, "{} frames", seq.frames.len());
+    // Every third frame, six in all: enough motion to see, quick to transfer.
+    seq.frames = seq.frames.into_iter().step_by(3).take(6).collect();
+    h.state_mut().set_animation(seq);
+    h.run_steps(2);
+    settle(&mut h);
+
+    let app = h.state();
+    let a = app.animation().expect("animation loaded");
+    assert_eq!(a.done(), a.len(), "the batch transferred every frame");
+    assert!(
+        !app.has_ground_truth(),
+        "no ground truth for a file's animation"
+    );
+    let first = app.result().expect("result").mesh.positions.clone();
+    let pose_rect = app.layout().viewports[0];
+    let before = h.render().expect("render");
+
+    // Scrub with the slider's keyboard-free path: the app's own frame setter.
+    h.state_mut().set_frame(5);
+    h.run();
+    let app = h.state();
+    let a = app.animation().expect("animation");
+    assert_eq!(a.frame, 5);
+    let shown = &app.result().expect("result").mesh.positions;
+    assert_eq!(
+        Some(shown),
+        a.results[5].as_ref(),
+        "frame 5 shows its batch result"
+    );
+    assert!(shown != &first, "a later frame gives another result");
+    let after = h.render().expect("render");
+    let d = mean_diff(&crop(&before, pose_rect), &crop(&after, pose_rect));
+    assert!(d > 0.5, "the pose viewport did not move (mean diff {d:.2})");
+
+    // Play advances frames (the harness steps 1/60 s; the animation runs at 30 fps).
+    h.get_by_label("Play").click();
+    let mut seen = std::collections::BTreeSet::new();
+    for _ in 0..12 {
+        h.run_steps(1);
+        seen.extend(h.state().animation().map(|a| a.frame));
+    }
+    assert!(h.state().animation().is_some_and(|a| a.playing));
+    assert!(seen.len() > 2, "playback showed frames {seen:?}");
+}
+
+/// A file dropped from the desktop, as egui-winit hands it over.
+#[derive(Debug)]
+struct Dropped(std::path::PathBuf);
+
+impl egui::DroppedFile for Dropped {
+    fn path(&self) -> &std::path::Path {
+        &self.0
+    }
+    fn bytes(&self) -> Result<Vec<u8>, String> {
+        std::fs::read(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+fn drop_file(h: &mut Harness<'static, ViewerApp>, slot: usize, path: std::path::PathBuf) {
+    let at = h.state().layout().viewports[slot].center();
+    h.hover_at(at);
+    h.step();
+    h.input_mut()
+        .dropped_files
+        .push(std::sync::Arc::new(Dropped(path)));
+    h.run_steps(2);
+    settle(h);
+}
+
+#[test]
+fn dropped_files_load_by_viewport_and_bad_files_show_an_error() {
+    let mut h = harness(4);
+
+    let sample = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/samples/identity.obj"
+    );
+    drop_file(&mut h, 1, sample.into());
+    let app = h.state();
+    let expected = npt_core::mesh::load_mesh(std::path::Path::new(sample)).expect("sample loads");
+    let identity = app.network_identity().expect("identity");
+    assert_eq!(
+        identity.positions, expected.positions,
+        "the drop replaced the identity"
+    );
+    assert!(
+        !app.has_ground_truth(),
+        "a file identity has no ground truth"
+    );
+    let result = app.result().expect("the dropped identity was transferred");
+    assert_eq!(result.mesh.vertex_count(), expected.vertex_count());
+
+    // A broken file on the pose viewport: an error in the UI, the old pose stays, no panic.
+    let bad = std::env::temp_dir().join(format!("npt-viewer-bad-{}.obj", std::process::id()));
+    std::fs::write(&bad, "v 0 0 0\nf 1 2 3\nthis is not a mesh\n").expect("temp file");
+    drop_file(&mut h, 0, bad.clone());
+    let _ = std::fs::remove_file(&bad);
+    let app = h.state();
+    let (level, text) = app.messages().last().expect("a message");
+    assert_eq!(*level, npt_viewer::app::Level::Error, "{text}");
+    assert!(text.contains("pose"), "{text}");
+    assert!(
+        app.result().is_some(),
+        "the previous result stays on screen"
+    );
+}

@@ -3,7 +3,7 @@
 
 use crate::app::{BackendStatus, UpChoice, ViewerApp};
 use crate::inputs::{KitBody, Slot};
-use crate::samples::{KitSelection, Samples};
+use crate::samples::Samples;
 use npt_body::{PoseRef, PoseSet};
 use std::path::PathBuf;
 
@@ -84,25 +84,43 @@ fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
             app.benchmark_pair(i);
         }
     });
-    let mut sel = app.selection.unwrap_or(KitSelection {
-        identity: KitBody {
+    // Each list shows the kit body on screen (or a default when that input is a file) and
+    // replaces only its own input.
+    let shown = |input: Option<&crate::inputs::Input>, default: KitBody| {
+        input.and_then(|i| i.kit).unwrap_or(default)
+    };
+    let identity = shown(
+        app.identity.as_ref(),
+        KitBody {
             identity: 0,
             pose: None,
         },
-        pose: KitBody {
+    );
+    let pose = shown(
+        app.pose.as_ref().filter(|_| app.animation.is_none()),
+        KitBody {
             identity: 1,
             pose: Some(PoseRef::new(PoseSet::Unseen, 0)),
         },
-    });
-    let before = sel;
-    ui.label("Identity");
-    body_combo(ui, &samples, "identity body", &mut sel.identity.identity);
-    pose_picker(ui, &samples, "identity pose", &mut sel.identity.pose, true);
-    ui.label("Pose");
-    body_combo(ui, &samples, "pose body", &mut sel.pose.identity);
-    pose_picker(ui, &samples, "pose", &mut sel.pose.pose, false);
-    if sel != before || (app.selection.is_none() && ui.button("Show these bodies").clicked()) {
-        app.set_selection(sel);
+    );
+    for (slot, title, mut body, allow_rest) in [
+        (Slot::Identity, "Identity", identity, true),
+        (Slot::Pose, "Pose", pose, false),
+    ] {
+        let before = body;
+        ui.label(title);
+        let id = slot.name();
+        body_combo(ui, &samples, &format!("{id} body"), &mut body.identity);
+        pose_picker(
+            ui,
+            &samples,
+            &format!("{id} pose"),
+            &mut body.pose,
+            allow_rest,
+        );
+        if body != before {
+            app.set_kit_body(slot, body);
+        }
     }
 }
 
@@ -163,46 +181,19 @@ fn animation(app: &mut ViewerApp, ui: &mut egui::Ui) {
             app.kit_animation();
         }
     });
-    let mut frame_to = None;
-    let mut close = false;
-    if let Some(a) = app.animation.as_mut() {
+    if let Some(a) = app.animation.as_ref() {
         ui.label(format!(
             "{} · {} frames · {} fps",
             a.sequence.name,
             a.len(),
             a.sequence.fps
         ));
-        ui.horizontal(|ui| {
-            let label = if a.playing { "Pause" } else { "Play" };
-            if ui.button(label).clicked() {
-                a.playing = !a.playing;
-            }
-            let mut f = a.frame;
-            let last = a.len().saturating_sub(1);
-            if ui
-                .add(egui::Slider::new(&mut f, 0..=last).text("frame"))
-                .changed()
-            {
-                a.playing = false;
-                frame_to = Some(f);
-            }
-        });
-        let (done, n) = (a.done(), a.len());
-        ui.add(
-            egui::ProgressBar::new(done as f32 / n.max(1) as f32)
-                .text(format!("transferred {done} / {n} frames")),
-        );
+        ui.weak("Play, pause and scrub under the viewports.");
         if ui.button("Close animation").clicked() {
-            close = true;
+            app.close_animation();
         }
     } else {
         ui.weak("No animation: open a skinned glTF with an animation, or try the kit pose walk.");
-    }
-    if let Some(f) = frame_to {
-        app.set_frame(f);
-    }
-    if close {
-        app.close_animation();
     }
 }
 
@@ -347,7 +338,7 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
             });
             if *value != before {
                 app.refresh_inputs(false);
-                app.reset_view();
+                app.fit_pending = true;
             }
         });
     }

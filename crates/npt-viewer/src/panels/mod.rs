@@ -3,4 +3,5 @@
 pub mod controls;
 pub mod drop;
 pub mod status;
+pub mod timeline;
 pub mod viewports;

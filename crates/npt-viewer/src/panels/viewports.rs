@@ -17,12 +17,21 @@ pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
     let width = ((avail.x - 2.0 * gap) / 3.0).max(50.0);
     let header =
         2.0 * ui.text_style_height(&egui::TextStyle::Body) + 2.0 * ui.spacing().item_spacing.y;
-    let height = (avail.y - header).max(50.0);
+    // An animation gets a timeline under the viewports.
+    let timeline = if app.animation.is_some() {
+        ui.spacing().interact_size.y + 2.0 * ui.spacing().item_spacing.y
+    } else {
+        0.0
+    };
+    let height = (avail.y - header - timeline).max(50.0);
     app.aspect = width / height;
+    if app.fit_pending {
+        app.reset_view();
+    }
 
     ui.horizontal_top(|ui| {
         for slot in 0..3 {
-            ui.allocate_ui(Vec2::new(width, avail.y), |ui| {
+            ui.allocate_ui(Vec2::new(width, height + header), |ui| {
                 ui.vertical(|ui| {
                     ui.set_width(width);
                     viewport(app, ui, slot, Vec2::new(width, height));
@@ -30,6 +39,9 @@ pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
             });
         }
     });
+    if app.animation.is_some() {
+        crate::panels::timeline::show(app, ui);
+    }
 }
 
 fn header_text(app: &ViewerApp, slot: usize) -> String {
