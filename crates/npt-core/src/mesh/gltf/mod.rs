@@ -18,9 +18,9 @@ pub use write::{save_gltf, sequence_to_gltf_bytes, to_gltf_bytes, GltfBuilder};
 use super::MeshError;
 use std::path::{Path, PathBuf};
 
-/// `gltf::Gltf::from_slice`, minus a panic: gltf-json 1.4's validation indexes the accessor list
-/// with a primitive's POSITION index before checking it (found by `cargo fuzz`), so that index is
-/// checked here first.
+/// `gltf::Gltf::from_slice`, minus its panics (found by `cargo fuzz`): gltf-json 1.4's validation
+/// indexes the accessor list with a primitive's POSITION index before checking it, and
+/// `Image::source` unwraps fields the spec requires but validation does not check.
 fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
     let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
     let root = raw.document.into_json();
@@ -39,6 +39,16 @@ fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
                     ));
                 }
             }
+        }
+    }
+    // gltf::Image::source() unwraps these (spec requirements that validation does not check).
+    for (i, img) in root.images.iter().enumerate() {
+        match (&img.buffer_view, &img.mime_type, &img.uri) {
+            (Some(_), None, _) => {
+                return Err(format!("image {i} is in a bufferView but has no mimeType"))
+            }
+            (None, _, None) => return Err(format!("image {i} has neither a uri nor a bufferView")),
+            _ => {}
         }
     }
     let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
