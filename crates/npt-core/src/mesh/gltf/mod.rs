@@ -19,8 +19,9 @@ use super::MeshError;
 use std::path::{Path, PathBuf};
 
 /// `gltf::Gltf::from_slice`, minus its panics (found by `cargo fuzz`): gltf-json 1.4's validation
-/// indexes the accessor list with a primitive's POSITION index before checking it, and
-/// `Image::source` unwraps fields the spec requires but validation does not check.
+/// indexes the accessor list with a primitive's POSITION index before checking it, and the
+/// gltf crate unwraps fields the spec requires but validation does not check (animation channel
+/// targets, image sources).
 fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
     let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
     let root = raw.document.into_json();
@@ -38,6 +39,24 @@ fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
                         index.value()
                     ));
                 }
+            }
+        }
+    }
+    // gltf-json validates an animation's samplers but not its channels' targets, which the
+    // gltf crate then unwraps.
+    for (a, anim) in root.animations.iter().enumerate() {
+        for (c, ch) in anim.channels.iter().enumerate() {
+            if ch.target.node.value() >= root.nodes.len() {
+                return Err(format!(
+                    "animation {a} channel {c} targets node {}, the file has {}",
+                    ch.target.node.value(),
+                    root.nodes.len()
+                ));
+            }
+            if matches!(ch.target.path, gltf::json::validation::Checked::Invalid) {
+                return Err(format!(
+                    "animation {a} channel {c} targets an unknown property"
+                ));
             }
         }
     }
