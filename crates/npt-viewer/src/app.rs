@@ -921,8 +921,7 @@ impl ViewerApp {
 
     /// Refits the cameras when the scene's size changed a lot (first load, other units).
     fn maybe_refit(&mut self) {
-        let (h, a) = self.scene_half_extent();
-        let size = h.max(a);
+        let size = self.scene_size();
         let far_off = self
             .fitted
             .is_none_or(|f| !(0.5..=2.0).contains(&(size / f.max(1e-9))));
@@ -931,30 +930,35 @@ impl ViewerApp {
         }
     }
 
-    /// Half height and half horizontal extent of the largest input, each in its own up axis.
-    fn scene_half_extent(&self) -> (f32, f32) {
-        [
-            (self.derived.pose.as_ref(), self.up_of(POSE)),
-            (self.derived.identity.as_ref(), self.up_of(IDENTITY)),
-        ]
-        .into_iter()
-        .filter_map(|(m, up)| m.map(|m| (m, up)))
-        .map(|(m, up)| {
-            let (lo, hi) = m.bounds();
-            let half = (hi - lo) * 0.5;
-            (up.height(half), up.across(half))
-        })
-        .fold((0.0, 0.0), |(h, a), (h2, a2)| {
-            (f32::max(h, h2), f32::max(a, a2))
-        })
+    /// Size of the larger input (half its bounding-box diagonal).
+    fn scene_size(&self) -> f32 {
+        [self.derived.pose.as_ref(), self.derived.identity.as_ref()]
+            .into_iter()
+            .flatten()
+            .map(|m| {
+                let (lo, hi) = m.bounds();
+                (hi - lo).length() * 0.5
+            })
+            .fold(0.0, f32::max)
     }
 
-    /// Frames every viewport on the largest input, from the default angles.
+    /// Frames every viewport on both inputs (each around its own centre, in its own up axis),
+    /// from the default angles.
     pub fn reset_view(&mut self) {
-        let (height, across) = self.scene_half_extent();
-        let cam = OrbitCamera::framing(height, across, self.aspect);
+        let mut points = Vec::new();
+        for (mesh, up) in [
+            (self.derived.pose.as_ref(), self.up_of(POSE)),
+            (self.derived.identity.as_ref(), self.up_of(IDENTITY)),
+        ] {
+            if let Some(m) = mesh {
+                let (lo, hi) = m.bounds();
+                let c = (lo + hi) * 0.5;
+                points.extend(m.positions.iter().map(|&p| up.canonical(p - c)));
+            }
+        }
+        let cam = OrbitCamera::framing(points, self.aspect);
         self.cameras = [cam; 3];
-        self.fitted = Some(height.max(across));
+        self.fitted = Some(self.scene_size());
         self.fit_pending = false;
     }
 
@@ -992,6 +996,21 @@ impl ViewerApp {
     /// Whether the result viewport shows the error heat map now.
     pub fn showing_heat_map(&self) -> bool {
         self.settings.heat_map && self.result.as_ref().is_some_and(|r| r.errors.is_some())
+    }
+
+    /// The result as it should be saved: the identity's own vertex order (undoing the shuffle),
+    /// faces, UVs and materials.
+    pub fn export_mesh(&self) -> Option<Mesh> {
+        let r = self.result.as_ref()?;
+        let identity = self.identity.as_ref()?;
+        let mut positions = r.mesh.positions.clone();
+        if let Some(p) = &self.derived.identity_perm {
+            for (j, &o) in p.iter().enumerate() {
+                positions[o as usize] = r.mesh.positions[j];
+            }
+        }
+        (positions.len() == identity.mesh.vertex_count())
+            .then(|| identity.mesh.with_positions(positions))
     }
 
     pub fn has_ground_truth(&self) -> bool {

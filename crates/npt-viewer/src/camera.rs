@@ -15,8 +15,8 @@ pub trait UpAxisExt {
     fn front(self) -> Vec3;
     /// Height of `v` along the up axis.
     fn height(self, v: Vec3) -> f32;
-    /// Largest horizontal component of `v`.
-    fn across(self, v: Vec3) -> f32;
+    /// `v` in a Z-up frame with the body's front towards -Y: (left-right, front-back, height).
+    fn canonical(self, v: Vec3) -> Vec3;
 }
 
 impl UpAxisExt for UpAxis {
@@ -41,10 +41,10 @@ impl UpAxisExt for UpAxis {
         }
     }
 
-    fn across(self, v: Vec3) -> f32 {
+    fn canonical(self, v: Vec3) -> Vec3 {
         match self {
-            UpAxis::Y => v.x.abs().max(v.z.abs()),
-            UpAxis::Z => v.x.abs().max(v.y.abs()),
+            UpAxis::Y => Vec3::new(v.x, v.z, v.y),
+            UpAxis::Z => v,
         }
     }
 }
@@ -77,18 +77,22 @@ impl Default for OrbitCamera {
 }
 
 impl OrbitCamera {
-    /// A camera that frames a body of half-height `height` and horizontal half-extent `across`
-    /// in a viewport of `aspect` (width / height), from the default angles.
-    pub fn framing(height: f32, across: f32, aspect: f32) -> Self {
-        let tan_y = (FOV_Y * 0.5).tan();
+    /// A camera at the default angles that frames `points` (relative to the orbit centre, Z up,
+    /// front towards -Y: see [`UpAxisExt::canonical`]) in a viewport of `aspect` (width / height).
+    pub fn framing(points: impl IntoIterator<Item = Vec3>, aspect: f32) -> Self {
+        let cam = Self::default();
+        let (right, screen_up) = cam.screen_axes(UpAxis::Z);
+        let toward_eye = cam.eye_direction(UpAxis::Z);
+        // 1.06: a margin so hands and feet do not touch the viewport border.
+        let tan_y = (FOV_Y * 0.5).tan() / 1.06;
         let tan_x = tan_y * aspect.max(0.1);
-        // 1.08: a margin so hands and feet do not touch the viewport border; the last term
-        // moves the eye back by the body's depth, a fraction of its width.
-        let distance = (height / tan_y).max(across / tan_x) * 1.08 + 0.3 * across;
-        Self {
-            distance: distance.max(1e-3),
-            ..Self::default()
-        }
+        // Every point must project inside the view: |x| <= (D - z) tan_x, the same for y.
+        let distance = points.into_iter().fold(1e-3f32, |d, c| {
+            let z = c.dot(toward_eye);
+            d.max(z + c.dot(right).abs() / tan_x)
+                .max(z + c.dot(screen_up).abs() / tan_y)
+        });
+        Self { distance, ..cam }
     }
 
     /// Unit vector from the target to the eye.
@@ -171,17 +175,23 @@ mod tests {
 
     #[test]
     fn framing_keeps_a_tall_box_inside_the_view() {
-        let cam = OrbitCamera::framing(0.9, 0.4, 0.7);
-        let cam = OrbitCamera {
-            yaw: 0.0,
-            pitch: 0.0,
-            ..cam
-        };
+        let half = Vec3::new(0.4, 0.15, 0.9);
+        let corners: Vec<Vec3> = (0..8)
+            .map(|k| {
+                let sign = |bit: u32| if k & bit == 0 { -1.0 } else { 1.0 };
+                Vec3::new(sign(1) * half.x, sign(2) * half.y, sign(4) * half.z)
+            })
+            .collect();
+        let cam = OrbitCamera::framing(corners.iter().copied(), 0.7);
         let (view, proj, _) = cam.matrices(Vec3::ZERO, UpAxis::Z, 0.7);
-        for corner in [Vec3::new(0.4, 0.0, 0.9), Vec3::new(-0.4, 0.0, -0.9)] {
+        let mut widest = 0f32;
+        for &corner in &corners {
             let p = proj.project_point3(view.transform_point3(corner));
             assert!(p.x.abs() < 1.0 && p.y.abs() < 1.0, "{p}");
+            widest = widest.max(p.x.abs()).max(p.y.abs());
         }
+        // Tight, not just inside: the box reaches the margin on one side.
+        assert!(widest > 0.85, "{widest}");
     }
 
     #[test]

@@ -204,7 +204,7 @@ impl Loader {
     }
 
     /// Save dialog, then `save_mesh` (the format follows the chosen extension).
-    pub fn export(&mut self, mesh: Mesh, suggested: String) {
+    pub fn export(&mut self, mesh: Mesh, up: UpAxis, suggested: String) {
         self.spawn(move || {
             let path = rfd::FileDialog::new()
                 .set_title("Export the result")
@@ -216,15 +216,57 @@ impl Loader {
             let Some(path) = path else {
                 return Loaded::Cancelled;
             };
-            let result = export_mesh(&mesh, &path);
+            let result = export_mesh(&mesh, up, &path);
             Loaded::Exported { path, result }
         });
     }
 }
 
-/// Writes the result with normals (viewers and DCC tools shade it right away).
-pub fn export_mesh(mesh: &Mesh, path: &Path) -> Result<(), String> {
+/// Writes the result with normals (viewers and DCC tools shade it right away). As `npt transfer`:
+/// glTF files are written Y up (the specification) whatever the identity's axis `up`; OBJ files
+/// keep the identity's axes.
+pub fn export_mesh(mesh: &Mesh, up: UpAxis, path: &Path) -> Result<(), String> {
     let mut m = mesh.clone();
+    let gltf = matches!(npt_core::mesh::extension_of(path).as_str(), "gltf" | "glb");
+    if gltf && up == UpAxis::Z {
+        for p in &mut m.positions {
+            *p = UpAxis::Y.from_network(*p);
+        }
+    }
     m.normals = Some(m.compute_normals());
     npt_core::mesh::save_mesh(&m, path).map_err(|e| crate::worker::chain(&e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn export_writes_a_mesh_that_loads_back_and_bad_files_are_errors() {
+        let dir = std::env::temp_dir().join(format!("npt-viewer-inputs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let mesh = Mesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
+            triangles: vec![[0, 1, 2], [0, 2, 3], [0, 3, 1], [1, 3, 2]],
+            ..Mesh::default()
+        };
+        for ext in ["obj", "glb"] {
+            let path = dir.join(format!("result.{ext}"));
+            export_mesh(&mesh, UpAxis::Z, &path).expect("export");
+            let back = load_input(&path).expect("reload");
+            assert_eq!(back.mesh.vertex_count(), 4);
+            assert_eq!(back.up, up_of_file(&path));
+            // Z up in the viewer is Y up in a glTF file: +Z (vertex 3) comes back as +Y.
+            let top = back.mesh.positions[3];
+            let expected = if ext == "glb" { Vec3::Y } else { Vec3::Z };
+            assert!((top - expected).length() < 1e-6, "{ext}: {top}");
+        }
+        let bad = dir.join("bad.obj");
+        std::fs::write(&bad, "f 1 2 3\n").expect("write");
+        assert!(load_input(&bad).is_err());
+        assert!(load_input(&dir.join("missing.obj")).is_err());
+        assert!(export_mesh(&mesh, UpAxis::Z, &dir.join("result.txt")).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

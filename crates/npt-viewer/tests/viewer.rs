@@ -188,6 +188,16 @@ fn shuffling_the_identity_order_keeps_the_result_shape() {
         worst < 1e-3,
         "result moved by {worst} when the identity order was shuffled"
     );
+
+    // Export undoes the shuffle: the file has the identity's own vertex order.
+    let exported = app.export_mesh().expect("a result to export");
+    let worst = exported
+        .positions
+        .iter()
+        .zip(&plain)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0f32, f32::max);
+    assert!(worst < 1e-3, "exported result is off by {worst}");
 }
 
 #[test]

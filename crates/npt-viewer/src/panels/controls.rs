@@ -347,14 +347,15 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
 
 fn export(app: &mut ViewerApp, ui: &mut egui::Ui) {
     ui.horizontal(|ui| {
-        let result = app.result().map(|r| r.mesh.clone());
+        let can = app.result().is_some();
         if ui
-            .add_enabled(result.is_some(), egui::Button::new("Export result…"))
+            .add_enabled(can, egui::Button::new("Export result…"))
             .on_hover_text("OBJ, glTF or GLB, by the file name's extension")
             .clicked()
         {
-            if let Some(m) = result {
-                app.loader.export(m, "result.obj".into());
+            if let Some(m) = app.export_mesh() {
+                let up = app.up_of(crate::app::IDENTITY);
+                app.loader.export(m, up, "result.obj".into());
             }
         }
         if ui.button("Screenshot").clicked() {

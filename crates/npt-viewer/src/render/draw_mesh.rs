@@ -18,11 +18,14 @@ pub struct MeshVertex {
 #[derive(Debug, Clone, Copy, Pod, Zeroable)]
 pub struct LineVertex {
     pub position: [f32; 3],
-    /// rgb: linear colour; a: 1 when the line is lifted towards the eye (wireframe).
+    /// Linear colour and opacity.
     pub color: [f32; 4],
+    /// 1 when the line is pulled towards the eye (a wireframe over its own surface), 0 otherwise.
+    pub lift: f32,
 }
 
-const WIRE_COLOR: [f32; 4] = [0.02, 0.02, 0.03, 1.0];
+/// Translucent: a body has ~40k edges, which drawn opaque would hide the shading.
+const WIRE_COLOR: [f32; 4] = [0.0, 0.0, 0.0, 0.35];
 
 /// A mesh ready for upload. `version` changes whenever the contents do, so the GPU side re-uploads
 /// only then.
@@ -68,6 +71,7 @@ impl DrawMesh {
                 .map(|i| LineVertex {
                     position: mesh.positions[i as usize].to_array(),
                     color: WIRE_COLOR,
+                    lift: 1.0,
                 })
                 .collect()
         } else {
@@ -121,22 +125,21 @@ fn ground_grid(center: Vec3, half: Vec3, up: UpAxis) -> Vec<LineVertex> {
     for k in -n..=n {
         let t = k as f32 * spacing;
         let c = if k == 0 {
-            [0.30, 0.30, 0.33, 0.0]
+            [0.30, 0.30, 0.33, 1.0]
         } else {
-            [0.13, 0.13, 0.15, 0.0]
+            [0.13, 0.13, 0.15, 1.0]
         };
         for (p, q) in [
             (at(cu + t, cv - extent), at(cu + t, cv + extent)),
             (at(cu - extent, cv + t), at(cu + extent, cv + t)),
         ] {
-            lines.push(LineVertex {
-                position: p,
-                color: c,
-            });
-            lines.push(LineVertex {
-                position: q,
-                color: c,
-            });
+            for position in [p, q] {
+                lines.push(LineVertex {
+                    position,
+                    color: c,
+                    lift: 0.0,
+                });
+            }
         }
     }
     lines

@@ -183,7 +183,12 @@ impl ViewerRenderer {
             cache: None,
         });
 
-        let line_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4];
+        let line_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4, 2 => Float32];
+        let line_target = [Some(wgpu::ColorTargetState {
+            format: SCENE_FORMAT,
+            blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
         let line_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("npt-viewer lines"),
             layout: Some(&scene_layout),
@@ -207,7 +212,7 @@ impl ViewerRenderer {
                 module: &module,
                 entry_point: Some("fs_line"),
                 compilation_options: Default::default(),
-                targets: &scene_target,
+                targets: &line_target,
             }),
             multiview_mask: None,
             cache: None,

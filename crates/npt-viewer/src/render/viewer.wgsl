@@ -59,27 +59,29 @@ fn fs_mesh(i: MeshOut) -> @location(0) vec4<f32> {
 
 struct LineIn {
     @location(0) position: vec3<f32>,
-    // rgb: colour (linear); a: 1 lifts the line towards the eye (wireframe over its own surface).
+    // Linear colour and opacity.
     @location(1) color: vec4<f32>,
+    // 1 pulls the line towards the eye (a wireframe over its own surface), 0 leaves it.
+    @location(2) lift: f32,
 };
 
 struct LineOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) color: vec3<f32>,
+    @location(0) color: vec4<f32>,
 };
 
 @vertex
 fn vs_line(v: LineIn) -> LineOut {
     var o: LineOut;
-    let lifted = mix(v.position, cam.eye.xyz, cam.params.x * v.color.a);
+    let lifted = mix(v.position, cam.eye.xyz, cam.params.x * v.lift);
     o.clip = cam.view_proj * vec4<f32>(lifted, 1.0);
-    o.color = v.color.rgb;
+    o.color = v.color;
     return o;
 }
 
 @fragment
 fn fs_line(i: LineOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(i.color, 1.0);
+    return i.color;
 }
 
 // ---- blit: offscreen target -> egui's pass (one triangle that covers the callback's viewport) ----
