@@ -496,7 +496,8 @@ impl ViewerApp {
         self.refresh_inputs(true);
     }
 
-    /// A built-in animation from the kit: the current pose body walking through a few poses.
+    /// A built-in animation from the kit: the current pose body walking through a few poses
+    /// (posed on a loader thread: 48 skinned meshes take a moment).
     pub fn kit_animation(&mut self) {
         let Ok(samples) = &self.samples else {
             return;
@@ -510,10 +511,9 @@ impl ViewerApp {
         let poses: Vec<_> = (0..4)
             .map(|k| npt_body::PoseRef::new(start.set, (start.index + 7 * k) % n))
             .collect();
-        match crate::animation::kit_pose_walk(&samples.kit, body, &poses, 12, 24.0) {
-            Ok(seq) => self.set_animation(seq),
-            Err(e) => self.message(Level::Error, e),
-        }
+        let kit = samples.kit.clone();
+        self.loader
+            .make_sequence(move || crate::animation::kit_pose_walk(&kit, body, &poses, 12, 24.0));
     }
 
     pub fn close_animation(&mut self) {

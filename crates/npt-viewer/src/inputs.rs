@@ -174,6 +174,17 @@ impl Loader {
         });
     }
 
+    /// A sequence computed off the UI thread (the kit pose walk).
+    pub fn make_sequence(
+        &mut self,
+        make: impl FnOnce() -> Result<Sequence, String> + Send + 'static,
+    ) {
+        self.spawn(move || Loaded::Sequence {
+            path: PathBuf::from("kit pose walk"),
+            result: make(),
+        });
+    }
+
     /// The file dialog, then the load; nothing happens when the dialog is cancelled.
     pub fn pick_mesh(&mut self, slot: Slot) {
         self.spawn(move || {

@@ -316,3 +316,16 @@ fn dropped_files_load_by_viewport_and_bad_files_show_an_error() {
         "the previous result stays on screen"
     );
 }
+
+#[test]
+fn kit_pose_walk_button_makes_an_animation_and_transfers_every_frame() {
+    let mut h = harness(5);
+    h.get_by_label("Kit pose walk").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    let a = app.animation().expect("the button loaded an animation");
+    assert_eq!(a.len(), 48, "4 poses x 12 steps");
+    assert_eq!(a.done(), a.len());
+    assert!(app.result().is_some());
+}
