@@ -147,7 +147,8 @@ fn bench() -> Result<()> {
 }
 
 /// `cargo xtask screenshot [PATH] [VIEWER ARGS...]`: runs the release viewer in a virtual X server
-/// (software Vulkan where there is no GPU), waits for the first transfer, saves the window as PNG.
+/// (software Vulkan where there is no GPU), waits for the first transfer, saves the window as PNG
+/// (default `docs/viewer.png`, benchmark pair 0 with its heat map).
 fn screenshot() -> Result<()> {
     let mut args: Vec<String> = std::env::args().skip(2).collect();
     let path = if args.first().is_some_and(|a| !a.starts_with('-')) {
@@ -159,7 +160,9 @@ fn screenshot() -> Result<()> {
         .iter()
         .any(|a| a == "--sample" || a == "--pose" || a == "--identity")
     {
-        args.extend(["--sample".into(), "random".into()]);
+        // The benchmark's first pair (a seen pose) with its error heat map: the transfer, and how
+        // far it is from the ground truth. `--sample random` draws another.
+        args.extend(["--sample".into(), "0".into(), "--heat-map".into()]);
     }
     if Command::new("xvfb-run").arg("--help").output().is_err() {
         bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");

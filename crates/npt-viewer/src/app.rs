@@ -63,6 +63,8 @@ pub struct ViewerOptions {
     pub screenshot: Option<PathBuf>,
     /// Seeds "random pair" (and `SampleChoice::Random`).
     pub seed: u64,
+    /// Initial switches (colouring, wireframe, …).
+    pub settings: Settings,
 }
 
 /// Up axis of one input as chosen in the UI.
@@ -245,7 +247,7 @@ impl ViewerApp {
             pose: None,
             identity: None,
             animation: None,
-            settings: Settings::default(),
+            settings: options.settings.clone(),
             derived: Derived::default(),
             result: None,
             next_job: 1,

@@ -1,7 +1,7 @@
 //! `npt-viewer`: the desktop viewer.
 
 use clap::Parser;
-use npt_viewer::{SampleChoice, ViewerApp, ViewerOptions, WorkerConfig};
+use npt_viewer::{SampleChoice, Settings, ViewerApp, ViewerOptions, WorkerConfig};
 use std::path::PathBuf;
 
 /// Desktop viewer for Neural Pose Transfer: load a pose mesh and an identity mesh (or kit samples)
@@ -39,6 +39,15 @@ struct Args {
     /// GPU adapter for the network, by a substring of its name.
     #[arg(long, env = "NPT_ADAPTER")]
     adapter: Option<String>,
+    /// Start with the error heat map on (kit pairs).
+    #[arg(long)]
+    heat_map: bool,
+    /// Start with colours by vertex index.
+    #[arg(long)]
+    color_by_index: bool,
+    /// Start with the wireframe on.
+    #[arg(long)]
+    wireframe: bool,
     /// Save a PNG of the window once the first transfer is shown, then exit.
     #[arg(long)]
     screenshot: Option<PathBuf>,
@@ -76,6 +85,12 @@ fn main() -> Result<(), eframe::Error> {
         },
         screenshot: args.screenshot,
         seed: args.seed,
+        settings: Settings {
+            heat_map: args.heat_map,
+            color_by_index: args.color_by_index,
+            wireframe: args.wireframe,
+            ..Settings::default()
+        },
     };
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()

@@ -103,12 +103,20 @@ fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
             pose: Some(PoseRef::new(PoseSet::Unseen, 0)),
         },
     );
-    for (slot, title, mut body, allow_rest) in [
-        (Slot::Identity, "Identity", identity, true),
-        (Slot::Pose, "Pose", pose, false),
+    let from_kit = |input: Option<&crate::inputs::Input>| input.is_some_and(|i| i.kit.is_some());
+    let identity_kit = from_kit(app.identity.as_ref());
+    let pose_kit = from_kit(app.pose.as_ref()) && app.animation.is_none();
+    for (slot, title, mut body, allow_rest, on_screen) in [
+        (Slot::Identity, "Identity", identity, true, identity_kit),
+        (Slot::Pose, "Pose", pose, false, pose_kit),
     ] {
         let before = body;
-        ui.label(title);
+        if on_screen {
+            ui.label(title);
+        } else {
+            // The lists show a default, not what is on screen: say so.
+            ui.label(format!("{title} (pick to replace what is shown)"));
+        }
         let id = slot.name();
         body_combo(ui, &samples, &format!("{id} body"), &mut body.identity);
         pose_picker(

@@ -227,6 +227,15 @@ fn heat_legend(app: &ViewerApp, painter: &egui::Painter, rect: Rect) {
         Pos2::new(rect.left() + 12.0, rect.bottom() - 30.0),
         Vec2::new((rect.width() - 24.0).min(220.0), 10.0),
     );
+    // A dark backdrop keeps the text readable over the mesh.
+    painter.rect_filled(
+        Rect::from_min_max(
+            Pos2::new(bar.left() - 6.0, bar.top() - 20.0),
+            Pos2::new(bar.right() + 6.0, bar.bottom() + 18.0),
+        ),
+        4.0,
+        Color32::from_black_alpha(160),
+    );
     let steps = 32;
     for k in 0..steps {
         let t = k as f32 / (steps - 1) as f32;
