@@ -712,6 +712,24 @@ impl ViewerApp {
         }
     }
 
+    /// The pose-noise slider: Gaussian noise of `percent`% of the pose's bounding-box diagonal.
+    pub fn set_noise_percent(&mut self, percent: f32) {
+        let p = if percent.is_finite() {
+            percent.max(0.0)
+        } else {
+            0.0
+        };
+        if p != self.settings.noise_percent {
+            self.settings.noise_percent = p;
+            self.refresh_pose_settings();
+        }
+    }
+
+    /// The pose as the network sees it (after noise and the optional shuffle).
+    pub fn network_pose(&self) -> Option<&Mesh> {
+        self.derived.pose.as_ref()
+    }
+
     /// Only colours or drawing options changed.
     pub(crate) fn refresh_display(&mut self) {
         for v in &mut self.views {

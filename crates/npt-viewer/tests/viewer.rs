@@ -329,3 +329,40 @@ fn kit_pose_walk_button_makes_an_animation_and_transfers_every_frame() {
     assert_eq!(a.done(), a.len());
     assert!(app.result().is_some());
 }
+
+#[test]
+fn pose_noise_perturbs_the_pose_by_the_chosen_sigma_and_reruns_the_transfer() {
+    let mut h = harness(6);
+    let clean = h.state().network_pose().expect("pose").positions.clone();
+    let before = h.state().result().expect("result").mesh.positions.clone();
+
+    h.state_mut().set_noise_percent(2.0);
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    let noisy = &app.network_pose().expect("pose").positions;
+    let (lo, hi) = npt_core::normalize::bounds(&clean);
+    let sigma = (hi - lo).length() * 0.02;
+    let rms = (noisy
+        .iter()
+        .zip(&clean)
+        .map(|(a, b)| (*a - *b).length_squared())
+        .sum::<f32>()
+        / (3 * clean.len()) as f32)
+        .sqrt();
+    assert!(
+        (rms / sigma - 1.0).abs() < 0.05,
+        "rms {rms} for sigma {sigma}"
+    );
+    let after = &app.result().expect("result").mesh.positions;
+    let moved = after
+        .iter()
+        .zip(&before)
+        .map(|(a, b)| (*a - *b).length())
+        .fold(0f32, f32::max);
+    assert!(moved > 1e-4, "the noisy pose was not transferred");
+    assert!(
+        app.result().expect("result").pmd.is_some(),
+        "ground truth stays known"
+    );
+}

@@ -267,12 +267,13 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
         app.refresh_pose_settings();
     }
     ui.label("Pose noise (σ, % of bbox diagonal)");
+    let mut noise = app.settings.noise_percent;
     if ui
-        .add(egui::Slider::new(&mut app.settings.noise_percent, 0.0..=3.0).step_by(0.05))
+        .add(egui::Slider::new(&mut noise, 0.0..=3.0).step_by(0.05))
         .on_hover_text("Gaussian noise on the pose vertices (paper Fig. 12)")
         .changed()
     {
-        app.refresh_pose_settings();
+        app.set_noise_percent(noise);
     }
     let has_gt = app.has_ground_truth();
     if ui
