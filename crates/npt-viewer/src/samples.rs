@@ -3,7 +3,6 @@
 
 use crate::inputs::{Input, KitBody};
 use npt_body::{Kit, KitError, PoseRef, PoseSet};
-use npt_core::resample::SplitMix64;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -122,12 +121,6 @@ impl Samples {
                 pose: Some(p.pose),
             },
         })
-    }
-
-    /// A benchmark pair drawn by `rng`.
-    pub fn random_selection(&self, rng: &mut SplitMix64) -> Option<KitSelection> {
-        let n = self.kit.benchmark().len();
-        (n > 0).then(|| self.benchmark_selection(rng.below(n as u64) as usize))?
     }
 
     /// The identity's body in the selection's pose: what a perfect transfer would output, in the

@@ -15,7 +15,6 @@ pub struct Screenshots {
     auto_requested: bool,
     tx: Sender<Shot>,
     rx: Receiver<Shot>,
-    pending: usize,
     count: usize,
     /// Paths written so far (newest last).
     pub saved: Vec<PathBuf>,
@@ -41,7 +40,6 @@ impl Screenshots {
             auto_requested: false,
             tx,
             rx,
-            pending: 0,
             count: 0,
             saved: Vec::new(),
         }
@@ -62,15 +60,10 @@ impl Screenshots {
     pub fn request(&mut self, ctx: &egui::Context, path: PathBuf) {
         let tx = self.tx.clone();
         let wake = ctx.clone();
-        self.pending += 1;
         ctx.request_screenshot(move |image| {
             let _ = tx.send((path, image));
             wake.request_repaint();
         });
-    }
-
-    pub fn pending(&self) -> bool {
-        self.pending > 0
     }
 
     /// Saves finished screenshots; starts the automatic one when `ready`. Returns messages to show.
@@ -86,7 +79,6 @@ impl Screenshots {
             }
         }
         while let Ok((path, image)) = self.rx.try_recv() {
-            self.pending = self.pending.saturating_sub(1);
             match save_png(&image, &path) {
                 Ok(()) => {
                     out.push((
