@@ -3,6 +3,7 @@
 //! - `ci`: format check, clippy with warnings denied, every Rust test, the Python tests;
 //! - `bench`: the side-by-side benchmark table (npt backends vs PyTorch, one run);
 //! - `screenshot`: the viewer under Xvfb on a kit pair, saved as a PNG (`docs/viewer.png`);
+//! - `fuzz`: one `cargo fuzz` run of the OBJ or glTF reader (`docs/FUZZING.md`);
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -185,14 +186,45 @@ fn screenshot() -> Result<()> {
     Ok(())
 }
 
+/// `cargo xtask fuzz TARGET [SECONDS]`: one libFuzzer run of a reader (nightly + cargo-fuzz), from
+/// the committed seeds plus the local corpus; crashes land in `fuzz/artifacts/TARGET/`.
+fn fuzz() -> Result<()> {
+    let target = std::env::args()
+        .nth(2)
+        .filter(|t| t == "obj" || t == "gltf")
+        .context("usage: cargo xtask fuzz <obj|gltf> [SECONDS]")?;
+    let seconds: u64 = match std::env::args().nth(3) {
+        Some(s) => s.parse().context("SECONDS must be a whole number")?,
+        None => 1800,
+    };
+    let fuzz = root().join("fuzz");
+    let corpus = fuzz.join("corpus").join(&target);
+    std::fs::create_dir_all(&corpus).context("cannot create the corpus folder")?;
+    run(Command::new("cargo")
+        .current_dir(&fuzz)
+        .args(["+nightly", "fuzz", "run", "-O", &target])
+        .arg(&corpus)
+        .arg(fuzz.join("seeds").join(&target))
+        .args([
+            "--",
+            &format!("-max_total_time={seconds}"),
+            "-max_len=65536",
+            "-rss_limit_mb=2048",
+            "-timeout=20",
+            "-print_final_stats=1",
+        ]))
+    .context("cargo fuzz needs the nightly toolchain and `cargo install cargo-fuzz`")
+}
+
 fn main() -> Result<()> {
     match std::env::args().nth(1).as_deref() {
         Some("ci") => ci(),
         Some("bench") => bench(),
         Some("screenshot") => screenshot(),
+        Some("fuzz") => fuzz(),
         _ => {
             eprintln!(
-                "usage: cargo xtask <ci | bench [BACKEND...] | screenshot [PATH] [VIEWER ARGS...]>"
+                "usage: cargo xtask <ci | bench [BACKEND...] | screenshot [PATH] [VIEWER ARGS...] | fuzz <obj|gltf> [SECONDS]>"
             );
             std::process::exit(2);
         }

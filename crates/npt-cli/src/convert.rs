@@ -6,7 +6,7 @@ use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{extension_of, save_mesh, write_atomic, Mesh, PoseSequence};
-use npt_core::transfer::{transfer_with, UpAxis};
+use npt_core::transfer::transfer_with;
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
 
@@ -85,12 +85,9 @@ impl Converter {
     }
 
     fn axes_for(&self, mut positions: Vec<Vec3>, output: &Path) -> Vec<Vec3> {
-        let gltf = matches!(extension_of(output).as_str(), "gltf" | "glb");
-        if gltf && self.frame.identity_axis(&self.identity_path) == UpAxis::Z {
-            for p in &mut positions {
-                *p = UpAxis::Y.from_network(*p);
-            }
-        }
+        self.frame
+            .identity_axis(&self.identity_path)
+            .points_for_output(&mut positions, output);
         positions
     }
 

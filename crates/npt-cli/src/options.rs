@@ -20,10 +20,7 @@ impl Up {
         match self {
             Up::Y => UpAxis::Y,
             Up::Z => UpAxis::Z,
-            Up::Auto => match extension_of(path).as_str() {
-                "gltf" | "glb" => UpAxis::Y,
-                _ => UpAxis::Z,
-            },
+            Up::Auto => UpAxis::of_file(path),
         }
     }
 }

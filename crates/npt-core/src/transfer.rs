@@ -22,6 +22,25 @@ pub enum UpAxis {
 }
 
 impl UpAxis {
+    /// The convention of a file type: Y for glTF (its specification), Z for everything else (OBJ:
+    /// npt's samples and kit exports, as Anny; Blender writes OBJ Y up, which users pass explicitly).
+    pub fn of_file(path: &std::path::Path) -> Self {
+        match crate::mesh::extension_of(path).as_str() {
+            "gltf" | "glb" => UpAxis::Y,
+            _ => UpAxis::Z,
+        }
+    }
+
+    /// Points of a mesh with this up axis, rearranged for writing to `output`: glTF files are Y up
+    /// whatever the mesh's axes; other formats keep them.
+    pub fn points_for_output(self, points: &mut [Vec3], output: &std::path::Path) {
+        if UpAxis::of_file(output) == UpAxis::Y && self == UpAxis::Z {
+            for p in points {
+                *p = UpAxis::Y.from_network(*p);
+            }
+        }
+    }
+
     /// Rotates a point of a mesh with this up axis into the network's Z-up frame.
     pub fn to_network(self, p: Vec3) -> Vec3 {
         match self {

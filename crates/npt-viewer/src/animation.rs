@@ -39,7 +39,7 @@ pub fn load_sequence(path: &Path) -> Result<Sequence, String> {
         triangles: seq.triangles,
         // Single-frame sources report 0 fps.
         fps: if seq.fps > 0.0 { seq.fps } else { 30.0 },
-        up: crate::inputs::up_of_file(path),
+        up: UpAxis::of_file(path),
     })
 }
 

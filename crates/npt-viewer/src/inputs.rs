@@ -56,19 +56,12 @@ impl Input {
             mesh,
             label,
             kit: None,
-            up: up_of_file(path),
+            up: UpAxis::of_file(path),
         }
     }
 }
 
 /// Y for glTF/GLB, Z otherwise (see [`Input::up`]).
-pub fn up_of_file(path: &Path) -> UpAxis {
-    match npt_core::mesh::extension_of(path).as_str() {
-        "gltf" | "glb" => UpAxis::Y,
-        _ => UpAxis::Z,
-    }
-}
-
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error(transparent)]
@@ -238,12 +231,7 @@ impl Loader {
 /// keep the identity's axes.
 pub fn export_mesh(mesh: &Mesh, up: UpAxis, path: &Path) -> Result<(), String> {
     let mut m = mesh.clone();
-    let gltf = matches!(npt_core::mesh::extension_of(path).as_str(), "gltf" | "glb");
-    if gltf && up == UpAxis::Z {
-        for p in &mut m.positions {
-            *p = UpAxis::Y.from_network(*p);
-        }
-    }
+    up.points_for_output(&mut m.positions, path);
     m.normals = Some(m.compute_normals());
     npt_core::mesh::save_mesh(&m, path).map_err(|e| crate::worker::chain(&e))
 }
@@ -267,7 +255,7 @@ mod tests {
             export_mesh(&mesh, UpAxis::Z, &path).expect("export");
             let back = load_input(&path).expect("reload");
             assert_eq!(back.mesh.vertex_count(), 4);
-            assert_eq!(back.up, up_of_file(&path));
+            assert_eq!(back.up, UpAxis::of_file(&path));
             // Z up in the viewer is Y up in a glTF file: +Z (vertex 3) comes back as +Y.
             let top = back.mesh.positions[3];
             let expected = if ext == "glb" { Vec3::Y } else { Vec3::Z };

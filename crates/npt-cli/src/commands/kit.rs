@@ -100,13 +100,7 @@ pub fn run(a: Args) -> Result<()> {
             };
             let mut mesh = mesh;
             // The kit is Z up; glTF is Y up by specification.
-            if matches!(extension_of(&output).as_str(), "gltf" | "glb") {
-                mesh.positions = mesh
-                    .positions
-                    .iter()
-                    .map(|&p| UpAxis::Y.from_network(p))
-                    .collect();
-            }
+            UpAxis::Z.points_for_output(&mut mesh.positions, &output);
             mesh.normals = Some(mesh.compute_normals());
             save_mesh(&mesh, &output)
                 .with_context(|| format!("cannot write {}", output.display()))?;
