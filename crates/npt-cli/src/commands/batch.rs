@@ -6,7 +6,6 @@ use crate::options::{FrameArgs, SourceArgs};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
-use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -59,12 +58,8 @@ pub struct Args {
     /// Poses per network call.
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
-    /// Weights file (safetensors); default: the shipped model.
-    #[arg(long, env = "NPT_WEIGHTS")]
-    pub weights: Option<PathBuf>,
-    /// Override the network variant of the weights (instance-norm or maxpool).
-    #[arg(long)]
-    pub variant: Option<Variant>,
+    #[command(flatten)]
+    pub model: crate::weights::ModelArgs,
     #[command(flatten)]
     pub source: SourceArgs,
     #[command(flatten)]
@@ -300,7 +295,7 @@ pub fn run(a: Args) -> Result<()> {
         .collect();
 
     let identity = a.source.load_identity(&a.identity)?;
-    let (weights, _) = crate::weights::load(a.weights.as_deref(), a.variant)?;
+    let (weights, _) = a.model.load()?;
     let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
     let mut conv = Converter {
         backend: be,

@@ -10,7 +10,6 @@ use npt_core::metrics::{mean_vertex_distance, pmd};
 use npt_core::normalize::bbox_diagonal;
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
-use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -29,10 +28,8 @@ use std::path::PathBuf;
     after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set"
 )]
 pub struct Args {
-    #[arg(long, env = "NPT_WEIGHTS")]
-    pub weights: Option<PathBuf>,
-    #[arg(long)]
-    pub variant: Option<Variant>,
+    #[command(flatten)]
+    pub model: crate::weights::ModelArgs,
     /// Body kit (safetensors) holding the benchmark manifest.
     #[arg(long, default_value = "assets/kit/anny_kit.safetensors")]
     pub kit: PathBuf,
@@ -91,7 +88,7 @@ fn shuffled(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
 pub fn run(a: Args) -> Result<()> {
     let kit =
         Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
-    let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
+    let (weights, wpath) = a.model.load()?;
     let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
 
     if let Some(d) = &a.dump {

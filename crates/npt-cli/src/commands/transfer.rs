@@ -6,7 +6,6 @@ use crate::options::{FrameArgs, SourceArgs};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::mesh::load_pose_sequence;
-use npt_core::Variant;
 use npt_gpu::EngineOptions;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -43,12 +42,8 @@ pub struct Args {
     /// Poses per network call.
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
-    /// Weights file (safetensors); default: the shipped model.
-    #[arg(long, env = "NPT_WEIGHTS")]
-    pub weights: Option<PathBuf>,
-    /// Override the network variant of the weights (instance-norm or maxpool).
-    #[arg(long)]
-    pub variant: Option<Variant>,
+    #[command(flatten)]
+    pub model: crate::weights::ModelArgs,
     #[command(flatten)]
     pub source: SourceArgs,
     #[command(flatten)]
@@ -61,7 +56,7 @@ pub fn run(a: Args) -> Result<()> {
     let seq = load_pose_sequence(&a.pose, &a.source.sequence_options())
         .context("cannot read the pose source")?;
     let identity = a.source.load_identity(&a.identity)?;
-    let (weights, wpath) = crate::weights::load(a.weights.as_deref(), a.variant)?;
+    let (weights, wpath) = a.model.load()?;
     let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
     let mut conv = Converter {
         backend: be,
