@@ -1,0 +1,24 @@
+"""The one-shot GPU script plans its schedule from a probe and exports weights (run here on the CPU)."""
+
+from pathlib import Path
+
+from npt_train.gpu_run import main
+from npt_train.weights_io import load_weights
+
+ROOT = Path(__file__).resolve().parents[2]
+KIT = ROOT / "assets/kit/anny_kit.safetensors"
+
+
+def test_gpu_script_trains_within_budget_and_exports(tmp_path, capsys):
+    out = main([
+        "--out", str(tmp_path), "--budget", "12", "--probe-steps", "10", "--kit", str(KIT),
+        "--config", "[8,16,32],[35,16,8]", "--batch", "2", "--subset", "128", "--val-pairs", "2",
+        "--validations", "2", "--threads", "1", "--device", "cpu", "--name", "tiny.safetensors",
+    ])
+    assert out.exists()
+    tensors, config, provenance = load_weights(out)
+    assert config is not None and provenance["steps"] >= 1
+    assert (tmp_path / "run" / "checkpoint.pt").exists()
+    assert not (tmp_path / "probe").exists()
+    printed = capsys.readouterr().out
+    assert '"planned_steps"' in printed
