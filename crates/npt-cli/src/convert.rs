@@ -1,7 +1,9 @@
 //! One identity, many poses: run the network in batches and write results (static meshes, one
 //! animated glTF per sequence, or one file per frame). Shared by `npt transfer` and `npt batch`.
 
-use crate::options::FrameArgs;
+use crate::backend::BackendArgs;
+use crate::options::{FrameArgs, SourceArgs};
+use crate::weights::ModelArgs;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
@@ -9,6 +11,22 @@ use npt_core::mesh::{extension_of, save_mesh, write_atomic, Mesh, PoseSequence};
 use npt_core::transfer::transfer_with;
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
+
+/// What every conversion command takes besides its inputs and outputs.
+#[derive(clap::Args, Debug, Clone)]
+pub struct JobArgs {
+    /// Poses per network call (the GPU runs a batch in one pass).
+    #[arg(long, default_value_t = 8)]
+    pub batch_size: usize,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[command(flatten)]
+    pub source: SourceArgs,
+    #[command(flatten)]
+    pub frame: FrameArgs,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
 
 pub struct Converter {
     pub backend: Box<dyn Backend + Send>,
@@ -49,6 +67,27 @@ impl Layout {
 }
 
 impl Converter {
+    /// Loads the identity and the weights and opens the backend. Also returns a line naming the
+    /// model, for the commands' reports.
+    pub fn open(job: &JobArgs, identity_path: &Path) -> Result<(Self, String)> {
+        let identity = job.source.load_identity(identity_path)?;
+        let (weights, path) = job.model.load()?;
+        let backend = crate::backend::open(
+            &job.backend,
+            &weights.network,
+            npt_gpu::EngineOptions::default(),
+        )?;
+        let model = format!("{} ({})", path.display(), weights.config().variant);
+        let conv = Converter {
+            backend,
+            identity,
+            identity_path: identity_path.to_path_buf(),
+            frame: job.frame.clone(),
+            batch: job.batch_size,
+        };
+        Ok((conv, model))
+    }
+
     /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
     pub fn transfer(
         &mut self,

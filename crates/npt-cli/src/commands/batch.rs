@@ -1,12 +1,9 @@
 //! `npt batch`: one identity onto many pose sources (files, folders, globs, animations).
 
-use crate::backend::{self, BackendArgs};
-use crate::convert::{Converter, Layout};
-use crate::options::{FrameArgs, SourceArgs};
+use crate::convert::{Converter, JobArgs, Layout};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
-use npt_gpu::EngineOptions;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -55,17 +52,8 @@ pub struct Args {
     /// Where the JSON summary goes (default: OUTDIR/npt-batch-summary[-shard-I-of-N].json).
     #[arg(long)]
     pub summary: Option<PathBuf>,
-    /// Poses per network call.
-    #[arg(long, default_value_t = 8)]
-    pub batch_size: usize,
     #[command(flatten)]
-    pub model: crate::weights::ModelArgs,
-    #[command(flatten)]
-    pub source: SourceArgs,
-    #[command(flatten)]
-    pub frame: FrameArgs,
-    #[command(flatten)]
-    pub backend: BackendArgs,
+    pub job: JobArgs,
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -294,16 +282,7 @@ pub fn run(a: Args) -> Result<()> {
         })
         .collect();
 
-    let identity = a.source.load_identity(&a.identity)?;
-    let (weights, _) = a.model.load()?;
-    let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
-    let mut conv = Converter {
-        backend: be,
-        identity,
-        identity_path: a.identity.clone(),
-        frame: a.frame.clone(),
-        batch: a.batch_size,
-    };
+    let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",
         items.len(),
@@ -317,7 +296,7 @@ pub fn run(a: Args) -> Result<()> {
         ProgressStyle::with_template("{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let opts = a.source.sequence_options();
+    let opts = a.job.source.sequence_options();
     let mut outcomes: Vec<Option<(Outcome, f64)>> = (0..items.len()).map(|_| None).collect();
     let mut claimed: Vec<PathBuf> = Vec::new();
     // Single-pose items with the same vertex count wait here to run through the network together.
@@ -358,7 +337,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         if batchable {
             group.push((k, seq, load_secs));
-            if group.len() >= a.batch_size.max(1) {
+            if group.len() >= a.job.batch_size.max(1) {
                 flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
             }
         } else {
@@ -412,6 +391,7 @@ pub fn run(a: Args) -> Result<()> {
         "shard": a.shard.map(|(i, n)| format!("{i}/{n}")),
         "items_total": total,
         "ok": ok, "skipped": skipped, "failed": failed,
+        "model": model,
         "backend": conv.backend.describe(),
         "items": report,
     });

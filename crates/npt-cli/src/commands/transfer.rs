@@ -1,12 +1,9 @@
 //! `npt transfer`: one pose source (a mesh, or an animated glTF) onto one identity mesh.
 
-use crate::backend::{self, BackendArgs};
-use crate::convert::{Converter, Layout};
-use crate::options::{FrameArgs, SourceArgs};
+use crate::convert::{Converter, JobArgs, Layout};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::mesh::load_pose_sequence;
-use npt_gpu::EngineOptions;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -39,32 +36,14 @@ pub struct Args {
     /// File type of `--split` frames.
     #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
     pub format: String,
-    /// Poses per network call.
-    #[arg(long, default_value_t = 8)]
-    pub batch_size: usize,
     #[command(flatten)]
-    pub model: crate::weights::ModelArgs,
-    #[command(flatten)]
-    pub source: SourceArgs,
-    #[command(flatten)]
-    pub frame: FrameArgs,
-    #[command(flatten)]
-    pub backend: BackendArgs,
+    pub job: JobArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let seq = load_pose_sequence(&a.pose, &a.source.sequence_options())
+    let seq = load_pose_sequence(&a.pose, &a.job.source.sequence_options())
         .context("cannot read the pose source")?;
-    let identity = a.source.load_identity(&a.identity)?;
-    let (weights, wpath) = a.model.load()?;
-    let be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
-    let mut conv = Converter {
-        backend: be,
-        identity,
-        identity_path: a.identity.clone(),
-        frame: a.frame.clone(),
-        batch: a.batch_size,
-    };
+    let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
     let bar = if seq.len() > 1 {
         ProgressBar::new(seq.len() as u64).with_style(
             ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
@@ -100,9 +79,7 @@ pub fn run(a: Args) -> Result<()> {
         seq.frames.first().map_or(0, Vec::len)
     );
     println!(
-        "model {} ({}), backend {}, {:.1} ms",
-        wpath.display(),
-        weights.config().variant,
+        "model {model}, backend {}, {:.1} ms",
         conv.backend.describe(),
         dt.as_secs_f64() * 1e3
     );
