@@ -4,7 +4,7 @@
 
 use crate::backend::{Backend, BackendError};
 use crate::mesh::Welded;
-use crate::normalize::{bbox_center, bounds};
+use crate::normalize::bounds;
 use glam::Vec3;
 
 /// Height of the training bodies (metres), what `ScaleMode::Fit` scales to.
@@ -115,8 +115,8 @@ pub struct Placement {
 
 impl Placement {
     pub fn new(points: &[Vec3], up: UpAxis, mode: ScaleMode) -> Self {
-        let center = bbox_center(points);
         let (lo, hi) = bounds(points);
+        let center = (lo + hi) * 0.5;
         let height = (up.to_network(hi - lo)).z.abs();
         let fit = if height > 0.0 {
             TRAINING_HEIGHT / height
@@ -202,6 +202,7 @@ pub fn transfer_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::normalize::bbox_center;
 
     #[test]
     fn placement_round_trips_and_rotates_y_up_to_z_up() {

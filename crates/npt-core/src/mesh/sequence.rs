@@ -44,17 +44,12 @@ impl PoseSequence {
 pub fn load_pose_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSequence, MeshError> {
     let ext = extension(path);
     if matches!(ext.as_str(), "gltf" | "glb") {
-        let animations = gltf::list_animations(path)?;
-        if !animations.is_empty() || opts.animation.is_some() {
-            return gltf::load_gltf_sequence(path, opts);
-        }
-        let m = gltf::load_gltf(path, opts.mesh.as_deref())?;
-        return Ok(single(m));
+        return gltf::load_gltf_pose_source(path, opts);
     }
     Ok(single(load_mesh(path)?))
 }
 
-fn single(m: super::Mesh) -> PoseSequence {
+pub(crate) fn single(m: super::Mesh) -> PoseSequence {
     PoseSequence {
         name: None,
         frames: vec![m.positions],

@@ -235,6 +235,20 @@ pub fn list_animations(path: &Path) -> Result<Vec<AnimationInfo>, MeshError> {
         .collect()
 }
 
+/// A glTF pose source, parsed once: its animation sampled when it has one (or one was asked for),
+/// else its static mesh as a single frame.
+pub fn load_gltf_pose_source(
+    path: &Path,
+    opts: &SequenceOptions,
+) -> Result<PoseSequence, MeshError> {
+    let src = Source::read(path)?;
+    if src.doc.animations().len() > 0 || opts.animation.is_some() {
+        return sample(&src, opts);
+    }
+    let mesh = super::read::static_mesh(&src, opts.mesh.as_deref())?;
+    Ok(crate::mesh::sequence::single(mesh))
+}
+
 /// Samples an animation of a glTF file into one posed mesh per frame (CPU skinning with the file's
 /// skin, node animation and morph weights all applied), in scene coordinates.
 pub fn load_gltf_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSequence, MeshError> {

@@ -9,8 +9,8 @@ mod scene;
 mod write;
 
 pub use anim::{
-    list_animations, load_gltf_sequence, parse_gltf_sequence, AnimationInfo, MAX_FRAMES,
-    MAX_FRAME_VERTICES,
+    list_animations, load_gltf_pose_source, load_gltf_sequence, parse_gltf_sequence, AnimationInfo,
+    MAX_FRAMES, MAX_FRAME_VERTICES,
 };
 pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
 pub use write::{save_gltf, sequence_to_gltf_bytes, to_gltf_bytes, GltfBuilder};

@@ -24,7 +24,7 @@ pub fn parse_gltf(bytes: &[u8], path: &Path, select: Option<&str>) -> Result<Mes
     static_mesh(&src, select)
 }
 
-fn static_mesh(src: &Source, select: Option<&str>) -> Result<Mesh, MeshError> {
+pub(crate) fn static_mesh(src: &Source, select: Option<&str>) -> Result<Mesh, MeshError> {
     let graph = SceneGraph::new(src)?;
     let inst = Instance::select(src, &graph, select)?;
     let raw = RawMesh::read(src, inst.mesh)?;
@@ -363,15 +363,16 @@ impl RawMesh {
                     None,
                 ),
             };
+        // One normal matrix for the whole node; skinned vertices each need their own.
+        let node_normal = node_world.inverse().transpose();
         let normals = self.normals.as_ref().map(|nr| {
             nr.iter()
                 .enumerate()
                 .map(|(v, n)| {
-                    let m = normal_mats.as_ref().map_or(node_world, |ms| ms[v]);
-                    m.inverse()
-                        .transpose()
-                        .transform_vector3(*n)
-                        .normalize_or_zero()
+                    let m = normal_mats
+                        .as_ref()
+                        .map_or(node_normal, |ms| ms[v].inverse().transpose());
+                    m.transform_vector3(*n).normalize_or_zero()
                 })
                 .collect()
         });
