@@ -35,3 +35,5 @@ pub fn max_rel_err(a: &[Vec3], reference: &[Vec3]) -> f32 {
         .fold(1e-6, f32::max);
     max_abs_err(a, reference) / scale
 }
+
+pub mod parity;

@@ -1,54 +1,55 @@
-//! The GPU forward pass against the CPU reference (lavapipe in CI).
+//! The GPU forward pass against the CPU reference and PyTorch (lavapipe in CI). The checks shared
+//! with every backend live in `npt_core::testing::parity`; the chunking cases are this engine's own.
 
 mod common;
 use common::*;
 use npt_core::reference::forward_one;
 use npt_core::resample::DEFAULT_SEED;
+use npt_core::testing::parity::{self, awkward};
 use npt_core::{Backend, ModelConfig, Network, Variant};
 use npt_gpu::EngineOptions;
 
-/// Awkward widths: nothing a multiple of the 64-wide tiles or the 16-deep reduction.
-fn awkward(variant: Variant) -> ModelConfig {
-    ModelConfig {
-        variant,
-        encoder_widths: [17, 40, 67],
-        decoder_widths: [70, 33, 3],
-    }
-}
-
-fn check(variant: Variant, vp: usize, vi: usize, batch: usize, opts: EngineOptions) {
-    let net = Network::random(awkward(variant), 7);
-    let id = cloud(vi, 1);
-    let poses: Vec<_> = (0..batch).map(|b| cloud(vp, 100 + b as u64)).collect();
-    let refs: Vec<&[glam::Vec3]> = poses.iter().map(|p| p.as_slice()).collect();
-    let mut gpu = engine(&net, opts);
-    let got = gpu.forward(&id, &refs).unwrap();
-    for (b, pose) in poses.iter().enumerate() {
-        let want = forward_one(&net, &id, pose, DEFAULT_SEED);
-        let err = max_rel_err(&got[b], &want);
-        assert!(
-            err <= 1e-4,
-            "{variant} vp={vp} vi={vi} batch item {b}: rel err {err}"
-        );
-    }
+fn make(net: &Network, resample_seed: u64) -> Box<dyn Backend> {
+    let opts = EngineOptions {
+        resample_seed,
+        ..Default::default()
+    };
+    Box::new(engine(net, opts))
 }
 
 #[test]
-fn instance_norm_matches_reference() {
-    check(Variant::InstanceNorm, 301, 301, 2, EngineOptions::default());
+fn awkward_sizes_match_reference() {
+    parity::awkward_sizes(&mut make);
 }
 
 #[test]
-fn maxpool_matches_reference() {
-    check(Variant::MaxPool, 301, 301, 2, EngineOptions::default());
+fn paper_widths_at_awkward_vertex_count() {
+    parity::paper_widths(&mut make);
 }
 
 #[test]
-fn different_vertex_counts_both_variants() {
-    for v in [Variant::InstanceNorm, Variant::MaxPool] {
-        check(v, 173, 259, 2, EngineOptions::default());
-        check(v, 259, 97, 1, EngineOptions::default());
-    }
+fn shuffling_identity_permutes_output() {
+    parity::identity_shuffle_permutes_output(&mut make);
+}
+
+#[test]
+fn shuffling_pose_leaves_maxpool_output_unchanged() {
+    parity::pose_shuffle_leaves_maxpool_output_unchanged(&mut make);
+}
+
+#[test]
+fn cached_plans_replay_deterministically() {
+    parity::repeated_calls_are_deterministic(&mut make);
+}
+
+#[test]
+fn golden_parity_with_pytorch() {
+    parity::golden_parity_with_pytorch(&mut make);
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    parity::bad_inputs_are_errors(&mut make);
 }
 
 #[test]
@@ -59,81 +60,10 @@ fn vertex_chunks_match_unchunked() {
         ..Default::default()
     };
     for v in [Variant::InstanceNorm, Variant::MaxPool] {
-        check(v, 301, 301, 3, opts.clone());
-        check(v, 211, 150, 2, opts.clone());
-    }
-}
-
-#[test]
-fn paper_widths_at_awkward_vertex_count() {
-    // Widths 3, 513, 1027 and a vertex count that is not a multiple of any tile.
-    let cfg = ModelConfig {
-        variant: Variant::InstanceNorm,
-        encoder_widths: [64, 128, 1024],
-        decoder_widths: [1027, 513, 3],
-    };
-    let net = Network::random(cfg, 3);
-    let id = cloud(203, 5);
-    let pose = cloud(203, 6);
-    let mut gpu = engine(&net, EngineOptions::default());
-    let got = gpu.forward(&id, &[&pose]).unwrap();
-    let want = forward_one(&net, &id, &pose, DEFAULT_SEED);
-    let err = max_rel_err(&got[0], &want);
-    assert!(err <= 1e-4, "rel err {err}");
-}
-
-#[test]
-fn shuffling_identity_permutes_output() {
-    for v in [Variant::InstanceNorm, Variant::MaxPool] {
-        let net = Network::random(awkward(v), 11);
-        let id = cloud(257, 2);
-        let pose = cloud(257, 3);
-        let perm = npt_core::resample::SplitMix64::new(5).permutation(id.len());
-        let id2: Vec<_> = perm.iter().map(|&i| id[i as usize]).collect();
-        // The instance-norm network pairs pose vertex i with identity vertex i, so the pose is
-        // permuted the same way to keep the pairing; the max-pool network ignores pose order.
-        let pose2: Vec<_> = match v {
-            Variant::InstanceNorm => perm.iter().map(|&i| pose[i as usize]).collect(),
-            Variant::MaxPool => pose.clone(),
-        };
-        let mut gpu = engine(&net, EngineOptions::default());
-        let a = gpu.forward(&id, &[&pose]).unwrap().remove(0);
-        let b = gpu.forward(&id2, &[&pose2]).unwrap().remove(0);
-        let a_perm: Vec<_> = perm.iter().map(|&i| a[i as usize]).collect();
-        let err = max_abs_err(&b, &a_perm);
-        assert!(err <= 1e-5, "{v}: {err}");
-    }
-}
-
-#[test]
-fn buffers_are_reused_between_calls() {
-    let net = Network::random(awkward(Variant::InstanceNorm), 2);
-    let mut gpu = engine(&net, EngineOptions::default());
-    let id = cloud(120, 1);
-    let p1 = cloud(120, 2);
-    let p2 = cloud(120, 3);
-    let a = gpu.forward(&id, &[&p1]).unwrap();
-    let b = gpu.forward(&id, &[&p2]).unwrap();
-    let a2 = gpu.forward(&id, &[&p1]).unwrap();
-    assert_eq!(a, a2, "replaying a cached plan is deterministic");
-    assert_ne!(a, b);
-}
-
-#[test]
-fn golden_parity_with_pytorch() {
-    for name in npt_core::golden::CASES {
-        let case = npt_core::golden::GoldenCase::load(name).unwrap();
-        let opts = EngineOptions {
-            resample_seed: case.resample_seed,
-            ..Default::default()
-        };
-        let mut gpu = engine(&case.weights.network, opts);
-        let refs: Vec<&[glam::Vec3]> = case.poses.iter().map(|p| p.as_slice()).collect();
-        let got = gpu.forward(&case.identity, &refs).unwrap();
-        for (g, want) in got.iter().zip(&case.outputs) {
-            let err = max_abs_err(g, want);
-            assert!(err <= 1e-4, "{name}: max abs err {err}");
-        }
+        let net = Network::random(awkward(v), 7);
+        let mut gpu = engine(&net, opts.clone());
+        parity::matches_reference(&mut gpu, &net, 301, 301, 3);
+        parity::matches_reference(&mut gpu, &net, 211, 150, 2);
     }
 }
 
