@@ -33,14 +33,14 @@ fn truncated_file_is_reported_as_truncated() {
             Ok(_) => panic!("cut at {cut}: loaded"),
         }
     }
-    // Through the file API too.
-    let path = std::env::temp_dir().join(format!(
-        "npt-body-truncated-{}.safetensors",
-        std::process::id()
-    ));
+    // Through the file API too, in a directory removed when `dir` drops.
+    let dir = tempfile::Builder::new()
+        .prefix("npt-body-truncated-")
+        .tempdir()
+        .expect("temp dir");
+    let path = dir.path().join("kit.safetensors");
     std::fs::write(&path, &bytes[..bytes.len() / 3]).expect("write temp");
     let err = Kit::load(&path).err().expect("truncated kit must not load");
-    let _ = std::fs::remove_file(&path);
     assert!(err.to_string().contains("truncated"), "{err}");
 }
 

@@ -28,8 +28,12 @@ fn skinned_export_samples_back_to_the_kits_poses() {
             pose: PoseRef::new(PoseSet::WideUnseen, 2),
         },
     ];
-    let dir = std::env::temp_dir().join(format!("npt-body-export-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    // Removed when `tmp` drops, also when an assertion fails.
+    let tmp = tempfile::Builder::new()
+        .prefix("npt-body-export-")
+        .tempdir()
+        .unwrap();
+    let dir = tmp.path();
     for binary in [true, false] {
         let bytes = kit.skinned_gltf(7, &keys, "moves", binary).expect("export");
         let path = dir.join(if binary { "a.glb" } else { "a.gltf" });
@@ -71,7 +75,6 @@ fn skinned_export_samples_back_to_the_kits_poses() {
             "frame at 0.5 s moved away from the first key ({d})"
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -14,11 +14,12 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("npt-batch-tests-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, uniquely named directory for one test, removed when the returned guard drops.
+fn tmpdir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("npt-batch-tests-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn npt(args: &[&str]) -> std::process::Output {
@@ -91,7 +92,8 @@ fn glb_json(path: &Path) -> Value {
 
 #[test]
 fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
-    let dir = tmpdir("anim");
+    let tmp = tmpdir("anim");
+    let dir = tmp.path();
     let identity = subdivide(&load_mesh(&root().join("assets/samples/identity.obj")).unwrap());
     let id_path = dir.join("identity_subdivided.obj");
     save_mesh(&identity, &id_path).unwrap();
@@ -183,7 +185,8 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
 
 #[test]
 fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
-    let dir = tmpdir("corrupt");
+    let tmp = tmpdir("corrupt");
+    let dir = tmp.path();
     let poses = dir.join("poses");
     std::fs::create_dir_all(&poses).unwrap();
     for (name, pose) in [("a", "seen:1"), ("b", "unseen:2")] {
@@ -281,7 +284,8 @@ fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
 
 #[test]
 fn shards_split_a_job_without_overlap() {
-    let dir = tmpdir("shards");
+    let tmp = tmpdir("shards");
+    let dir = tmp.path();
     let poses = dir.join("poses");
     std::fs::create_dir_all(&poses).unwrap();
     for k in 0..5 {
@@ -351,7 +355,8 @@ fn shards_split_a_job_without_overlap() {
 
 #[test]
 fn materials_and_textures_of_a_gltf_identity_reach_a_valid_output() {
-    let dir = tmpdir("materials");
+    let tmp = tmpdir("materials");
+    let dir = tmp.path();
     let mut id = load_mesh(&root().join("assets/samples/identity.obj")).unwrap();
     // Planar UVs and two materials (upper and lower half of the triangle list), one textured.
     id.uvs = Some(
@@ -409,7 +414,8 @@ fn materials_and_textures_of_a_gltf_identity_reach_a_valid_output() {
 
 #[test]
 fn bad_inputs_are_clear_errors_naming_file_and_problem() {
-    let dir = tmpdir("bad");
+    let tmp = tmpdir("bad");
+    let dir = tmp.path();
     let good = std::fs::read(root().join("assets/samples/pose_animation.glb")).unwrap();
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         ("truncated.glb", good[..good.len() / 2].to_vec(), "truncated"),

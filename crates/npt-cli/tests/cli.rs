@@ -9,14 +9,16 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn tmpdir() -> PathBuf {
-    let d = std::env::temp_dir().join(format!("npt-cli-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh directory for one test, removed when the returned guard drops.
+fn tmpdir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("npt-cli-tests-")
+        .tempdir()
+        .unwrap()
 }
 
-/// A small random model written as a weights file.
-fn weights(variant: Variant) -> PathBuf {
+/// A small random model written as a weights file in `dir`.
+fn weights(dir: &Path, variant: Variant) -> PathBuf {
     let cfg = ModelConfig {
         variant,
         encoder_widths: [8, 16, 32],
@@ -25,7 +27,7 @@ fn weights(variant: Variant) -> PathBuf {
     let net = Network::random(cfg, 4);
     let bytes =
         npt_core::weights::to_safetensors(&net, &serde_json::json!({"note": "test"}), &[]).unwrap();
-    let p = tmpdir().join(format!("{variant}.safetensors"));
+    let p = dir.join(format!("{variant}.safetensors"));
     std::fs::write(&p, bytes).unwrap();
     p
 }
@@ -42,9 +44,10 @@ fn npt(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn transfer_writes_identity_topology_and_reports_adapter() {
+    let dir = tmpdir();
     for v in [Variant::MaxPool, Variant::InstanceNorm] {
-        let w = weights(v);
-        let out = tmpdir().join(format!("result-{v}.glb"));
+        let w = weights(dir.path(), v);
+        let out = dir.path().join(format!("result-{v}.glb"));
         let backend = match v {
             Variant::MaxPool => "gpu",
             Variant::InstanceNorm => "cpu",
@@ -78,7 +81,9 @@ fn transfer_writes_identity_topology_and_reports_adapter() {
 
 #[test]
 fn missing_input_fails_with_its_name() {
-    let w = weights(Variant::MaxPool);
+    let dir = tmpdir();
+    let w = weights(dir.path(), Variant::MaxPool);
+    let out = dir.path().join("x.obj");
     let o = npt(&[
         "transfer",
         "--pose",
@@ -86,7 +91,7 @@ fn missing_input_fails_with_its_name() {
         "--identity",
         "assets/samples/identity.obj",
         "-o",
-        "/tmp/x.obj",
+        out.to_str().unwrap(),
         "--weights",
         w.to_str().unwrap(),
     ]);
@@ -97,8 +102,9 @@ fn missing_input_fails_with_its_name() {
 
 #[test]
 fn bad_weights_fail_clearly() {
-    let p = tmpdir().join("truncated.safetensors");
-    let good = std::fs::read(weights(Variant::MaxPool)).unwrap();
+    let dir = tmpdir();
+    let p = dir.path().join("truncated.safetensors");
+    let good = std::fs::read(weights(dir.path(), Variant::MaxPool)).unwrap();
     std::fs::write(&p, &good[..good.len() / 2]).unwrap();
     let o = npt(&["info", p.to_str().unwrap()]);
     assert!(!o.status.success());
@@ -108,7 +114,8 @@ fn bad_weights_fail_clearly() {
 
 #[test]
 fn eval_oracle_is_zero_and_noop_is_not() {
-    let w = weights(Variant::MaxPool);
+    let dir = tmpdir();
+    let w = weights(dir.path(), Variant::MaxPool);
     let run = |extra: &[&str]| -> serde_json::Value {
         let mut args = vec![
             "eval",

@@ -5,7 +5,7 @@ use npt_core::backend::check_inputs;
 use npt_core::mesh::{load_mesh, save_mesh, Mesh};
 use npt_core::weights::{to_safetensors, Tensor, TensorFile, WeightsError};
 use npt_core::{ModelConfig, Network, Variant, Weights};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 fn small() -> Network {
     Network::random(
@@ -18,10 +18,12 @@ fn small() -> Network {
     )
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("npt-core-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+/// A fresh directory for one test, removed when the returned guard drops.
+fn tmpdir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("npt-core-tests-")
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
@@ -115,18 +117,19 @@ fn file_without_metadata_infers_widths() {
 
 #[test]
 fn missing_weights_file_names_the_path() {
-    let e = Weights::load(&tmp("nope.safetensors"), None).unwrap_err();
+    let dir = tmpdir();
+    let e = Weights::load(&dir.path().join("nope.safetensors"), None).unwrap_err();
     assert!(e.to_string().contains("nope.safetensors"), "{e}");
 }
 
-fn write(name: &str, text: &str) -> PathBuf {
-    let p = tmp(name);
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
     p
 }
 
-fn mesh_err(name: &str, text: &str) -> String {
-    let p = write(name, text);
+fn mesh_err(dir: &Path, name: &str, text: &str) -> String {
+    let p = write(dir, name, text);
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains(name), "error should name the file: {e}");
     e
@@ -134,20 +137,35 @@ fn mesh_err(name: &str, text: &str) -> String {
 
 #[test]
 fn bad_obj_files() {
-    assert!(mesh_err("empty.obj", "").contains("no vertices"));
-    let e = mesh_err("nan.obj", "v 0 0 0\nv 1 0 0\nv 0 nan 0\nv 0 0 1\nf 1 2 3\n");
+    let tmp = tmpdir();
+    let dir = tmp.path();
+    assert!(mesh_err(dir, "empty.obj", "").contains("no vertices"));
+    let e = mesh_err(
+        dir,
+        "nan.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 nan 0\nv 0 0 1\nf 1 2 3\n",
+    );
     assert!(e.contains("non-finite") || e.contains("invalid"), "{e}");
-    let e = mesh_err("range.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n");
+    let e = mesh_err(
+        dir,
+        "range.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 2 9\n",
+    );
     assert!(!e.is_empty());
-    let e = mesh_err("lines.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nl 1 2\n");
+    let e = mesh_err(
+        dir,
+        "lines.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nl 1 2\n",
+    );
     assert!(e.contains("no triangles"), "{e}");
-    let e = mesh_err("few.obj", "v 0 0 0\nf 1 1 1\n");
+    let e = mesh_err(dir, "few.obj", "v 0 0 0\nf 1 1 1\n");
     assert!(e.contains("at least"), "{e}");
 }
 
 #[test]
 fn unknown_extension() {
-    let p = write("mesh.stl", "solid");
+    let dir = tmpdir();
+    let p = write(dir.path(), "mesh.stl", "solid");
     assert!(load_mesh(&p)
         .unwrap_err()
         .to_string()
@@ -171,8 +189,9 @@ fn tetra() -> Mesh {
 #[test]
 fn obj_gltf_glb_round_trip() {
     let m = tetra();
+    let dir = tmpdir();
     for ext in ["obj", "gltf", "glb"] {
-        let p = tmp(&format!("rt.{ext}"));
+        let p = dir.path().join(format!("rt.{ext}"));
         save_mesh(&m, &p).unwrap();
         let back = load_mesh(&p).unwrap();
         assert_eq!(back.positions, m.positions, "{ext}");
@@ -184,11 +203,13 @@ fn obj_gltf_glb_round_trip() {
 #[test]
 fn truncated_glb_and_missing_buffer() {
     let m = tetra();
-    let p = tmp("whole.glb");
+    let tmp = tmpdir();
+    let dir = tmp.path();
+    let p = dir.join("whole.glb");
     save_mesh(&m, &p).unwrap();
     let bytes = std::fs::read(&p).unwrap();
     for cut in [4, 20, bytes.len() / 2, bytes.len() - 3] {
-        let q = tmp("cut.glb");
+        let q = dir.join("cut.glb");
         std::fs::write(&q, &bytes[..cut]).unwrap();
         let e = load_mesh(&q).unwrap_err().to_string();
         assert!(e.contains("cut.glb"), "{e}");
@@ -197,7 +218,7 @@ fn truncated_glb_and_missing_buffer() {
         "bufferViews":[{"buffer":0,"byteLength":48}],
         "accessors":[{"bufferView":0,"componentType":5126,"count":4,"type":"VEC3","min":[0,0,0],"max":[1,1,1]}],
         "meshes":[{"primitives":[{"attributes":{"POSITION":0}}]}],"nodes":[{"mesh":0}],"scenes":[{"nodes":[0]}]}"#;
-    let e = mesh_err("nobuf.gltf", gltf);
+    let e = mesh_err(dir, "nobuf.gltf", gltf);
     assert!(e.contains("buffer"), "{e}");
 }
 

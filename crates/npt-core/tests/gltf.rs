@@ -7,12 +7,14 @@ use npt_core::reference::CpuReference;
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_core::{ModelConfig, Network, Variant};
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::Path;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("npt-core-gltf-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+/// A fresh directory for one test, removed when the returned guard drops.
+fn tmpdir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("npt-core-gltf-")
+        .tempdir()
+        .unwrap()
 }
 
 /// A 1x1 PNG.
@@ -60,8 +62,9 @@ pub fn dressed() -> Mesh {
 #[test]
 fn materials_textures_and_uvs_survive_gltf_round_trips() {
     let m = dressed();
+    let dir = tmpdir();
     for ext in ["glb", "gltf"] {
-        let p = tmp(&format!("dressed.{ext}"));
+        let p = dir.path().join(format!("dressed.{ext}"));
         save_mesh(&m, &p).unwrap();
         let back = load_mesh(&p).unwrap();
         assert_eq!(back.positions, m.positions);
@@ -74,7 +77,8 @@ fn materials_textures_and_uvs_survive_gltf_round_trips() {
 
 #[test]
 fn obj_material_runs_and_library_are_kept() {
-    let dir = tmp("objmat");
+    let tmp = tmpdir();
+    let dir = tmp.path().join("objmat");
     std::fs::create_dir_all(&dir).unwrap();
     let src = dir.join("in.obj");
     std::fs::write(
@@ -206,7 +210,8 @@ fn animated(times: &[f32], positions: &[Vec3]) -> Vec<u8> {
 #[test]
 fn node_animation_is_sampled_with_each_interpolation() {
     let tri = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
-    let p = tmp("anim.glb");
+    let dir = tmpdir();
+    let p = dir.path().join("anim.glb");
     std::fs::write(&p, animated(&[0.0, 1.0], &tri)).unwrap();
     let seq = load_gltf_sequence(
         &p,
@@ -250,8 +255,8 @@ fn node_animation_is_sampled_with_each_interpolation() {
     assert_eq!(part.len(), 4, "0.2, 0.3, 0.4, 0.5 s");
 }
 
-fn err_of(name: &str, bytes: &[u8], opts: &SequenceOptions) -> String {
-    let p = tmp(name);
+fn err_of(dir: &Path, name: &str, bytes: &[u8], opts: &SequenceOptions) -> String {
+    let p = dir.join(name);
     std::fs::write(&p, bytes).unwrap();
     let e = load_gltf_sequence(&p, opts).unwrap_err().to_string();
     assert!(e.contains(name), "error names the file: {e}");
@@ -262,9 +267,12 @@ fn err_of(name: &str, bytes: &[u8], opts: &SequenceOptions) -> String {
 fn bad_animations_and_meshes_are_clear_errors() {
     let tri = [Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)];
     let d = SequenceOptions::default();
-    let e = err_of("backwards.glb", &animated(&[1.0, 0.5], &tri), &d);
+    let tmp = tmpdir();
+    let dir = tmp.path();
+    let e = err_of(dir, "backwards.glb", &animated(&[1.0, 0.5], &tri), &d);
     assert!(e.contains("increasing"), "{e}");
     let e = err_of(
+        dir,
         "noanim.glb",
         &animated(&[0.0, 1.0], &tri),
         &SequenceOptions {
@@ -277,6 +285,7 @@ fn bad_animations_and_meshes_are_clear_errors() {
         "{e}"
     );
     let e = err_of(
+        dir,
         "fps.glb",
         &animated(&[0.0, 1.0], &tri),
         &SequenceOptions {
@@ -285,9 +294,10 @@ fn bad_animations_and_meshes_are_clear_errors() {
         },
     );
     assert!(e.contains("frame rate"), "{e}");
-    let e = err_of("many.glb", &animated(&[0.0, 1.0e6], &tri), &d);
+    let e = err_of(dir, "many.glb", &animated(&[0.0, 1.0e6], &tri), &d);
     assert!(e.contains("more than"), "{e}");
     let e = err_of(
+        dir,
         "nan.glb",
         &animated(&[0.0, 1.0], &[Vec3::ZERO, Vec3::NAN, Vec3::Y, Vec3::ONE]),
         &d,
@@ -302,7 +312,7 @@ fn bad_animations_and_meshes_are_clear_errors() {
         "meshes": [{"primitives": [{"attributes": {"POSITION": pos}, "mode": 1}]}]}),
         true,
     );
-    let p = tmp("lines.glb");
+    let p = dir.join("lines.glb");
     std::fs::write(&p, lines).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("lines.glb") && e.contains("no triangle"), "{e}");
@@ -316,7 +326,7 @@ fn bad_animations_and_meshes_are_clear_errors() {
         "meshes": [{"primitives": [{"attributes": {"POSITION": pos}, "indices": idx}]}]}),
         true,
     );
-    let p = tmp("range.glb");
+    let p = dir.join("range.glb");
     std::fs::write(&p, bad).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("range.glb") && e.contains("out of range"), "{e}");
@@ -330,7 +340,7 @@ fn bad_animations_and_meshes_are_clear_errors() {
     let skinned = b.finish(json!({"scenes": [{"nodes": [0, 1]}], "nodes": [{"mesh": 0, "skin": 0}, {}],
         "skins": [{"joints": [1]}],
         "meshes": [{"primitives": [{"attributes": {"POSITION": pos, "JOINTS_0": j, "WEIGHTS_0": w}}]}]}), true);
-    let p = tmp("joint.glb");
+    let p = dir.join("joint.glb");
     std::fs::write(&p, skinned).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("joint.glb") && e.contains("joint 5"), "{e}");

@@ -303,10 +303,15 @@ fn dropped_files_load_by_viewport_and_bad_files_show_an_error() {
     assert_eq!(result.mesh.vertex_count(), expected.vertex_count());
 
     // A broken file on the pose viewport: an error in the UI, the old pose stays, no panic.
-    let bad = std::env::temp_dir().join(format!("npt-viewer-bad-{}.obj", std::process::id()));
+    // A uniquely named file, deleted when `bad` drops at the end of the test (also on failure).
+    let bad = tempfile::Builder::new()
+        .prefix("npt-viewer-bad-")
+        .suffix(".obj")
+        .tempfile()
+        .expect("temp file")
+        .into_temp_path();
     std::fs::write(&bad, "v 0 0 0\nf 1 2 3\nthis is not a mesh\n").expect("temp file");
-    drop_file(&mut h, 0, bad.clone());
-    let _ = std::fs::remove_file(&bad);
+    drop_file(&mut h, 0, bad.to_path_buf());
     let app = h.state();
     let (level, text) = app.messages().last().expect("a message");
     assert_eq!(*level, npt_viewer::app::Level::Error, "{text}");
