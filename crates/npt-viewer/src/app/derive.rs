@@ -1,0 +1,206 @@
+//! The inputs as the network sees them (up axes, shuffles, pose noise, ground truth), and the
+//! `refresh_*` entry points that redo them when an input or a setting changes.
+
+use super::{ViewerApp, IDENTITY, POSE};
+use crate::camera::UpAxis;
+use crate::insight;
+use crate::samples::KitSelection;
+use glam::Vec3;
+use npt_core::transfer::TransferOptions;
+use npt_core::Mesh;
+
+/// The inputs as the network sees them: after shuffles and noise.
+#[derive(Default)]
+pub(crate) struct Derived {
+    pub identity: Option<Mesh>,
+    pub identity_perm: Option<Vec<u32>>,
+    pub pose: Option<Mesh>,
+    pub ground_truth: Option<Vec<Vec3>>,
+    noise: Vec<Vec3>,
+}
+
+// Fixed seeds, so that a shuffle or a noise level looks the same every time it is switched on.
+const SHUFFLE_IDENTITY_SEED: u64 = 0x1D;
+const SHUFFLE_POSE_SEED: u64 = 0x905E;
+const NOISE_SEED: u64 = 0x0015E;
+
+impl ViewerApp {
+    /// Up axis of a viewport's mesh (the result keeps the identity's).
+    pub(crate) fn up_of(&self, slot: usize) -> UpAxis {
+        if slot == POSE {
+            let natural = self.pose.as_ref().map_or(UpAxis::Z, |p| p.up);
+            self.settings.pose_up.resolve(natural)
+        } else {
+            let natural = self.identity.as_ref().map_or(UpAxis::Z, |p| p.up);
+            self.settings.identity_up.resolve(natural)
+        }
+    }
+
+    /// How both meshes go into the network's frame: their up axes, npt's default scale and
+    /// welding (the same as `npt transfer`).
+    pub(super) fn transfer_options(&self) -> TransferOptions {
+        TransferOptions {
+            identity_up: self.up_of(IDENTITY),
+            pose_up: self.up_of(POSE),
+            ..TransferOptions::default()
+        }
+    }
+
+    pub(super) fn effective_pose_points(&self, points: &[Vec3]) -> Vec<Vec3> {
+        let mut p = if self.settings.noise_percent > 0.0 {
+            insight::add_noise(points, &self.derived.noise, self.settings.noise_percent)
+        } else {
+            points.to_vec()
+        };
+        if self.settings.shuffle_pose {
+            p = insight::permute_points(&p, &insight::permutation(p.len(), SHUFFLE_POSE_SEED));
+        }
+        p
+    }
+
+    /// The pose as the network gets it: noise first, then the shuffle (the batch of animation
+    /// frames goes through the same [`Self::effective_pose_points`]).
+    fn derive_pose(&mut self) {
+        let Some(input) = self.pose.as_ref() else {
+            self.derived.pose = None;
+            return;
+        };
+        let n = input.mesh.vertex_count();
+        if self.derived.noise.len() != n {
+            self.derived.noise = insight::noise_field(n, NOISE_SEED);
+        }
+        let noisy = if self.settings.noise_percent > 0.0 {
+            let p = insight::add_noise(
+                &input.mesh.positions,
+                &self.derived.noise,
+                self.settings.noise_percent,
+            );
+            input.mesh.with_positions(p)
+        } else {
+            input.mesh.clone()
+        };
+        self.derived.pose = Some(if self.settings.shuffle_pose {
+            insight::permute_mesh(&noisy, &insight::permutation(n, SHUFFLE_POSE_SEED))
+        } else {
+            noisy
+        });
+    }
+
+    fn derive_identity(&mut self) {
+        let Some(input) = self.identity.as_ref() else {
+            self.derived.identity = None;
+            self.derived.identity_perm = None;
+            self.derived.ground_truth = None;
+            return;
+        };
+        let n = input.mesh.vertex_count();
+        let perm = self
+            .settings
+            .shuffle_identity
+            .then(|| insight::permutation(n, SHUFFLE_IDENTITY_SEED));
+        self.derived.identity = Some(match &perm {
+            Some(p) => insight::permute_mesh(&input.mesh, p),
+            None => input.mesh.clone(),
+        });
+        self.derived.ground_truth = self.ground_truth().map(|gt| match &perm {
+            Some(p) => insight::permute_points(&gt, p),
+            None => gt,
+        });
+        self.derived.identity_perm = perm;
+    }
+
+    /// The identity's body in the pose, when both inputs are kit bodies (not for animations).
+    fn ground_truth(&self) -> Option<Vec<Vec3>> {
+        if self.animation.is_some() {
+            return None;
+        }
+        let identity = self.identity.as_ref()?.kit?;
+        let pose = self.pose.as_ref()?.kit?;
+        let samples = self.samples.as_ref().ok()?;
+        samples.ground_truth(KitSelection { identity, pose })?.ok()
+    }
+
+    /// Both inputs (or a setting that affects both) changed.
+    pub(crate) fn refresh_inputs(&mut self, refit: bool) {
+        let old_perm = self.derived.identity_perm.take();
+        self.derive_identity();
+        self.derive_pose();
+        for v in &mut self.views {
+            v.dirty = true;
+        }
+        if let Some(r) = self.result.take() {
+            // Keep showing the old result (same vertex count) until the new one arrives, moved
+            // into the new vertex order and measured against the new ground truth.
+            let n = r.mesh.vertex_count();
+            let same_count = self
+                .derived
+                .identity
+                .as_ref()
+                .is_some_and(|i| i.vertex_count() == n);
+            if same_count {
+                let mut original = r.mesh.positions.clone();
+                if let Some(p) = &old_perm {
+                    for (i, &o) in p.iter().enumerate() {
+                        original[o as usize] = r.mesh.positions[i];
+                    }
+                }
+                let positions = match &self.derived.identity_perm {
+                    Some(p) => insight::permute_points(&original, p),
+                    None => original,
+                };
+                self.show_result(positions, r.elapsed);
+            }
+        }
+        if refit {
+            self.maybe_refit();
+        }
+        if let Some(a) = self.animation.as_mut() {
+            a.clear_results();
+        }
+        if self.settings.auto_transfer {
+            self.transfer_now();
+        }
+    }
+
+    /// Only the pose changed (noise, pose shuffle, animation frame).
+    pub(crate) fn refresh_pose_only(&mut self) {
+        self.derive_pose();
+        self.views[POSE].dirty = true;
+    }
+
+    /// A pose setting changed: the pose and, for animations, every frame must be redone.
+    pub(crate) fn refresh_pose_settings(&mut self) {
+        self.refresh_pose_only();
+        if let Some(a) = self.animation.as_mut() {
+            a.clear_results();
+        }
+        if self.settings.auto_transfer {
+            self.transfer_now();
+        }
+    }
+
+    /// The pose-noise slider: Gaussian noise of `percent`% of the pose's bounding-box diagonal.
+    pub fn set_noise_percent(&mut self, percent: f32) {
+        let p = if percent.is_finite() {
+            percent.max(0.0)
+        } else {
+            0.0
+        };
+        if p != self.settings.noise_percent {
+            self.settings.noise_percent = p;
+            self.refresh_pose_settings();
+        }
+    }
+
+    /// The pose as the network sees it (after noise and the optional shuffle).
+    pub fn network_pose(&self) -> Option<&Mesh> {
+        self.derived.pose.as_ref()
+    }
+
+    /// Only colours or drawing options changed.
+    pub(crate) fn refresh_display(&mut self) {
+        for v in &mut self.views {
+            v.dirty = true;
+        }
+    }
+}

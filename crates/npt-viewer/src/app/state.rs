@@ -1,0 +1,54 @@
+//! What the app reports to panels and tests: backend status, message levels, the last result
+//! and the last frame's layout.
+
+use npt_core::Mesh;
+use std::time::Duration;
+
+#[derive(Debug, Clone)]
+pub enum BackendStatus {
+    Starting,
+    Ready {
+        backend: String,
+        weights: String,
+        note: Option<String>,
+    },
+    Unavailable(String),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Error,
+}
+
+/// The last transfer shown in the result viewport.
+#[derive(Debug, Clone)]
+pub struct TransferResult {
+    pub mesh: Mesh,
+    pub elapsed: Duration,
+    /// Against the ground truth, when the pair has one.
+    pub errors: Option<Vec<f32>>,
+    pub pmd: Option<f64>,
+    pub mean_distance: Option<f64>,
+    /// Colour scale of the heat map (world units).
+    pub error_scale: f32,
+}
+
+/// Screen rects of the last frame, for tests and the drop target.
+#[derive(Debug, Clone, Copy)]
+pub struct Layout {
+    pub viewports: [egui::Rect; 3],
+    pub status: egui::Rect,
+    /// The control panel's lines naming the backend and model (they differ between machines).
+    pub backend: egui::Rect,
+}
+
+impl Default for Layout {
+    fn default() -> Self {
+        Self {
+            viewports: [egui::Rect::NOTHING; 3],
+            status: egui::Rect::NOTHING,
+            backend: egui::Rect::NOTHING,
+        }
+    }
+}

@@ -1,0 +1,198 @@
+//! Transfer jobs: sending the current pair (and an animation's frames) to the worker, handling
+//! its replies, and the result they produce.
+
+use super::{BackendStatus, Level, TransferResult, ViewerApp, RESULT};
+use crate::insight;
+use crate::worker::{Job, Reply};
+use glam::Vec3;
+use npt_core::Mesh;
+use std::sync::Arc;
+use std::time::Duration;
+
+impl ViewerApp {
+    /// Runs the current pair now, and (re)starts the animation batch when frames are missing.
+    pub fn transfer_now(&mut self) {
+        self.submit_single();
+        let needs_batch = self
+            .animation
+            .as_ref()
+            .is_some_and(|a| a.batch.is_none() && a.done() < a.len());
+        if needs_batch {
+            self.submit_batch();
+        }
+    }
+
+    pub(super) fn submit_single(&mut self) {
+        let (Some(identity), Some(pose)) = (&self.derived.identity, &self.derived.pose) else {
+            return;
+        };
+        let id = self.next_job;
+        self.next_job += 1;
+        let sent = self.worker.send(Job::Single {
+            id,
+            identity: Arc::new(identity.positions.clone()),
+            pose: Arc::new(pose.positions.clone()),
+            options: self.transfer_options(),
+        });
+        if sent {
+            self.pending = Some(id);
+        }
+    }
+
+    fn submit_batch(&mut self) {
+        let Some(identity) = &self.derived.identity else {
+            return;
+        };
+        let Some(a) = self.animation.as_ref() else {
+            return;
+        };
+        let frames: Vec<Vec<Vec3>> = a
+            .sequence
+            .frames
+            .iter()
+            .map(|f| self.effective_pose_points(f))
+            .collect();
+        let id = self.next_job;
+        self.next_job += 1;
+        let job = Job::Batch {
+            id,
+            identity: Arc::new(identity.positions.clone()),
+            frames: Arc::new(frames),
+            options: self.transfer_options(),
+        };
+        if self.worker.send(job) {
+            if let Some(a) = self.animation.as_mut() {
+                a.batch = Some(id);
+            }
+        }
+    }
+
+    pub(super) fn show_result(&mut self, positions: Vec<Vec3>, elapsed: Duration) {
+        let Some(identity) = &self.derived.identity else {
+            return;
+        };
+        if positions.len() != identity.vertex_count() {
+            return;
+        }
+        let mesh = identity.with_positions(positions);
+        let gt = self.derived.ground_truth.as_deref();
+        let errors = gt.and_then(|g| insight::vertex_errors(&mesh.positions, g));
+        let pmd = gt.and_then(|g| npt_core::metrics::pmd(&mesh.positions, g));
+        let mean_distance =
+            gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
+        let error_scale = errors.as_deref().map_or(0.0, insight::error_scale);
+        self.result = Some(TransferResult {
+            mesh,
+            elapsed,
+            errors,
+            pmd,
+            mean_distance,
+            error_scale,
+        });
+        self.views[RESULT].dirty = true;
+        self.frames_since_result = 0;
+    }
+
+    pub(super) fn on_reply(&mut self, reply: Reply) {
+        match reply {
+            Reply::Ready {
+                backend,
+                weights,
+                note,
+            } => {
+                self.message(Level::Info, format!("network: {weights} on {backend}"));
+                if let Some(n) = &note {
+                    self.message(Level::Info, n.clone());
+                }
+                self.backend = BackendStatus::Ready {
+                    backend,
+                    weights,
+                    note,
+                };
+            }
+            Reply::Unavailable(e) => {
+                self.message(Level::Error, format!("no network backend: {e}"));
+                self.backend = BackendStatus::Unavailable(e);
+                self.pending = None;
+                if let Some(a) = self.animation.as_mut() {
+                    a.batch = None;
+                }
+            }
+            Reply::Single {
+                id,
+                positions,
+                elapsed,
+            } => {
+                if self.pending == Some(id) {
+                    self.pending = None;
+                }
+                // An older job may finish after a newer one was sent: show it only if nothing
+                // newer is on screen (it is still closer to the inputs than what is).
+                if id > self.shown_job {
+                    self.shown_job = id;
+                    self.show_result(positions, elapsed);
+                }
+            }
+            Reply::Frames {
+                id,
+                first,
+                positions,
+                elapsed,
+            } => {
+                let per_frame = elapsed / positions.len().max(1) as u32;
+                let Some(a) = self.animation.as_mut() else {
+                    return;
+                };
+                if a.batch != Some(id) {
+                    return;
+                }
+                let current = a.frame;
+                let mut show = None;
+                for (k, p) in positions.into_iter().enumerate() {
+                    if let Some(slot) = a.results.get_mut(first + k) {
+                        if first + k == current {
+                            show = Some(p.clone());
+                        }
+                        *slot = Some(p);
+                    }
+                }
+                if a.done() >= a.len() {
+                    a.batch = None;
+                }
+                if let (Some(p), None) = (show, self.pending) {
+                    self.show_result(p, per_frame);
+                }
+            }
+            Reply::Failed { id, message } => {
+                if self.pending == Some(id) {
+                    self.pending = None;
+                }
+                if let Some(a) = self.animation.as_mut() {
+                    if a.batch == Some(id) {
+                        a.batch = None;
+                    }
+                }
+                self.message(Level::Error, format!("transfer failed: {message}"));
+            }
+        }
+    }
+
+    /// The result as it should be saved: the identity's own vertex order (undoing the shuffle),
+    /// faces, UVs and materials.
+    pub fn export_mesh(&self) -> Option<Mesh> {
+        let r = self.result.as_ref()?;
+        let identity = self.identity.as_ref()?;
+        let mut positions = r.mesh.positions.clone();
+        if let Some(p) = &self.derived.identity_perm {
+            for (j, &o) in p.iter().enumerate() {
+                positions[o as usize] = r.mesh.positions[j];
+            }
+        }
+        (positions.len() == identity.mesh.vertex_count())
+            .then(|| identity.mesh.with_positions(positions))
+    }
+
+    pub fn has_ground_truth(&self) -> bool {
+        self.derived.ground_truth.is_some()
+    }
+}
