@@ -1,0 +1,120 @@
+"""Validation curve of training runs as a PNG line chart (Pillow only; no plotting library here).
+
+    python -m npt_train.curve training/runs/tiny-maxpool training/runs/tiny-maxpool-r2 \
+        training/runs/slim-maxpool -o docs/training_curve.png
+
+A run started with `--init` from another run's checkpoint continues that run's line: its steps and
+wall time are offset by the parent's (read from the parent's log). Validation PMD is drawn on a log
+scale against steps of batch 8; each run's last point is labelled with its wall-clock hours.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+from PIL import Image, ImageDraw, ImageFont
+
+COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+
+
+def read_run(run: Path):
+    """(step, elapsed_s, val_pmd) rows with a validation value, the last logged (step, elapsed_s), and
+    the name of the run this one started from."""
+    rows, end = [], (0, 0.0)
+    with open(run / "log.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            end = max(end, (int(r["step"]), float(r["elapsed_s"])))
+            if r.get("val_pmd_e4"):
+                rows.append((int(r["step"]), float(r["elapsed_s"]), float(r["val_pmd_e4"])))
+    args = json.loads((run / "args.json").read_text())
+    init = args.get("init")
+    # Matched by directory name: `--init` paths are relative to wherever training was started.
+    return rows, end, Path(init).parent.name if init else None
+
+
+def chained(runs: list[Path]) -> list[tuple[str, list[tuple[int, float, float]]]]:
+    by_dir = {r.name: read_run(r) for r in runs}
+    out = []
+    for r in runs:
+        rows, _, parent = by_dir[r.name]
+        step0, t0 = 0, 0.0
+        if parent is not None:
+            if parent not in by_dir:
+                raise SystemExit(f"{r} starts from {parent}: list that run too")
+            # The parent's last logged step: where its checkpoint, and so this run, starts.
+            step0, t0 = by_dir[parent][1]
+        out.append((r.name, [(s + step0, t + t0, v) for s, t, v in rows]))
+    return out
+
+
+def chart(series, title: str) -> Image.Image:
+    w, h, ml, mr, mt, mb = 900, 500, 70, 210, 60, 50
+    pts = [p for _, rows in series for p in rows]
+    if not pts:
+        raise SystemExit("no validation rows in these runs")
+    xmax = max(p[0] for p in pts) * 1.02
+    vmin, vmax = min(p[2] for p in pts), max(p[2] for p in pts)
+    lo, hi = math.floor(math.log10(vmin * 0.9)), math.ceil(math.log10(vmax * 1.1))
+
+    def x(s):
+        return ml + (w - ml - mr) * s / xmax
+
+    def y(v):
+        return mt + (h - mt - mb) * (hi - math.log10(v)) / (hi - lo)
+
+    img = Image.new("RGB", (w, h), "white")
+    d = ImageDraw.Draw(img)
+    f, small = font(14), font(12)
+    d.text((ml, 12), title, fill="black", font=f)
+    for e in range(lo, hi + 1):
+        for m in (1, 2, 5):
+            v = m * 10**e
+            if 10**lo <= v <= 10**hi:
+                d.line([(ml, y(v)), (w - mr, y(v))], fill="#dddddd")
+                d.text((ml - 6, y(v)), f"{v:g}", fill="black", font=small, anchor="rm")
+    tick = 10 ** math.floor(math.log10(xmax / 2))
+    s = 0
+    while s <= xmax:
+        d.line([(x(s), mt), (x(s), h - mb)], fill="#eeeeee")
+        d.text((x(s), h - mb + 6), f"{s:g}", fill="black", font=small, anchor="mt")
+        s += tick
+    d.text(((ml + w - mr) / 2, h - 20), "training step (batch 8)", fill="black", font=small, anchor="mt")
+    d.text((8, mt - 22), "val PMD x 1e-4 (log scale)", fill="black", font=small)
+    for i, (name, rows) in enumerate(series):
+        c = COLOURS[i % len(COLOURS)]
+        if len(rows) > 1:
+            d.line([(x(s), y(v)) for s, _, v in rows], fill=c, width=2)
+        if rows:
+            s, t, v = rows[-1]
+            d.ellipse([x(s) - 3, y(v) - 3, x(s) + 3, y(v) + 3], fill=c)
+            best = min(r[2] for r in rows)
+            d.text((w - mr + 12, mt + 10 + 40 * i), name, fill=c, font=f)
+            d.text((w - mr + 12, mt + 28 + 40 * i), f"best {best:.1f}, {t / 3600:.1f} h of CPU", fill=c, font=small)
+    return img
+
+
+def font(size: int):
+    try:
+        return ImageFont.truetype("DejaVuSans.ttf", size)
+    except OSError:
+        return ImageFont.load_default()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", type=Path, help="run directories (parents before runs started from them)")
+    p.add_argument("-o", "--out", type=Path, required=True, help="PNG to write")
+    p.add_argument("--title", default="Validation PMD of the CPU training runs (8 validation identities, 16 pairs)")
+    a = p.parse_args(argv)
+    chart(chained(a.runs), a.title).save(a.out)
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
