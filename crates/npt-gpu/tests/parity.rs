@@ -17,40 +17,7 @@ fn make(net: &Network, resample_seed: u64) -> Box<dyn Backend> {
     Box::new(engine(net, opts))
 }
 
-#[test]
-fn awkward_sizes_match_reference() {
-    parity::awkward_sizes(&mut make);
-}
-
-#[test]
-fn paper_widths_at_awkward_vertex_count() {
-    parity::paper_widths(&mut make);
-}
-
-#[test]
-fn shuffling_identity_permutes_output() {
-    parity::identity_shuffle_permutes_output(&mut make);
-}
-
-#[test]
-fn shuffling_pose_leaves_maxpool_output_unchanged() {
-    parity::pose_shuffle_leaves_maxpool_output_unchanged(&mut make);
-}
-
-#[test]
-fn cached_plans_replay_deterministically() {
-    parity::repeated_calls_are_deterministic(&mut make);
-}
-
-#[test]
-fn golden_parity_with_pytorch() {
-    parity::golden_parity_with_pytorch(&mut make);
-}
-
-#[test]
-fn bad_inputs_are_errors() {
-    parity::bad_inputs_are_errors(&mut make);
-}
+npt_core::backend_parity_tests!(make);
 
 #[test]
 fn vertex_chunks_match_unchunked() {

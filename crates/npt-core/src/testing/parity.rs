@@ -172,3 +172,23 @@ pub fn bad_inputs_are_errors(make: &mut Make) {
     assert!(backend.forward(&bad, &[&id]).is_err(), "NaN identity");
     assert!(backend.forward(&[], &[&id]).is_err(), "empty identity");
 }
+
+/// Expands, in a backend's test file, to one `#[test]` per shared check above (named as the check),
+/// each building its engine with `$make: fn(&Network, u64) -> Box<dyn Backend>`.
+#[macro_export]
+macro_rules! backend_parity_tests {
+    ($make:path) => {
+        $crate::backend_parity_tests!(@each $make;
+            awkward_sizes, paper_widths, identity_shuffle_permutes_output,
+            pose_shuffle_leaves_maxpool_output_unchanged, repeated_calls_are_deterministic,
+            golden_parity_with_pytorch, bad_inputs_are_errors);
+    };
+    (@each $make:path; $($check:ident),*) => {
+        $(
+            #[test]
+            fn $check() {
+                $crate::testing::parity::$check(&mut $make);
+            }
+        )*
+    };
+}
