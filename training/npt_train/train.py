@@ -51,6 +51,9 @@ def parse_args(argv=None):
     p.add_argument("--val-every", type=int, default=500)
     p.add_argument("--val-pairs", type=int, default=16)
     p.add_argument("--log-every", type=int, default=50)
+    p.add_argument("--export", type=Path, metavar="OUT",
+                   help="write the run's checkpoint (validated, with provenance) to OUT.safetensors and exit "
+                        "without training (best.safetensors holds the best validation step, this the latest)")
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
@@ -120,6 +123,13 @@ def validate(model: NPT, kit: BodyKit, pairs, device) -> float:
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.export:
+        # Everything but the output comes from the run itself, so the file describes its training.
+        ckpt = Path(args.run) / "checkpoint.pt"
+        if not ckpt.exists():
+            raise SystemExit(f"{ckpt}: no checkpoint to export")
+        saved = torch.load(ckpt, map_location="cpu", weights_only=False)["args"]
+        args = argparse.Namespace(**{**vars(args), **saved, "export": args.export})
     torch.set_num_threads(args.threads)
     run = Path(args.run)
     run.mkdir(parents=True, exist_ok=True)
@@ -151,8 +161,9 @@ def main(argv=None):
         step, elapsed, best = ck["step"], ck["elapsed"], ck["best"]
         parent = ck.get("parent", {})
         print(f"resumed {run} at step {step} ({elapsed / 3600:.2f} h trained, best val PMD {best:.3f})", flush=True)
-    with open(run / "args.json", "w") as f:
-        json.dump(vars(args), f, indent=1)
+    if not args.export:
+        with open(run / "args.json", "w") as f:
+            json.dump(vars(args), f, indent=1)
 
     log_path = run / "log.csv"
     new_log = not log_path.exists()
@@ -182,6 +193,12 @@ def main(argv=None):
             **parent,
         }
         save_weights(model, config, path, prov)
+
+    if args.export:
+        v = validate(model, kit, val_pairs, device)
+        export(args.export, v)
+        print(f"exported step {step} (val PMD x1e-4 {v:.3f}) to {args.export}", flush=True)
+        return
 
     t_start = time.time() - elapsed
     t_log, samples = time.time(), 0

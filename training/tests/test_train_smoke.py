@@ -31,3 +31,23 @@ def test_committed_smoke_export_is_consistent():
     with torch.inference_mode():
         y = model(g["pose"].transpose(1, 2), g["identity"].T[None], g["resample_seed"])
     assert torch.allclose(y.transpose(1, 2), g["output"], atol=1e-5)
+
+
+def test_resume_continues_and_export_describes_the_run(tmp_path):
+    from npt_train.train import main as train_main
+    from npt_train.weights_io import load_weights
+
+    run = tmp_path / "run"
+    common = ["--kit", str(KIT), "--run", str(run), "--config", "[8,8,8],[11,8,8]", "--variant", "maxpool",
+              "--data", "protocol", "--batch", "1", "--subset", "64", "--val-every", "2", "--val-pairs", "1",
+              "--threads", "1", "--log-every", "1"]
+    train_main(common + ["--steps", "2"])
+    train_main(common + ["--steps", "4"])  # resumes at step 2
+    steps = [int(line.split(",")[0]) for line in (run / "log.csv").read_text().splitlines()[1:]]
+    assert steps == [1, 2, 3, 4]
+    args_before = (run / "args.json").read_text()
+    train_main(["--run", str(run), "--export", str(tmp_path / "last.safetensors")])
+    assert (run / "args.json").read_text() == args_before, "export must not rewrite the run's args"
+    state, config, prov = load_weights(tmp_path / "last.safetensors")
+    assert prov["steps"] == 4 and prov["subset_vertices"] == 64 and config.encoder_widths == [8, 8, 8]
+    assert prov["val_pmd_e4"] > 0
