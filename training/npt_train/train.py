@@ -161,17 +161,6 @@ def main(argv=None):
         step, elapsed, best = ck["step"], ck["elapsed"], ck["best"]
         parent = ck.get("parent", {})
         print(f"resumed {run} at step {step} ({elapsed / 3600:.2f} h trained, best val PMD {best:.3f})", flush=True)
-    if not args.export:
-        with open(run / "args.json", "w") as f:
-            json.dump(vars(args), f, indent=1)
-
-    log_path = run / "log.csv"
-    new_log = not log_path.exists()
-    log = open(log_path, "a", newline="")
-    writer = csv.writer(log)
-    if new_log:
-        writer.writerow(["step", "elapsed_s", "samples_per_s", "loss", "rec", "edge", "lr", "val_pmd_e4"])
-
     hardware = f"{platform.processor() or platform.machine()}, {args.threads} threads" if device.type == "cpu" else torch.cuda.get_device_name()
 
     def save_checkpoint():
@@ -199,6 +188,15 @@ def main(argv=None):
         export(args.export, v)
         print(f"exported step {step} (val PMD x1e-4 {v:.3f}) to {args.export}", flush=True)
         return
+
+    with open(run / "args.json", "w") as f:
+        json.dump(vars(args), f, indent=1)
+    log_path = run / "log.csv"
+    new_log = not log_path.exists()
+    log = open(log_path, "a", newline="")
+    writer = csv.writer(log)
+    if new_log:
+        writer.writerow(["step", "elapsed_s", "samples_per_s", "loss", "rec", "edge", "lr", "val_pmd_e4"])
 
     t_start = time.time() - elapsed
     t_log, samples = time.time(), 0

@@ -61,7 +61,6 @@ impl Input {
     }
 }
 
-/// Y for glTF/GLB, Z otherwise (see [`Input::up`]).
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error(transparent)]
