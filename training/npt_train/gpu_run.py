@@ -76,9 +76,12 @@ def main(argv=None) -> Path:
     run = out / "run"
     train.main(trainer_args(a, run, steps, max(left - 5, 1)))
     best = run / "best.safetensors"
-    if best.exists():
-        shutil.copy(best, out / a.name)
     shutil.rmtree(probe, ignore_errors=True)
+    if not best.exists():
+        # No validation pass finished inside the budget: say so, and exit non-zero.
+        print(f"no weights written: {best} does not exist after {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+        return None
+    shutil.copy(best, out / a.name)
     print(f"done in {time.time() - t0:.0f} s: {out / a.name}", flush=True)
     return out / a.name
 

@@ -16,6 +16,7 @@ import json
 import math
 import os
 import platform
+import signal
 import time
 from pathlib import Path
 
@@ -54,6 +55,9 @@ def parse_args(argv=None):
     p.add_argument("--export", type=Path, metavar="OUT",
                    help="write the run's checkpoint (validated, with provenance) to OUT.safetensors and exit "
                         "without training (best.safetensors holds the best validation step, this the latest)")
+    p.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
+                   help="bf16: autocast the forward pass to bfloat16 (fp32 master weights, loss and optimizer; "
+                        "about 2x faster at large widths on CPUs with AMX)")
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
@@ -102,8 +106,12 @@ def validation_pairs(kit: BodyKit, n: int, seed: int):
 
 
 @torch.no_grad()
-def validate(model: NPT, kit: BodyKit, pairs, device) -> float:
-    """Mean PMD (reference definition) x 1e-4 on full-resolution meshes with shuffled vertex orders."""
+def validate(model: NPT, kit: BodyKit, pairs, device, pose_subset: int | None = None) -> float:
+    """Mean PMD (reference definition) x 1e-4 on full-resolution meshes with shuffled vertex orders.
+
+    `pose_subset` keeps only that many random vertices of the pose mesh (the identity stays whole): how
+    training sees pose meshes, to measure what the subset does to the max-pooled pose code.
+    """
     model.eval()
     rot, tr = kit.pose_sets["train_ext"]
     g = torch.Generator().manual_seed(123)
@@ -113,6 +121,8 @@ def validate(model: NPT, kit: BodyKit, pairs, device) -> float:
         m = m - bbox_center(m)
         V = m.shape[1]
         pi, pp = torch.randperm(V, generator=g), torch.randperm(V, generator=g)
+        if pose_subset:
+            pp = pp[:pose_subset]
         idm, pose, gt = m[0, pi], m[1, pp], m[2, pi]
         pred = model(pose.T[None].to(device), idm.T[None].to(device))[0].T.cpu()
         pred = pred - bbox_center(pred)
@@ -201,13 +211,20 @@ def main(argv=None):
     t_start = time.time() - elapsed
     t_log, samples = time.time(), 0
     stop_at = time.time() + args.time_limit if args.time_limit > 0 else None
+    # SIGINT/SIGTERM end the run after the current step, with a checkpoint (resume continues it,
+    # e.g. with another --threads while the machine has other work).
+    stop_requested = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop_requested.append(True))
     acc = [0.0, 0.0, 0.0, 0]
     model.train()
     while step < args.steps:
         for gp in opt.param_groups:
             gp["lr"] = lr_at(step, args)
         b = sampler.sample(args.batch)
-        pred = model(b.pose.to(device), b.identity.to(device))
+        with torch.autocast(device.type, dtype=torch.bfloat16, enabled=args.precision == "bf16"):
+            pred = model(b.pose.to(device), b.identity.to(device))
+        pred = pred.float()
         rec = ((pred - b.target.to(device)) ** 2).mean()
         edge = edge_loss(pred, b.identity.to(device), [f.to(device) for f in b.faces])
         loss = rec + args.edge_weight * edge
@@ -239,7 +256,7 @@ def main(argv=None):
             acc, t_log, samples = [0.0, 0.0, 0.0, 0], now, 0
         if val:
             save_checkpoint()
-        if stop_at and time.time() > stop_at:
+        if (stop_at and time.time() > stop_at) or stop_requested:
             break
     save_checkpoint()
     print(f"stopped at step {step}, {elapsed / 3600:.2f} h, best val PMD x1e-4 {best:.3f}", flush=True)

@@ -22,3 +22,16 @@ def test_gpu_script_trains_within_budget_and_exports(tmp_path, capsys):
     assert not (tmp_path / "probe").exists()
     printed = capsys.readouterr().out
     assert '"planned_steps"' in printed
+
+
+def test_gpu_script_fails_when_no_weights_were_written(tmp_path, monkeypatch, capsys):
+    import npt_train.gpu_run as gpu_run
+
+    # A trainer that never reaches a validation pass (e.g. cut off by the budget) writes no weights.
+    monkeypatch.setattr(gpu_run.train, "main", lambda argv=None: None)
+    out = main([
+        "--out", str(tmp_path), "--budget", "5", "--probe-steps", "2", "--kit", str(KIT),
+        "--config", "[8,16,32],[35,16,8]", "--batch", "2", "--subset", "128", "--device", "cpu",
+    ])
+    assert out is None, "main must report failure, so the script exits 1"
+    assert "no weights written" in capsys.readouterr().err

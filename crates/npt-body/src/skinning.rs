@@ -1,7 +1,8 @@
 //! Forward kinematics (Anny `local-ref`) and linear blend skinning.
 //!
 //! For bone c with parent p, rest pose P_c = [R_c | h_c], reference orientation U_c and delta rotation
-//! D_c (the root alone also has a translation d_0), REFERENCE.md section 2 gives
+//! D_c (the root alone also has a translation d_0), Anny 0.6.2's `local-ref` forward kinematics (read
+//! from its code; the kit's `check_*` meshes hold Anny's own output to test against) is
 //! W_0 = [U_0^T D_0 U_0 | U_0^T d_0], W_c = W_p [U_p^T D_c U_c | U_p^T q_c], q_c = A_p (h_c - h_p),
 //! A_p = U_p R_p^T, and skinning transforms T_c = W_c P_c^-1. Writing W_c = [G_c U_c | w_c] turns this
 //! into G_0 = U_0^T D_0, w_0 = U_0^T d_0, G_c = G_p D_c, w_c = w_p + G_p q_c and T_c = [G_c A_c | w_c -

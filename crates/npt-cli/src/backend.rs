@@ -2,7 +2,6 @@
 
 use anyhow::Result;
 use npt_core::{Backend, Network};
-use npt_gpu::EngineOptions;
 use npt_runtime::BackendKind;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -15,15 +14,13 @@ pub struct BackendArgs {
     pub adapter: Option<String>,
 }
 
-pub fn open(
-    args: &BackendArgs,
-    network: &Network,
-    opts: EngineOptions,
-) -> Result<Box<dyn Backend + Send>> {
+/// Opens the chosen backend; with `auto`, a GPU failure mid-job is announced on stderr and the
+/// job continues on the CPU.
+pub fn open(args: &BackendArgs, network: &Network) -> Result<Box<dyn Backend + Send>> {
     Ok(npt_runtime::open_backend(
         args.backend,
         args.adapter.as_deref(),
         network,
-        opts,
+        Some(Box::new(|m: &str| eprintln!("warning: {m}"))),
     )?)
 }

@@ -6,9 +6,13 @@ use crate::options::{FrameArgs, SourceArgs};
 use crate::weights::ModelArgs;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
+use npt_core::facing::{detect_facing, Facing, FacingChoice};
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
-use npt_core::mesh::{extension_of, save_mesh, write_atomic, Mesh, PoseSequence};
-use npt_core::transfer::transfer_with;
+use npt_core::mesh::{
+    extension_of, save_mesh, sync_parent, temporary_sibling, write_atomic, Mesh, PoseSequence,
+};
+use npt_core::metrics::edge_distortion;
+use npt_core::transfer::{transfer_with, TransferOptions, UpAxis};
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
 
@@ -28,10 +32,43 @@ pub struct JobArgs {
     pub backend: BackendArgs,
 }
 
+/// The results of one pose source and how its meshes were placed.
+pub struct Transferred {
+    pub frames: Vec<Vec<Vec3>>,
+    pub identity_facing: Facing,
+    pub pose_facing: Facing,
+    /// Edge-length distortion of the first result against the identity mesh (a plausibility
+    /// figure that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`).
+    pub edge_distortion: Option<f64>,
+}
+
+impl Transferred {
+    /// One line for reports: facings and the plausibility figure.
+    pub fn describe(&self) -> String {
+        format!(
+            "facing identity {} pose {}, edge distortion {}",
+            self.identity_facing,
+            self.pose_facing,
+            self.edge_distortion
+                .map_or_else(|| "-".into(), |d| format!("{d:.3}"))
+        )
+    }
+
+    /// The apps' warning when the result looks implausible.
+    pub fn warning(&self) -> Option<String> {
+        self.edge_distortion
+            .and_then(npt_runtime::distortion_warning)
+    }
+}
+
 pub struct Converter {
     pub backend: Box<dyn Backend + Send>,
     pub identity: Mesh,
     pub identity_path: PathBuf,
+    /// The identity's up axis, resolved once from its file and `--up`/`--identity-up`.
+    pub identity_up: UpAxis,
+    /// The identity's facing once known (given, or found with the first pose source).
+    identity_facing: Option<Facing>,
     pub frame: FrameArgs,
     /// Poses per network call (the GPU runs a batch in one pass).
     pub batch: usize,
@@ -42,9 +79,13 @@ pub struct Converter {
 pub enum Layout {
     /// One file: a posed mesh for a single frame, an animated glTF for several.
     File(PathBuf),
-    /// A folder with one file per frame, `frame_00000.EXT`, ...
+    /// A folder with one file per frame, `frame_00000.EXT`, ..., and a [`SPLIT_COMPLETE`] marker.
     Split { dir: PathBuf, ext: String },
 }
+
+/// Written last into a `--split` folder (which is renamed into place whole): a folder without it
+/// is not a finished output, so resuming never takes a partial folder for a done one.
+pub const SPLIT_COMPLETE: &str = ".npt-complete";
 
 impl Layout {
     /// The file or folder this layout owns (what skip-existing and name clashes look at).
@@ -55,15 +96,46 @@ impl Layout {
         }
     }
 
-    /// Every path this layout writes for `frames` frames (for skip-existing checks).
-    pub fn paths(&self, frames: usize) -> Vec<PathBuf> {
+    /// Whether a finished output is already there (what skip-existing looks at). A `--split`
+    /// folder counts only with its completion marker.
+    pub fn is_done(&self) -> bool {
         match self {
-            Layout::File(p) => vec![p.clone()],
-            Layout::Split { dir, ext } => (0..frames)
-                .map(|k| dir.join(format!("frame_{k:05}.{ext}")))
-                .collect(),
+            Layout::File(p) => p.is_file(),
+            Layout::Split { dir, .. } => dir.join(SPLIT_COMPLETE).is_file(),
         }
     }
+
+    /// Something is at the output path but it is not a finished output.
+    pub fn is_blocked(&self) -> bool {
+        self.key().exists() && !self.is_done()
+    }
+}
+
+/// Whether every entry of `dir` is a `frame_NNNNN.{obj,glb,gltf}` file or the completion marker
+/// (true for an empty folder).
+fn holds_only_split_output(dir: &Path) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    entries.into_iter().all(|e| {
+        let Ok(e) = e else { return false };
+        let name = e.file_name().to_string_lossy().into_owned();
+        let frame = name
+            .strip_prefix("frame_")
+            .and_then(|r| r.split_once('.'))
+            .is_some_and(|(n, ext)| {
+                n.len() == 5
+                    && n.bytes().all(|b| b.is_ascii_digit())
+                    && ["obj", "glb", "gltf"].contains(&ext)
+            });
+        e.path().is_file() && (frame || name == SPLIT_COMPLETE)
+    })
+}
+
+fn split_paths(dir: &Path, ext: &str, frames: usize) -> Vec<PathBuf> {
+    (0..frames)
+        .map(|k| dir.join(format!("frame_{k:05}.{ext}")))
+        .collect()
 }
 
 impl Converter {
@@ -72,30 +144,75 @@ impl Converter {
     pub fn open(job: &JobArgs, identity_path: &Path) -> Result<(Self, String)> {
         let identity = job.source.load_identity(identity_path)?;
         let (weights, path) = job.model.load()?;
-        let backend = crate::backend::open(
-            &job.backend,
-            &weights.network,
-            npt_gpu::EngineOptions::default(),
-        )?;
+        let backend = crate::backend::open(&job.backend, &weights.network)?;
         let model = format!("{} ({})", path.display(), weights.config().variant);
         let conv = Converter {
             backend,
             identity,
             identity_path: identity_path.to_path_buf(),
+            identity_up: job.frame.identity_axis(UpAxis::of_file(identity_path)),
+            identity_facing: match job.frame.identity_facing() {
+                FacingChoice::Fixed(f) => Some(f),
+                FacingChoice::Auto => None,
+            },
             frame: job.frame.clone(),
             batch: job.batch_size,
         };
         Ok((conv, model))
     }
 
+    /// Edge-length distortion of a result against the identity mesh.
+    pub fn edge_distortion(&self, result: &[Vec3]) -> Option<f64> {
+        edge_distortion(&self.identity.triangles, result, &self.identity.positions)
+    }
+
+    /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
+    /// may frames of different sources share one network batch.
+    pub fn pose_facing_is_fixed(&self) -> bool {
+        matches!(self.frame.pose_facing(), FacingChoice::Fixed(_))
+    }
+
+    /// Resolves `auto` facings on the sequence's first frame (the identity's only once per job).
+    fn resolve_facing(&mut self, opts: &mut TransferOptions, first: &[Vec3]) -> Result<()> {
+        let identity = match self.identity_facing {
+            Some(f) => FacingChoice::Fixed(f),
+            None => self.frame.identity_facing(),
+        };
+        let pose = self.frame.pose_facing();
+        if let (FacingChoice::Fixed(i), FacingChoice::Fixed(p)) = (identity, pose) {
+            opts.identity_facing = i;
+            opts.pose_facing = p;
+            return Ok(());
+        }
+        let found = detect_facing(
+            self.backend.as_mut(),
+            &self.identity.positions,
+            &self.identity.triangles,
+            first,
+            opts,
+            identity,
+            pose,
+        )
+        .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
+        opts.identity_facing = found.identity;
+        opts.pose_facing = found.pose;
+        self.identity_facing = Some(found.identity);
+        Ok(())
+    }
+
     /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
+    /// `pose_up` is the frames' own file convention ([`PoseSequence::up`]); `--up`/`--pose-up`
+    /// override it. `auto` facings are found on the first frame.
     pub fn transfer(
         &mut self,
-        pose_path: &Path,
+        pose_up: UpAxis,
         frames: &[Vec<Vec3>],
         mut done: impl FnMut(usize),
-    ) -> Result<Vec<Vec<Vec3>>> {
-        let opts = self.frame.options(pose_path, &self.identity_path);
+    ) -> Result<Transferred> {
+        let mut opts = self.frame.options(pose_up, self.identity_up);
+        if let Some(first) = frames.first() {
+            self.resolve_facing(&mut opts, first)?;
+        }
         let mut out = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
@@ -106,11 +223,19 @@ impl Converter {
                     &refs,
                     &opts,
                 )
-                .context("transfer failed")?,
+                .with_context(|| {
+                    format!("transfer onto {} failed", self.identity_path.display())
+                })?,
             );
             done(chunk.len());
         }
-        Ok(out)
+        let edge_distortion = out.first().and_then(|r| self.edge_distortion(r));
+        Ok(Transferred {
+            frames: out,
+            identity_facing: opts.identity_facing,
+            pose_facing: opts.pose_facing,
+            edge_distortion,
+        })
     }
 
     /// The identity in one result pose: its faces, UVs and materials, normals recomputed. glTF
@@ -124,9 +249,7 @@ impl Converter {
     }
 
     fn axes_for(&self, mut positions: Vec<Vec3>, output: &Path) -> Vec<Vec3> {
-        self.frame
-            .identity_axis(&self.identity_path)
-            .points_for_output(&mut positions, output);
+        self.identity_up.points_for_output(&mut positions, output);
         positions
     }
 
@@ -137,17 +260,23 @@ impl Converter {
         seq: &PoseSequence,
         layout: &Layout,
     ) -> Result<Vec<PathBuf>> {
+        // The backends and `transfer_with` already refuse non-finite data; this is the last gate
+        // before anything reaches a file, whatever produced the results.
+        if let Some(k) = results
+            .iter()
+            .position(|r| r.iter().any(|p| !p.is_finite()))
+        {
+            bail!(
+                "{}: result {k} has non-finite coordinates; nothing written",
+                layout.key().display()
+            );
+        }
+        if let Some(parent) = layout.key().parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+        }
         match layout {
-            Layout::Split { dir, .. } => {
-                std::fs::create_dir_all(dir)
-                    .with_context(|| format!("cannot create {}", dir.display()))?;
-                let paths = layout.paths(results.len());
-                for (r, p) in results.into_iter().zip(&paths) {
-                    save_mesh(&self.posed(r, p), p)
-                        .with_context(|| format!("cannot write {}", p.display()))?;
-                }
-                Ok(paths)
-            }
+            Layout::Split { dir, ext } => self.write_split(results, dir, ext),
             Layout::File(path) if results.len() == 1 => {
                 let r = results.into_iter().next().unwrap_or_default();
                 save_mesh(&self.posed(r, path), path)
@@ -179,4 +308,65 @@ impl Converter {
             }
         }
     }
+
+    /// One file per frame into a temporary folder beside `dir`, then the folder is renamed into
+    /// place: a killed run leaves no partial `dir`, and a rerun with fewer frames leaves no stale
+    /// ones (the old folder is replaced whole).
+    fn write_split(&self, results: Vec<Vec<Vec3>>, dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
+        // Only an earlier npt output (finished or not) or an empty folder is ever replaced: never
+        // a folder holding anything else.
+        if dir.exists() && !holds_only_split_output(dir) {
+            bail!(
+                "{} exists and is not an npt --split output (it holds other files): choose a new \
+                 or empty folder",
+                dir.display()
+            );
+        }
+        let tmp = temporary_sibling(dir);
+        let _ = std::fs::remove_dir_all(&tmp);
+        let frames = results.len();
+        let written = (|| -> Result<()> {
+            std::fs::create_dir_all(&tmp)
+                .with_context(|| format!("cannot create {}", tmp.display()))?;
+            for (r, p) in results.into_iter().zip(split_paths(&tmp, ext, frames)) {
+                save_mesh(&self.posed(r, &p), &p)
+                    .with_context(|| format!("cannot write {}", p.display()))?;
+            }
+            write_atomic(&tmp.join(SPLIT_COMPLETE), b"npt --split output, complete\n")?;
+            replace_dir(&tmp, dir)
+        })();
+        if let Err(e) = written {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
+        Ok(split_paths(dir, ext, frames))
+    }
+}
+
+/// Renames folder `new` to `dir`, replacing what `dir` holds (moved aside first, removed after):
+/// `dir` is never missing a finished output while the new one is being put in place.
+fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
+    let old = dir.with_file_name(format!(
+        ".{}.old-{}",
+        dir.file_name()
+            .map(|n| n.to_string_lossy())
+            .unwrap_or_default(),
+        std::process::id()
+    ));
+    let had_old = dir.exists();
+    if had_old {
+        std::fs::rename(dir, &old)
+            .with_context(|| format!("cannot move {} aside", dir.display()))?;
+    }
+    if let Err(e) = std::fs::rename(new, dir) {
+        if had_old {
+            let _ = std::fs::rename(&old, dir);
+        }
+        return Err(e).with_context(|| format!("cannot rename into {}", dir.display()));
+    }
+    sync_parent(dir);
+    if had_old {
+        let _ = std::fs::remove_dir_all(&old);
+    }
+    Ok(())
 }

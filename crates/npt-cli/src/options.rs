@@ -2,6 +2,7 @@
 
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
+use npt_core::facing::{Facing, FacingChoice};
 use npt_core::mesh::{extension_of, load_gltf, load_mesh, Mesh, SequenceOptions};
 use npt_core::transfer::{ScaleMode, TransferOptions, UpAxis};
 use std::path::Path;
@@ -16,11 +17,12 @@ pub enum Up {
 }
 
 impl Up {
-    fn resolve(self, path: &Path) -> UpAxis {
+    /// The axis to use for a mesh whose file convention is `natural` (what its loader reported).
+    fn resolve(self, natural: UpAxis) -> UpAxis {
         match self {
             Up::Y => UpAxis::Y,
             Up::Z => UpAxis::Z,
-            Up::Auto => UpAxis::of_file(path),
+            Up::Auto => natural,
         }
     }
 }
@@ -37,6 +39,18 @@ pub struct FrameArgs {
     /// Up axis of the identity only (the result keeps it).
     #[arg(long, value_enum)]
     pub identity_up: Option<Up>,
+    /// Which way both bodies face in their files: "auto" tries the four quarter turns about the up
+    /// axis and keeps the most plausible result (lowest edge-length distortion against the
+    /// identity); or +z (glTF's front; also the front of Z-up files such as Anny's, once mapped to
+    /// Y up), -z, +x, -x. `--pose-facing` / `--identity-facing` override it for one side.
+    #[arg(long, default_value = "auto", value_parser = parse_facing, allow_hyphen_values = true)]
+    pub facing: FacingChoice,
+    /// Facing of the pose source only.
+    #[arg(long, value_parser = parse_facing, allow_hyphen_values = true)]
+    pub pose_facing: Option<FacingChoice>,
+    /// Facing of the identity only.
+    #[arg(long, value_parser = parse_facing, allow_hyphen_values = true)]
+    pub identity_facing: Option<FacingChoice>,
     /// Scale for the network: "auto" scales meshes whose height is outside 0.5-3 units (cm, mm,
     /// inches) to the training height of 1.7 m; "fit" always does; "none" never; or a factor
     /// such as 0.01. Results are scaled back into the identity's units.
@@ -45,6 +59,15 @@ pub struct FrameArgs {
     /// Do not merge vertices at identical positions (glTF seams) before the network.
     #[arg(long)]
     pub no_weld: bool,
+}
+
+fn parse_facing(s: &str) -> Result<FacingChoice, String> {
+    match s {
+        "auto" => Ok(FacingChoice::Auto),
+        f => Facing::parse(f)
+            .map(FacingChoice::Fixed)
+            .ok_or_else(|| format!("{f:?} is not auto, +z, -z, +x or -x")),
+    }
 }
 
 fn parse_scale(s: &str) -> Result<ScaleMode, String> {
@@ -60,15 +83,36 @@ fn parse_scale(s: &str) -> Result<ScaleMode, String> {
 }
 
 impl FrameArgs {
-    /// The identity's up axis (results are in the identity's frame).
-    pub fn identity_axis(&self, identity: &Path) -> UpAxis {
-        self.identity_up.unwrap_or(self.up).resolve(identity)
+    /// The identity's up axis (results are in the identity's frame), given its file's convention.
+    pub fn identity_axis(&self, natural: UpAxis) -> UpAxis {
+        self.identity_up.unwrap_or(self.up).resolve(natural)
     }
 
-    pub fn options(&self, pose: &Path, identity: &Path) -> TransferOptions {
+    /// A pose source's up axis, given its file's convention ([`npt_core::mesh::PoseSequence::up`]).
+    pub fn pose_axis(&self, natural: UpAxis) -> UpAxis {
+        self.pose_up.unwrap_or(self.up).resolve(natural)
+    }
+
+    pub fn identity_facing(&self) -> FacingChoice {
+        self.identity_facing.unwrap_or(self.facing)
+    }
+
+    pub fn pose_facing(&self) -> FacingChoice {
+        self.pose_facing.unwrap_or(self.facing)
+    }
+
+    /// Options for one pose source onto an identity whose up axis is already resolved; facings are
+    /// the files' convention until [`crate::convert::Converter`] resolves `auto`.
+    pub fn options(&self, pose_natural: UpAxis, identity_up: UpAxis) -> TransferOptions {
+        let fixed = |c: FacingChoice| match c {
+            FacingChoice::Fixed(f) => f,
+            FacingChoice::Auto => Facing::PlusZ,
+        };
         TransferOptions {
-            identity_up: self.identity_axis(identity),
-            pose_up: self.pose_up.unwrap_or(self.up).resolve(pose),
+            identity_up,
+            pose_up: self.pose_axis(pose_natural),
+            identity_facing: fixed(self.identity_facing()),
+            pose_facing: fixed(self.pose_facing()),
             scale: self.scale,
             weld: !self.no_weld,
         }

@@ -7,38 +7,11 @@ use npt_core::metrics::mean_vertex_distance;
 use npt_core::transfer::UpAxis;
 use serde_json::Value;
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// A fresh, uniquely named directory for one test, removed when the returned guard drops.
-fn tmpdir(name: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("npt-batch-tests-{name}-"))
-        .tempdir()
-        .unwrap()
-}
-
-fn npt(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_npt"))
-        .args(args)
-        .current_dir(root())
-        .env_remove("NPT_WEIGHTS")
-        .env("NPT_BACKEND", "cpu")
-        .output()
-        .unwrap()
-}
-
-fn text(o: &std::process::Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{npt, root, text, tmpdir};
 
 /// Midpoint subdivision: the same surface with another topology and about four times the vertices.
 fn subdivide(m: &Mesh) -> Mesh {
@@ -317,6 +290,9 @@ fn shards_split_a_job_without_overlap() {
             shard,
             "--format",
             "glb",
+            // A fixed pose facing lets the sources share network batches, which this checks.
+            "--pose-facing",
+            "+z",
         ]);
         assert!(o.status.success(), "{}", text(&o));
         let name = format!("npt-batch-summary-shard-{}-of-2.json", &shard[..1]);

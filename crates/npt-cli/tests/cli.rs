@@ -136,6 +136,14 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         let noop = oracle["noop"][format!("{set}_pmd_e4")].as_f64().unwrap();
         assert!(noop > 1.0 && noop.is_finite(), "no-op PMD {noop}");
         assert_eq!(oracle["pairs"][set], 2);
+        // The ground truth's own edge distortion (posing stretches skin a little) is what the
+        // oracle scores on that figure, and it is small but not zero.
+        let ed = oracle[format!("{set}_edge_distortion")].as_f64().unwrap();
+        assert_eq!(ed, oracle["ground_truth"][format!("{set}_edge_distortion")]);
+        assert!(
+            ed > 1e-4 && ed < 0.1,
+            "{set}: ground-truth edge distortion {ed}"
+        );
     }
     // The WGSL engine (lavapipe in CI) and the native CPU backend agree on the benchmark.
     let gpu = run(&["--backend", "gpu"]);

@@ -9,6 +9,7 @@
 
 pub mod backend;
 pub mod config;
+pub mod facing;
 pub mod golden;
 pub mod mesh;
 pub mod metrics;

@@ -35,9 +35,56 @@ pub fn mean_vertex_distance(pred: &[Vec3], gt: &[Vec3]) -> Option<f64> {
     Some(sum / p.len() as f64)
 }
 
+/// Mean edge-length distortion of `result` against `identity` (same vertices and triangles): the
+/// mean over the mesh's unique edges of |len_result / len_identity - 1|. It needs no ground truth or
+/// correspondence, so it also scores meshes from outside the kit. Edges of zero length in the
+/// identity are skipped; `None` when no edge is left or the vertex counts differ.
+pub fn edge_distortion(triangles: &[[u32; 3]], result: &[Vec3], identity: &[Vec3]) -> Option<f64> {
+    if result.len() != identity.len() {
+        return None;
+    }
+    let n = identity.len() as u32;
+    let mut edges: Vec<(u32, u32)> = triangles
+        .iter()
+        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
+        .filter(|&(a, b)| a < n && b < n && a != b)
+        .map(|(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    for (a, b) in edges {
+        let (a, b) = (a as usize, b as usize);
+        let before = f64::from(identity[a].distance(identity[b]));
+        if before > 0.0 {
+            sum += (f64::from(result[a].distance(result[b])) / before - 1.0).abs();
+            count += 1;
+        }
+    }
+    (count > 0).then(|| sum / count as f64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edge_distortion_ignores_rigid_motion_and_sees_stretch() {
+        let v = vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.5)];
+        let t = [[0, 1, 2], [1, 3, 2]];
+        let rot = glam::Quat::from_rotation_z(0.7);
+        let moved: Vec<Vec3> = v.iter().map(|&p| rot * p + Vec3::splat(3.0)).collect();
+        assert!(edge_distortion(&t, &moved, &v).unwrap() < 1e-6);
+        let doubled: Vec<Vec3> = v.iter().map(|&p| p * 2.0).collect();
+        assert!((edge_distortion(&t, &doubled, &v).unwrap() - 1.0).abs() < 1e-6);
+        // One vertex moved: only its edges change, and shared edges count once.
+        let mut one = v.clone();
+        one[3].z += 1.0;
+        let d = edge_distortion(&t, &one, &v).unwrap();
+        assert!(d > 0.0 && d < 1.0, "{d}");
+        assert!(edge_distortion(&t, &v[..3], &v).is_none());
+        assert!(edge_distortion(&[], &v, &v).is_none());
+    }
 
     #[test]
     fn pmd_is_zero_for_translated_copy_and_matches_hand_value() {

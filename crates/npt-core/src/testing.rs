@@ -18,13 +18,21 @@ pub fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
     crate::normalize::centered(&pts).0
 }
 
-/// Largest coordinate difference. Panics on different lengths: callers are tests.
+/// Largest coordinate difference; infinite when any coordinate of either side is NaN or infinite,
+/// so a broken output can never pass a tolerance (`f32::max` and glam's `max_element` would drop
+/// NaN). Panics on different lengths: callers are tests.
 pub fn max_abs_err(a: &[Vec3], b: &[Vec3]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (*x - *y).abs().max_element())
-        .fold(0.0, f32::max)
+    assert_eq!(a.len(), b.len(), "outputs differ in vertex count");
+    let mut worst = 0.0f32;
+    for (x, y) in a.iter().zip(b) {
+        for d in (*x - *y).to_array() {
+            if !d.is_finite() {
+                return f32::INFINITY;
+            }
+            worst = worst.max(d.abs());
+        }
+    }
+    worst
 }
 
 /// Largest difference relative to the reference's largest magnitude (outputs live in [-2, 2]).
@@ -37,3 +45,32 @@ pub fn max_rel_err(a: &[Vec3], reference: &[Vec3]) -> f32 {
 }
 
 pub mod parity;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_see_nan_and_infinity() {
+        let good = vec![Vec3::ONE; 4];
+        let mut bad = good.clone();
+        bad[2].y = f32::NAN;
+        assert!(max_abs_err(&bad, &good) > 1.0, "NaN output must fail");
+        assert!(max_abs_err(&good, &bad) > 1.0, "NaN reference must fail");
+        assert!(max_rel_err(&bad, &good) > 1.0);
+        bad[2].y = f32::INFINITY;
+        assert!(max_abs_err(&bad, &good) > 1.0);
+        let all_nan = vec![Vec3::NAN; 4];
+        assert!(max_rel_err(&all_nan, &good).is_infinite());
+        assert_eq!(max_abs_err(&good, &good), 0.0);
+        let mut near = good.clone();
+        near[1].x += 0.25;
+        assert_eq!(max_abs_err(&near, &good), 0.25);
+    }
+
+    #[test]
+    #[should_panic(expected = "vertex count")]
+    fn errors_reject_length_mismatch() {
+        max_abs_err(&[Vec3::ONE; 3], &[Vec3::ONE; 4]);
+    }
+}

@@ -3,6 +3,7 @@
 //! frame and units.
 
 use crate::backend::{Backend, BackendError};
+use crate::facing::{quarter_turns, Facing};
 use crate::mesh::Welded;
 use crate::normalize::bounds;
 use glam::Vec3;
@@ -76,6 +77,9 @@ pub enum ScaleMode {
 pub struct TransferOptions {
     pub identity_up: UpAxis,
     pub pose_up: UpAxis,
+    /// Which way each body faces in its file (see [`Facing`]); both are turned to the network's front.
+    pub identity_facing: Facing,
+    pub pose_facing: Facing,
     pub scale: ScaleMode,
     /// Merge vertices at identical positions before the network (see [`Welded`]).
     pub weld: bool,
@@ -86,6 +90,8 @@ impl Default for TransferOptions {
         Self {
             identity_up: UpAxis::Z,
             pose_up: UpAxis::Z,
+            identity_facing: Facing::PlusZ,
+            pose_facing: Facing::PlusZ,
             scale: ScaleMode::Auto,
             weld: true,
         }
@@ -99,16 +105,20 @@ impl TransferOptions {
         Self {
             identity_up: UpAxis::Z,
             pose_up: UpAxis::Z,
+            identity_facing: Facing::PlusZ,
+            pose_facing: Facing::PlusZ,
             scale: ScaleMode::None,
             weld: false,
         }
     }
 }
 
-/// How one mesh was moved into the network frame: p_net = up(p - centre) * scale.
+/// How one mesh was moved into the network frame: p_net = turn(up(p - centre)) * scale, where
+/// `turn` is `turns` counter-clockwise quarter turns about the network's up axis (the facing).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Placement {
     pub up: UpAxis,
+    pub turns: u8,
     pub center: Vec3,
     pub scale: f32,
 }
@@ -129,20 +139,37 @@ impl Placement {
             ScaleMode::Fit => fit,
             ScaleMode::Factor(f) => f,
         };
-        Self { up, center, scale }
+        Self {
+            up,
+            turns: 0,
+            center,
+            scale,
+        }
+    }
+
+    /// The same placement, also turning a body that faces `facing` to the network's front.
+    pub fn facing(self, facing: Facing) -> Self {
+        Self {
+            turns: facing.turns(),
+            ..self
+        }
     }
 
     pub fn to_network(&self, points: &[Vec3]) -> Vec<Vec3> {
         points
             .iter()
-            .map(|&p| self.up.to_network(p - self.center) * self.scale)
+            .map(|&p| quarter_turns(self.up.to_network(p - self.center), self.turns) * self.scale)
             .collect()
     }
 
     pub fn from_network(&self, points: &[Vec3]) -> Vec<Vec3> {
         points
             .iter()
-            .map(|&p| self.up.from_network(p / self.scale) + self.center)
+            .map(|&p| {
+                self.up
+                    .from_network(quarter_turns(p / self.scale, 4 - self.turns % 4))
+                    + self.center
+            })
             .collect()
     }
 }
@@ -163,18 +190,23 @@ pub fn transfer_with(
     poses: &[&[Vec3]],
     opts: &TransferOptions,
 ) -> Result<Vec<Vec<Vec3>>, BackendError> {
-    let place = Placement::new(identity, opts.identity_up, opts.scale);
+    let place = Placement::new(identity, opts.identity_up, opts.scale).facing(opts.identity_facing);
     let id_weld = opts.weld.then(|| Welded::new(identity));
     let id_points = id_weld.as_ref().map_or(identity, |w| w.points.as_slice());
-    let id_net = place.to_network(id_points);
+    let id_net = finite_in_network(place.to_network(id_points), "identity")?;
     let pose_net: Vec<Vec<Vec3>> = poses
         .iter()
         .map(|p| {
             let pw = opts.weld.then(|| Welded::new(p));
             let pts = pw.as_ref().map_or(*p, |w| w.points.as_slice());
-            Placement::new(pts, opts.pose_up, opts.scale).to_network(pts)
+            finite_in_network(
+                Placement::new(pts, opts.pose_up, opts.scale)
+                    .facing(opts.pose_facing)
+                    .to_network(pts),
+                "pose",
+            )
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     // Welding may leave poses of one batch with different counts: run those one by one.
     let same = pose_net.windows(2).all(|w| w[0].len() == w[1].len());
     let out: Vec<Vec<Vec3>> = if same {
@@ -187,22 +219,65 @@ pub fn transfer_with(
         }
         all
     };
-    Ok(out
-        .into_iter()
+    out.into_iter()
         .map(|m| {
             let back = place.from_network(&m);
-            match &id_weld {
+            if back.iter().any(|p| !p.is_finite()) {
+                return Err(BackendError::Input(
+                    "the result has non-finite coordinates in the identity's frame \
+                     (are its coordinates near the floating-point limit?)"
+                        .into(),
+                ));
+            }
+            Ok(match &id_weld {
                 Some(w) => w.unweld(&back),
                 None => back,
-            }
+            })
         })
-        .collect())
+        .collect()
+}
+
+/// Coordinates far beyond any body (near `f32::MAX`) overflow the bounding box (its size becomes
+/// infinite and the auto scale 0, collapsing the mesh to a point) or the scaled points; such a mesh
+/// is an input error, not a result of infinities or zeros.
+fn finite_in_network(points: Vec<Vec3>, what: &str) -> Result<Vec<Vec3>, BackendError> {
+    let (lo, hi) = bounds(&points);
+    let size = hi - lo;
+    if size.is_finite() && size.max_element() > 0.0 && points.iter().all(|p| p.is_finite()) {
+        Ok(points)
+    } else {
+        Err(BackendError::Input(format!(
+            "the {what} mesh overflows when centred and scaled (coordinates near the \
+             floating-point limit?)"
+        )))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::normalize::bbox_center;
+
+    #[test]
+    fn coordinates_near_the_float_limit_are_an_error_not_infinities() {
+        use crate::config::{ModelConfig, Variant};
+        let cfg = ModelConfig {
+            variant: Variant::MaxPool,
+            encoder_widths: [4, 4, 4],
+            decoder_widths: [4, 4, 4],
+        };
+        let mut be = crate::reference::CpuReference::new(crate::Network::random(cfg, 1));
+        let body = crate::testing::cloud(64, 3);
+        let mut huge = body.clone();
+        huge[0] = Vec3::splat(f32::MAX * 0.9);
+        huge[1] = Vec3::splat(-f32::MAX * 0.9);
+        for (id, pose) in [(&huge, &body), (&body, &huge)] {
+            let err = transfer(&mut be, id, &[pose.as_slice()]).unwrap_err();
+            assert!(err.to_string().contains("floating-point limit"), "{err}");
+        }
+        let ok = transfer(&mut be, &body, &[body.as_slice()]).unwrap();
+        assert!(ok[0].iter().all(|p| p.is_finite()));
+    }
 
     #[test]
     fn placement_round_trips_and_rotates_y_up_to_z_up() {

@@ -1,6 +1,7 @@
 //! Adapter choice and device creation.
 
 use crate::error::GpuError;
+use std::sync::{Arc, Mutex};
 
 /// An open device with what we learnt about its adapter.
 pub struct GpuContext {
@@ -9,6 +10,9 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     pub limits: wgpu::Limits,
     pub timestamps: bool,
+    /// A device-lost report or an error no scope caught. wgpu's default for these is a panic;
+    /// here they are recorded and returned by the next [`GpuContext::checked`] call instead.
+    fault: Arc<Mutex<Option<String>>>,
 }
 
 /// Environment variable that forces an adapter (substring of its name, backend or type).
@@ -114,13 +118,67 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| GpuError::Device(e.to_string()))?;
+        let fault: Arc<Mutex<Option<String>>> = Arc::default();
+        let record = |fault: &Arc<Mutex<Option<String>>>, message: String| {
+            if let Ok(mut f) = fault.lock() {
+                f.get_or_insert(message);
+            }
+        };
+        let f = fault.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| record(&f, e.to_string())));
+        let f = fault.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            record(&f, format!("device lost ({reason:?}): {message}"))
+        });
         Ok(Self {
             device,
             queue,
             info,
             limits,
             timestamps,
+            fault,
         })
+    }
+
+    /// Runs `f` (allocations, dispatches) under out-of-memory, validation and internal error
+    /// scopes and waits for the device: any error becomes a [`GpuError::Failed`] naming the adapter
+    /// instead of a panic, and so does a device lost earlier.
+    pub fn checked<T>(&self, f: impl FnOnce() -> T) -> Result<T, GpuError> {
+        self.take_fault()?;
+        let scopes = [
+            wgpu::ErrorFilter::OutOfMemory,
+            wgpu::ErrorFilter::Validation,
+            wgpu::ErrorFilter::Internal,
+        ]
+        .map(|filter| self.device.push_error_scope(filter));
+        let out = f();
+        // Innermost scope first, as wgpu requires.
+        let mut first = None;
+        for scope in scopes.into_iter().rev() {
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                first.get_or_insert(e.to_string());
+            }
+        }
+        if let Some(message) = first {
+            return Err(self.failed(message));
+        }
+        self.take_fault()?;
+        Ok(out)
+    }
+
+    fn take_fault(&self) -> Result<(), GpuError> {
+        let fault = self.fault.lock().ok().and_then(|mut f| f.take());
+        match fault {
+            Some(message) => Err(self.failed(message)),
+            None => Ok(()),
+        }
+    }
+
+    fn failed(&self, message: String) -> GpuError {
+        GpuError::Failed {
+            adapter: self.describe(),
+            message,
+        }
     }
 
     pub fn describe(&self) -> String {

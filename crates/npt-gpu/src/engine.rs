@@ -20,6 +20,9 @@ pub struct EngineOptions {
     pub memory_budget_bytes: u64,
     /// Seed of the pose-to-identity resampling map used when vertex counts differ.
     pub resample_seed: u64,
+    /// Cap on workgroups per dispatch dimension (default: the adapter's limit, 65,535 on most).
+    /// Lower it to exercise chunking by dispatch size.
+    pub max_workgroups_per_dimension: Option<u32>,
 }
 
 impl Default for EngineOptions {
@@ -28,6 +31,7 @@ impl Default for EngineOptions {
             max_binding_bytes: None,
             memory_budget_bytes: 2 << 30,
             resample_seed: DEFAULT_SEED,
+            max_workgroups_per_dimension: None,
         }
     }
 }
@@ -57,6 +61,14 @@ impl GpuEngine {
 
     pub fn context(&self) -> &GpuContext {
         &self.ctx
+    }
+
+    /// Workgroups one dispatch dimension may have (the adapter's limit, or the options' lower one).
+    fn max_groups(&self) -> u32 {
+        let hw = self.ctx.limits.max_compute_workgroups_per_dimension;
+        self.opts
+            .max_workgroups_per_dimension
+            .map_or(hw, |m| m.min(hw))
     }
 
     fn max_binding(&self) -> u64 {
@@ -97,17 +109,24 @@ impl GpuEngine {
             ),
             npt_core::Variant::MaxPool => None,
         };
-        self.plan = Some(plan::build(
-            &self.ctx.device,
-            &self.ctx.queue,
-            &self.kernels,
-            &self.net,
-            &self.config,
-            shape,
-            self.max_binding(),
-            self.ctx.limits.min_uniform_buffer_offset_alignment,
-            resample,
-        ));
+        let (max_binding, max_groups) = (self.max_binding(), self.max_groups());
+        let plan = self.ctx.checked(|| {
+            plan::build(
+                &self.ctx.device,
+                &self.ctx.queue,
+                &self.kernels,
+                &self.net,
+                &self.config,
+                shape,
+                plan::Limits {
+                    max_binding_bytes: max_binding,
+                    max_groups,
+                },
+                self.ctx.limits.min_uniform_buffer_offset_alignment,
+                resample,
+            )
+        })?;
+        self.plan = Some(plan);
         Ok(())
     }
 
@@ -135,51 +154,64 @@ impl GpuEngine {
         identity: &[Vec3],
         poses: &[&[Vec3]],
     ) -> Result<Vec<Vec<Vec3>>, GpuError> {
-        let (ctx, plan) = self.prepare(identity, poses)?;
-        let shape = plan.shape;
-        let queue = &ctx.queue;
-
-        let mut enc = ctx.device.create_command_encoder(&Default::default());
-        for b in &plan.clears {
-            enc.clear_buffer(b, 0, None);
+        let result = {
+            let (ctx, plan) = self.prepare(identity, poses)?;
+            ctx.checked(|| submit(ctx, plan))
+                .and_then(|()| read_buffer(&ctx.device, &plan.staging))
+                .map(|raw| unpack_output(plan, &raw))
+        };
+        if result.is_err() {
+            // The plan's buffers may be what failed: build them again next time.
+            self.plan = None;
         }
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            for d in &plan.dispatches {
-                pass.set_pipeline(&d.pipeline);
-                pass.set_bind_group(0, &d.bind_group, &[d.offset]);
-                pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
-            }
-        }
-        let mut offset = 0u64;
-        for out in &plan.out {
-            enc.copy_buffer_to_buffer(
-                out,
-                0,
-                &plan.staging,
-                offset,
-                out.size().min(plan.staging.size() - offset),
-            );
-            offset += out.size();
-        }
-        queue.submit([enc.finish()]);
-
-        let raw: Vec<f32> = read_buffer(&ctx.device, &plan.staging)?;
-
-        let vi = shape.identity_verts;
-        let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
-        let mut base = 0;
-        for c in 0..plan.dec.count {
-            let (s, n) = plan.dec.range(c);
-            for j in 0..n {
-                let g = s + j;
-                result[g / vi][g % vi] =
-                    Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
-            }
-            base += 3 * n;
-        }
-        Ok(result)
+        result
     }
+}
+
+/// Records and submits one forward pass of `plan` (its inputs already uploaded).
+fn submit(ctx: &GpuContext, plan: &Plan) {
+    let mut enc = ctx.device.create_command_encoder(&Default::default());
+    for b in &plan.clears {
+        enc.clear_buffer(b, 0, None);
+    }
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        for d in &plan.dispatches {
+            pass.set_pipeline(&d.pipeline);
+            pass.set_bind_group(0, &d.bind_group, &[d.offset]);
+            pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
+        }
+    }
+    let mut offset = 0u64;
+    for out in &plan.out {
+        enc.copy_buffer_to_buffer(
+            out,
+            0,
+            &plan.staging,
+            offset,
+            out.size().min(plan.staging.size() - offset),
+        );
+        offset += out.size();
+    }
+    ctx.queue.submit([enc.finish()]);
+}
+
+/// Decoder chunks' `[3, cols]` outputs back into one vertex list per mesh.
+fn unpack_output(plan: &Plan, raw: &[f32]) -> Vec<Vec<Vec3>> {
+    let shape = plan.shape;
+    let vi = shape.identity_verts;
+    let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
+    let mut base = 0;
+    for c in 0..plan.dec.count {
+        let (s, n) = plan.dec.range(c);
+        for j in 0..n {
+            let g = s + j;
+            result[g / vi][g % vi] =
+                Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
+        }
+        base += 3 * n;
+    }
+    result
 }
 
 /// Pose xyz channel-major per encoder chunk, identity xyz vertex-major.

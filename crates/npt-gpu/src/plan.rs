@@ -227,12 +227,27 @@ impl Ctx<'_> {
     }
 }
 
-/// Largest column count per chunk such that a `width`-channel activation fits one binding; a
-/// multiple of the matmul tile so only the last chunk has a ragged edge.
-pub fn max_chunk_cols(max_binding_bytes: u64, width: usize) -> usize {
-    let cols = (max_binding_bytes / (width as u64 * 4)) as usize;
-    if cols >= 64 {
-        cols / 64 * 64
+/// What bounds a chunk's column count on this adapter.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    /// Bytes of one storage binding.
+    pub max_binding_bytes: u64,
+    /// Workgroups per dispatch dimension: kernels put columns / 64 workgroups on X.
+    pub max_groups: u32,
+}
+
+/// Columns one workgroup covers along X (matmul tile width, concat's workgroup width).
+const COLS_PER_GROUP: usize = 64;
+
+/// Largest column count per chunk such that a `width`-channel activation fits one binding and
+/// its dispatches stay within the workgroup limit; a multiple of the matmul tile so only the last
+/// chunk has a ragged edge.
+pub fn max_chunk_cols(limits: Limits, width: usize) -> usize {
+    let by_binding = (limits.max_binding_bytes / (width as u64 * 4)) as usize;
+    let by_groups = limits.max_groups.max(1) as usize * COLS_PER_GROUP;
+    let cols = by_binding.min(by_groups);
+    if cols >= COLS_PER_GROUP {
+        cols / COLS_PER_GROUP * COLS_PER_GROUP
     } else {
         cols.max(1)
     }
@@ -246,7 +261,7 @@ pub fn build(
     net: &GpuNetwork,
     config: &ModelConfig,
     shape: Shape,
-    max_binding_bytes: u64,
+    limits: Limits,
     uniform_align: u32,
     resample: Option<Vec<u32>>,
 ) -> Plan {
@@ -256,12 +271,12 @@ pub fn build(
     let dec_width = config.bottleneck().max(d1).max(d2).max(d3);
     let enc = Chunking::new(
         shape.batch * shape.pose_verts,
-        max_chunk_cols(max_binding_bytes, enc_width),
+        max_chunk_cols(limits, enc_width),
         shape.pose_verts,
     );
     let dec = Chunking::new(
         shape.batch * shape.identity_verts,
-        max_chunk_cols(max_binding_bytes, dec_width),
+        max_chunk_cols(limits, dec_width),
         shape.identity_verts,
     );
     let dummy = device.create_buffer(&wgpu::BufferDescriptor {

@@ -5,6 +5,8 @@ use npt_core::{Backend, Network};
 use npt_cpu::{CpuEngine, CpuOptions};
 use npt_gpu::{EngineOptions, GpuContext, GpuEngine};
 
+use crate::fallback::{FallbackToCpu, Notice};
+
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
     #[error("cannot open a GPU")]
@@ -34,32 +36,60 @@ pub enum BackendKind {
     Reference,
 }
 
-fn cpu(network: &Network) -> Result<Box<dyn Backend + Send>, RuntimeError> {
+/// One GPU adapter as the front ends list it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Adapter {
+    /// "name (backend, type)", the text `--adapter` matches against.
+    pub description: String,
+    /// A software rasterizer (lavapipe, SwiftShader, WARP): `auto` prefers the CPU backend there.
+    pub software: bool,
+}
+
+/// Every adapter wgpu can see, best first.
+pub fn adapters() -> Vec<Adapter> {
+    npt_gpu::list_adapters()
+        .iter()
+        .map(|a| {
+            let info = a.get_info();
+            Adapter {
+                description: npt_gpu::describe(&info),
+                software: npt_gpu::is_software(&info),
+            }
+        })
+        .collect()
+}
+
+pub(crate) fn cpu(network: &Network) -> Result<Box<dyn Backend + Send>, RuntimeError> {
     Ok(Box::new(
         CpuEngine::new(network, CpuOptions::default()).map_err(RuntimeError::Cpu)?,
     ))
 }
 
 /// Opens the backend `kind` for `network`. `adapter` forces a GPU adapter by a substring of its
-/// name; a forced adapter is honoured by `auto` even when it is a software one.
+/// name; a forced adapter is honoured by `auto` even when it is a software one. With `auto`, a
+/// GPU that fails during a job (out of memory, device lost) hands the job to the native CPU
+/// backend, and `on_fallback` hears about it once; `gpu` reports the failure as an error.
 pub fn open_backend(
     kind: BackendKind,
     adapter: Option<&str>,
     network: &Network,
-    opts: EngineOptions,
+    on_fallback: Option<Notice>,
 ) -> Result<Box<dyn Backend + Send>, RuntimeError> {
+    let gpu = |ctx| GpuEngine::new(ctx, network, EngineOptions::default());
     match kind {
         BackendKind::Reference => Ok(Box::new(CpuReference::new(network.clone()))),
         BackendKind::Cpu => cpu(network),
         BackendKind::Gpu => {
             let ctx = GpuContext::new(adapter).map_err(RuntimeError::Gpu)?;
-            Ok(Box::new(GpuEngine::new(ctx, network, opts)))
+            Ok(Box::new(gpu(ctx)))
         }
-        BackendKind::Auto => match GpuContext::new(adapter) {
-            Ok(ctx) if !ctx.is_software() || adapter.is_some() => {
-                Ok(Box::new(GpuEngine::new(ctx, network, opts)))
+        BackendKind::Auto => {
+            match GpuContext::new(adapter) {
+                Ok(ctx) if !ctx.is_software() || adapter.is_some() => Ok(Box::new(
+                    FallbackToCpu::new(Box::new(gpu(ctx)), network, on_fallback),
+                )),
+                _ => cpu(network),
             }
-            _ => cpu(network),
-        },
+        }
     }
 }

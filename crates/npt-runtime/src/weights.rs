@@ -7,6 +7,25 @@ use std::path::{Path, PathBuf};
 /// The shipped model the tools use by default (the best one in `assets/weights/`).
 pub const DEFAULT_WEIGHTS: &str = "npt-tiny-maxpool.safetensors";
 
+/// Edge-length distortion of a result against its identity mesh above which the apps warn that the
+/// result is implausible. The shipped model scores 0.27-0.29 on the kit benchmark (`npt eval`,
+/// `*_edge_distortion`; the ground truth 0.02-0.04) and 0.28-0.32 on bodies from other sources; a
+/// kit identity given the wrong facing scores 0.51 (`crates/npt-cli/tests/facing.rs`), a sideways
+/// character from another source 1.58. 1.5x the benchmark's worst set lies between.
+pub const DISTORTION_WARNING: f64 = 0.45;
+
+/// The sentence the apps show when a result's edge distortion is above [`DISTORTION_WARNING`].
+pub fn distortion_warning(edge_distortion: f64) -> Option<String> {
+    (edge_distortion > DISTORTION_WARNING).then(|| {
+        format!(
+            "the result looks implausible: edge-length distortion {edge_distortion:.2} against the \
+             identity mesh (the shipped model scores about 0.3 on its benchmark; warning above \
+             {DISTORTION_WARNING}). Likely causes: a wrong facing (--facing) or up axis (--up), \
+             a mesh that is not one human body, or one far from the training bodies' proportions"
+        )
+    })
+}
+
 /// `explicit`, else `$NPT_WEIGHTS`, else the default model in `./assets/weights/`, else the one in
 /// the source tree this binary was built from.
 pub fn resolve_weights(explicit: Option<&Path>) -> PathBuf {

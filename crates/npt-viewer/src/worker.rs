@@ -246,7 +246,8 @@ fn open(config: &WorkerConfig) -> Result<Opened, String> {
         config.backend,
         config.adapter.as_deref(),
         &loaded.weights.network,
-        npt_gpu::EngineOptions::default(),
+        // The panel shows the backend's description, which names a GPU failure and the fallback.
+        None,
     )
     .map_err(|e| chain(&e))?;
     // The file name and variant: a full path would push the panel wide and differ per machine.

@@ -1,6 +1,7 @@
 """Pose kit identities with batched torch forward kinematics and linear blend skinning (no Anny needed).
 
-The recipe is Anny's `local-ref` parameterization (REFERENCE.md section 2). For bone c with parent p, rest pose
+The recipe is Anny 0.6.2's `local-ref` parameterization (read from its code; the kit's `check_*` meshes
+hold Anny's own output to test against). For bone c with parent p, rest pose
 P_c = [R_c | h_c], reference orientation U_c and delta rotation D_c (root translation d_0, other bones none):
 
     A_c = U_c R_c^T,  q_c = A_p (h_c - h_p)                        (per identity, precomputed)

@@ -3,6 +3,7 @@
 use crate::convert::{Converter, JobArgs, Layout};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use npt_core::facing::Facing;
 use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -78,27 +79,91 @@ fn is_mesh(p: &Path) -> bool {
     MESH_EXTENSIONS.contains(&extension_of(p).as_str())
 }
 
-/// Expands files, folders and globs into a sorted, de-duplicated list of pose sources.
-pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<PathBuf>> {
+/// One pose source and the name of its output, relative to the output folder, without extension.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Source {
+    pub path: PathBuf,
+    /// The file stem, under the sub-folders it was found in below a folder argument (so
+    /// `poses/a/walk.glb` and `poses/b/walk.glb` from `--poses poses --recursive` stay apart).
+    pub name: PathBuf,
+}
+
+/// Expands files, folders and globs into a sorted, de-duplicated list of pose sources. A folder
+/// or pattern that yields no mesh file is an error (a job that would do nothing).
+pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<Source>> {
     let mut out = Vec::new();
     for a in args {
         let s = a.to_string_lossy();
+        let before = out.len();
         if s.contains(['*', '?', '[']) {
-            let before = out.len();
-            glob_into(a, &mut out)?;
+            let mut found = Vec::new();
+            glob_into(a, &mut found)?;
+            out.extend(found.into_iter().map(|p| Source {
+                name: stem(&p),
+                path: p,
+            }));
             if out.len() == before {
                 bail!("{} matches no mesh file", a.display());
             }
         } else if a.is_dir() {
-            walk(a, recursive, &mut out)?;
+            let mut found = Vec::new();
+            walk(a, recursive, &mut found)?;
+            out.extend(found.into_iter().map(|p| {
+                let rel = p.strip_prefix(a).unwrap_or(&p);
+                let name = rel.parent().unwrap_or(Path::new("")).join(stem(&p));
+                Source { path: p, name }
+            }));
+            if out.len() == before {
+                bail!(
+                    "{} holds no mesh file (.obj, .gltf, .glb){}",
+                    a.display(),
+                    if recursive {
+                        ""
+                    } else {
+                        "; --recursive looks into sub-folders"
+                    }
+                );
+            }
         } else {
             // Missing files are kept: they fail as items, reported in the summary.
-            out.push(a.clone());
+            out.push(Source {
+                name: stem(a),
+                path: a.clone(),
+            });
         }
     }
     out.sort();
-    out.dedup();
+    out.dedup_by(|a, b| a.path == b.path);
     Ok(out)
+}
+
+fn stem(p: &Path) -> PathBuf {
+    PathBuf::from(
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "pose".into()),
+    )
+}
+
+/// For each source, the other sources whose output would land on the same path. Computed over
+/// the whole item list before sharding, so every shard sees the same clashes and fails them the
+/// same way instead of one shard skipping or overwriting another's output.
+fn output_clashes(items: &[Item]) -> Vec<Vec<usize>> {
+    let mut by_key: std::collections::HashMap<PathBuf, Vec<usize>> = Default::default();
+    for (k, it) in items.iter().enumerate() {
+        by_key.entry(it.layout.key()).or_default().push(k);
+    }
+    items
+        .iter()
+        .enumerate()
+        .map(|(k, it)| {
+            by_key[&it.layout.key()]
+                .iter()
+                .copied()
+                .filter(|&j| j != k)
+                .collect()
+        })
+        .collect()
 }
 
 fn walk(dir: &Path, recursive: bool, out: &mut Vec<PathBuf>) -> Result<()> {
@@ -169,6 +234,7 @@ fn wildcard(p: &[u8], s: &[u8]) -> bool {
     }
 }
 
+#[derive(Clone)]
 struct Item {
     input: PathBuf,
     layout: Layout,
@@ -178,6 +244,7 @@ enum Outcome {
     Ok {
         frames: usize,
         written: Vec<PathBuf>,
+        placed: Placed,
     },
     Skipped,
     Failed(anyhow::Error),
@@ -191,22 +258,46 @@ fn finish(
     outcome: Outcome,
     secs: f64,
 ) {
-    if let Outcome::Failed(e) = &outcome {
-        bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display()));
+    match &outcome {
+        Outcome::Failed(e) => bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display())),
+        Outcome::Ok { placed, .. } => {
+            if let Some(w) = placed
+                .edge_distortion
+                .and_then(npt_runtime::distortion_warning)
+            {
+                bar.suspend(|| eprintln!("warning: {}: {w}", item.input.display()));
+            }
+        }
+        Outcome::Skipped => {}
     }
     outcomes[k] = Some((outcome, secs));
     bar.inc(1);
 }
 
+/// How one item's meshes were placed, and how plausible its first result is.
+#[derive(Debug, Clone, Copy)]
+struct Placed {
+    identity_facing: Facing,
+    pose_facing: Facing,
+    edge_distortion: Option<f64>,
+}
+
 fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
-    let r = conv
-        .transfer(&item.input, &seq.frames, |_| {})
-        .and_then(|results| {
-            let frames = results.len();
-            Ok((frames, conv.write(results, seq, &item.layout)?))
-        });
+    let r = conv.transfer(seq.up, &seq.frames, |_| {}).and_then(|t| {
+        let placed = Placed {
+            identity_facing: t.identity_facing,
+            pose_facing: t.pose_facing,
+            edge_distortion: t.edge_distortion,
+        };
+        let frames = t.frames.len();
+        Ok((frames, conv.write(t.frames, seq, &item.layout)?, placed))
+    });
     match r {
-        Ok((frames, written)) => Outcome::Ok { frames, written },
+        Ok((frames, written, placed)) => Outcome::Ok {
+            frames,
+            written,
+            placed,
+        },
         Err(e) => Outcome::Failed(e),
     }
 }
@@ -225,9 +316,11 @@ fn flush(
     }
     let t = Instant::now();
     let frames: Vec<Vec<glam::Vec3>> = group.iter().map(|g| g.1.frames[0].clone()).collect();
-    let first = &items[group[0].0].input;
+    // A group only ever holds sources of one up axis (see `run`): each frame is placed by its own
+    // file's convention.
+    let up = group[0].1.up;
     let batch = if group.len() > 1 {
-        conv.transfer(first, &frames, |_| {}).ok()
+        conv.transfer(up, &frames, |_| {}).ok()
     } else {
         None
     };
@@ -236,11 +329,22 @@ fn flush(
         let item = &items[k];
         let t = Instant::now();
         let outcome = match &batch {
-            Some(results) => match results.get(pos).cloned() {
-                Some(r) => match conv.write(vec![r], &seq, &item.layout) {
-                    Ok(written) => Outcome::Ok { frames: 1, written },
-                    Err(e) => Outcome::Failed(e),
-                },
+            Some(t) => match t.frames.get(pos).cloned() {
+                Some(r) => {
+                    let placed = Placed {
+                        identity_facing: t.identity_facing,
+                        pose_facing: t.pose_facing,
+                        edge_distortion: conv.edge_distortion(&r),
+                    };
+                    match conv.write(vec![r], &seq, &item.layout) {
+                        Ok(written) => Outcome::Ok {
+                            frames: 1,
+                            written,
+                            placed,
+                        },
+                        Err(e) => Outcome::Failed(e),
+                    }
+                }
                 None => run_one(conv, item, &seq),
             },
             None => run_one(conv, item, &seq),
@@ -251,36 +355,41 @@ fn flush(
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let mut sources = collect_sources(&a.poses, a.recursive)?;
-    let total = sources.len();
-    if let Some((i, n)) = a.shard {
-        sources = sources
-            .into_iter()
-            .enumerate()
-            .filter(|(k, _)| k % n == i)
-            .map(|(_, p)| p)
-            .collect();
+    let sources = collect_sources(&a.poses, a.recursive)?;
+    if sources.is_empty() {
+        bail!("no pose sources given");
     }
-    std::fs::create_dir_all(&a.output)
-        .with_context(|| format!("cannot create {}", a.output.display()))?;
-    let items: Vec<Item> = sources
+    let total = sources.len();
+    let all: Vec<Item> = sources
         .into_iter()
-        .map(|input| {
-            let stem = input
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "pose".into());
+        .map(|s| {
             let layout = if a.split {
                 Layout::Split {
-                    dir: a.output.join(&stem),
+                    dir: a.output.join(&s.name),
                     ext: a.format.clone(),
                 }
             } else {
-                Layout::File(a.output.join(format!("{stem}.{}", a.format)))
+                let mut file = a.output.join(&s.name).into_os_string();
+                file.push(format!(".{}", a.format));
+                Layout::File(file.into())
             };
-            Item { input, layout }
+            Item {
+                input: s.path,
+                layout,
+            }
         })
         .collect();
+    let clashes = output_clashes(&all);
+    let (items, clashes): (Vec<Item>, Vec<Vec<usize>>) = all
+        .iter()
+        .cloned()
+        .zip(clashes)
+        .enumerate()
+        .filter(|(k, _)| a.shard.is_none_or(|(i, n)| k % n == i))
+        .map(|(_, x)| x)
+        .unzip();
+    std::fs::create_dir_all(&a.output)
+        .with_context(|| format!("cannot create {}", a.output.display()))?;
 
     let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
     eprintln!(
@@ -298,24 +407,39 @@ pub fn run(a: Args) -> Result<()> {
     );
     let opts = a.job.source.sequence_options();
     let mut outcomes: Vec<Option<(Outcome, f64)>> = (0..items.len()).map(|_| None).collect();
-    let mut claimed: Vec<PathBuf> = Vec::new();
-    // Single-pose items with the same vertex count wait here to run through the network together.
+    // Single-pose items with the same vertex count and up axis wait here to run through the
+    // network together.
     let mut group: Vec<(usize, PoseSequence, f64)> = Vec::new();
     for (k, item) in items.iter().enumerate() {
         bar.set_message(item.input.display().to_string());
         let t = Instant::now();
         let out_key = item.layout.key();
-        if claimed.contains(&out_key) {
+        if !clashes[k].is_empty() {
+            let others: Vec<String> = clashes[k]
+                .iter()
+                .map(|&j| all[j].input.display().to_string())
+                .collect();
             let e = anyhow::anyhow!(
-                "output {} is already written by another input with the same name",
-                out_key.display()
+                "output {} would also be written from {}: rename one, or pass their folder \
+                 with --recursive so outputs keep their sub-folders",
+                out_key.display(),
+                others.join(", ")
             );
             finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), 0.0);
             continue;
         }
-        claimed.push(out_key.clone());
-        if !a.overwrite && (item.layout.paths(1)[0].exists() || out_key.is_file()) {
+        if !a.overwrite && item.layout.is_done() {
             finish(&bar, &mut outcomes, k, item, Outcome::Skipped, 0.0);
+            continue;
+        }
+        if !a.overwrite && item.layout.is_blocked() {
+            let e = anyhow::anyhow!(
+                "{} exists but is not a finished output (no {} marker, or not a file): \
+                 left as it is; --overwrite replaces it",
+                out_key.display(),
+                crate::convert::SPLIT_COMPLETE
+            );
+            finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), 0.0);
             continue;
         }
         let seq =
@@ -328,10 +452,12 @@ pub fn run(a: Args) -> Result<()> {
                 }
             };
         let load_secs = t.elapsed().as_secs_f64();
-        let batchable = seq.len() == 1 && !a.split;
+        // Sources of one network batch share a placement: with `auto` pose facing each source
+        // needs its own, so they run one by one.
+        let batchable = seq.len() == 1 && !a.split && conv.pose_facing_is_fixed();
         let fits = group
             .first()
-            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len());
+            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len() && g.1.up == seq.up);
         if !batchable || !fits {
             flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
         }
@@ -358,10 +484,22 @@ pub fn run(a: Args) -> Result<()> {
         .iter()
         .zip(outcomes)
         .map(|(item, o)| match o {
-            Some((Outcome::Ok { frames, written }, secs)) => {
+            Some((
+                Outcome::Ok {
+                    frames,
+                    written,
+                    placed,
+                },
+                secs,
+            )) => {
                 ok += 1;
                 json!({"input": item.input, "status": "ok", "frames": frames, "seconds": secs,
-                       "outputs": written})
+                       "outputs": written,
+                       "identity_facing": placed.identity_facing.name(),
+                       "pose_facing": placed.pose_facing.name(),
+                       "edge_distortion": placed.edge_distortion,
+                       "implausible": placed.edge_distortion
+                           .is_some_and(|d| d > npt_runtime::DISTORTION_WARNING)})
             }
             Some((Outcome::Skipped, secs)) => {
                 skipped += 1;

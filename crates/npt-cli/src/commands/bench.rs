@@ -3,7 +3,6 @@
 use crate::backend::{self, BackendArgs};
 use anyhow::{bail, Result};
 use npt_core::{ModelConfig, Network, Variant};
-use npt_gpu::EngineOptions;
 use std::time::Instant;
 
 /// Time the forward pass of a paper-size or slim network (random weights) on random meshes.
@@ -43,7 +42,7 @@ pub fn run(a: Args) -> Result<()> {
         bail!("--vertices, --batch and --repeats must be positive");
     }
     let net = Network::random(config, 1);
-    let mut be = backend::open(&a.backend, &net, EngineOptions::default())?;
+    let mut be = backend::open(&a.backend, &net)?;
     let identity = npt_core::testing::cloud(a.vertices, 2);
     let poses: Vec<Vec<glam::Vec3>> = (0..a.batch)
         .map(|b| npt_core::testing::cloud(a.vertices, 3 + b as u64))

@@ -1,16 +1,15 @@
 //! `npt eval`: the seen / unseen / wide-unseen benchmark on the Anny body kit, PMD as the reference.
 
 use crate::backend::{self, BackendArgs};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkSet, Kit};
 use npt_core::mesh::save_mesh;
-use npt_core::metrics::{mean_vertex_distance, pmd};
+use npt_core::metrics::{edge_distortion, mean_vertex_distance, pmd};
 use npt_core::normalize::bbox_diagonal;
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
-use npt_gpu::EngineOptions;
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -63,6 +62,9 @@ pub struct Args {
 struct Acc {
     pmd: f64,
     mm: f64,
+    /// Sum of edge-length distortions against the identity mesh, and how many pairs had one.
+    edge: f64,
+    edge_n: usize,
     n: usize,
 }
 
@@ -72,6 +74,15 @@ impl Acc {
         self.mm += mean_vertex_distance(pred, gt).unwrap_or(0.0) * 1e3;
         self.n += 1;
         Ok(())
+    }
+    fn add_edge(&mut self, triangles: &[[u32; 3]], pred: &[Vec3], identity: &[Vec3]) {
+        if let Some(d) = edge_distortion(triangles, pred, identity) {
+            self.edge += d;
+            self.edge_n += 1;
+        }
+    }
+    fn edge_distortion(&self) -> Option<f64> {
+        (self.edge_n > 0).then(|| self.edge / self.edge_n as f64)
     }
     fn pmd_e4(&self) -> f64 {
         self.pmd / self.n.max(1) as f64 * 1e4
@@ -89,7 +100,7 @@ pub fn run(a: Args) -> Result<()> {
     let kit =
         Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
     let (weights, wpath) = a.model.load()?;
-    let mut be = backend::open(&a.backend, &weights.network, EngineOptions::default())?;
+    let mut be = backend::open(&a.backend, &weights.network)?;
 
     if let Some(d) = &a.dump {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
@@ -105,6 +116,12 @@ pub fn run(a: Args) -> Result<()> {
             a.limit.is_none_or(|l| *n <= l)
         })
         .collect();
+    if pairs.is_empty() {
+        bail!(
+            "no benchmark pairs to score (--limit {:?})",
+            a.limit.unwrap_or(0)
+        );
+    }
 
     let bar = ProgressBar::new(pairs.len() as u64);
     bar.set_style(
@@ -119,6 +136,8 @@ pub fn run(a: Args) -> Result<()> {
     let mut model: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut noop: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut copy: BTreeMap<&str, Acc> = BTreeMap::new();
+    // Only the edge distortion of the ground truth: what a perfect result scores on that figure.
+    let mut truth: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut dt: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut dt_secs = (0.0f64, 0.0f64, 0usize); // factorization, transfer, pairs
     let t0 = std::time::Instant::now();
@@ -174,6 +193,11 @@ pub fn run(a: Args) -> Result<()> {
             }
         }
         acc.add(&pred, &gt.positions)?;
+        acc.add_edge(kit.triangles(), &pred, &identity.positions);
+        truth
+            .entry(set)
+            .or_default()
+            .add_edge(kit.triangles(), &gt.positions, &identity.positions);
         noop.entry(set)
             .or_default()
             .add(&identity.positions, &gt.positions)?;
@@ -216,8 +240,13 @@ pub fn run(a: Args) -> Result<()> {
         let mut o = serde_json::Map::new();
         for s in sets {
             if let Some(acc) = m.get(s) {
-                o.insert(format!("{s}_pmd_e4"), json!(acc.pmd_e4()));
-                o.insert(format!("{s}_mm"), json!(acc.mm()));
+                if acc.n > 0 {
+                    o.insert(format!("{s}_pmd_e4"), json!(acc.pmd_e4()));
+                    o.insert(format!("{s}_mm"), json!(acc.mm()));
+                }
+                if let Some(d) = acc.edge_distortion() {
+                    o.insert(format!("{s}_edge_distortion"), json!(d));
+                }
             }
         }
         serde_json::Value::Object(o)
@@ -233,6 +262,7 @@ pub fn run(a: Args) -> Result<()> {
         v["pairs"] = json!(counts);
         v["noop"] = row(&noop);
         v["pose_copy"] = row(&copy);
+        v["ground_truth"] = row(&truth);
         if a.baseline.is_some() {
             let d = row(&dt);
             for s in sets {
@@ -290,6 +320,17 @@ pub fn run(a: Args) -> Result<()> {
                     "{:>26}",
                     format!("{:.3} ({:.1} mm)", acc.pmd_e4(), acc.mm())
                 ),
+                None => print!("{:>26}", "-"),
+            }
+        }
+        println!();
+    }
+    println!("edge-length distortion against the identity mesh (needs no ground truth)");
+    for (name, m) in [(label, &model), ("ground truth", &truth)] {
+        print!("{name:<24}");
+        for s in sets {
+            match m.get(s).and_then(Acc::edge_distortion) {
+                Some(d) => print!("{:>26}", format!("{d:.4}")),
                 None => print!("{:>26}", "-"),
             }
         }

@@ -53,7 +53,7 @@ pub fn run(a: Args) -> Result<()> {
         ProgressBar::hidden()
     };
     let t = Instant::now();
-    let results = conv.transfer(&a.pose, &seq.frames, |n| bar.inc(n as u64))?;
+    let done = conv.transfer(seq.up, &seq.frames, |n| bar.inc(n as u64))?;
     let dt = t.elapsed();
     bar.finish_and_clear();
     let layout = if a.split {
@@ -64,7 +64,9 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         Layout::File(a.output.clone())
     };
-    let written = conv.write(results, &seq, &layout)?;
+    let placed = done.describe();
+    let warning = done.warning();
+    let written = conv.write(done.frames, &seq, &layout)?;
     let target = if a.split {
         format!("{} ({} files)", a.output.display(), written.len())
     } else {
@@ -78,6 +80,10 @@ pub fn run(a: Args) -> Result<()> {
         seq.len(),
         seq.frames.first().map_or(0, Vec::len)
     );
+    println!("{placed}");
+    if let Some(w) = warning {
+        eprintln!("warning: {w}");
+    }
     println!(
         "model {model}, backend {}, {:.1} ms",
         conv.backend.describe(),

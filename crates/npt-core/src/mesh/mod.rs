@@ -183,20 +183,84 @@ pub(crate) fn extension(path: &Path) -> String {
         .to_ascii_lowercase()
 }
 
-/// Writes `bytes` to `path` through a temporary sibling file and a rename.
+/// Writes `bytes` to `path` through a temporary sibling file and a rename. The file is synced
+/// before the rename (so a crash cannot leave a renamed but empty file) and its folder after it
+/// where the platform allows; on any failure the temporary file is removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
     let io = |source| MeshError::Io {
         path: path.to_path_buf(),
         source,
     };
+    let tmp = temporary_sibling(path);
+    let written = (|| {
+        use std::io::Write;
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io(e));
+    }
+    sync_parent(path);
+    Ok(())
+}
+
+/// `.NAME.tmp-PID` beside `path`: hidden, and unique per process so parallel shards never share it.
+pub fn temporary_sibling(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Makes a rename in `path`'s folder durable. Best effort: only Unix can open a folder to sync it.
+pub fn sync_parent(path: &Path) {
+    #[cfg(unix)]
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = path;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn atomic_writes_replace_whole_files_and_leave_no_temporary_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.obj");
+        write_atomic(&p, b"first").unwrap();
+        write_atomic(&p, b"second").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"second");
+        assert_eq!(names(dir.path()), ["out.obj"]);
+
+        // The rename fails (a folder with contents sits at the path): an error, and the
+        // temporary file is gone.
+        let blocked = dir.path().join("blocked.obj");
+        std::fs::create_dir_all(blocked.join("inside")).unwrap();
+        let err = write_atomic(&blocked, b"data").unwrap_err();
+        assert!(err.to_string().contains("blocked.obj"), "{err}");
+        assert_eq!(names(dir.path()), ["blocked.obj", "out.obj"]);
+
+        // Creating the temporary fails (no such folder): an error naming the target.
+        let missing = dir.path().join("no/such/dir/out.obj");
+        assert!(write_atomic(&missing, b"x").is_err());
+    }
 }

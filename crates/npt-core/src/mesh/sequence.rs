@@ -1,6 +1,7 @@
 //! Pose sources with many frames: an animated glTF sampled at a frame rate, or one mesh.
 
 use super::{extension, gltf, load_mesh, MeshError};
+use crate::transfer::UpAxis;
 use glam::Vec3;
 use std::path::Path;
 
@@ -27,6 +28,9 @@ pub struct PoseSequence {
     pub times: Vec<f32>,
     pub fps: f32,
     pub triangles: Vec<[u32; 3]>,
+    /// The up axis of the file the frames came from (its format's convention): it travels with
+    /// the frames so that every frame is placed by its own file, never by another item's path.
+    pub up: UpAxis,
 }
 
 impl PoseSequence {
@@ -46,15 +50,16 @@ pub fn load_pose_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSeq
     if matches!(ext.as_str(), "gltf" | "glb") {
         return gltf::load_gltf_pose_source(path, opts);
     }
-    Ok(single(load_mesh(path)?))
+    Ok(single(load_mesh(path)?, UpAxis::of_file(path)))
 }
 
-pub(crate) fn single(m: super::Mesh) -> PoseSequence {
+pub(crate) fn single(m: super::Mesh, up: UpAxis) -> PoseSequence {
     PoseSequence {
         name: None,
         frames: vec![m.positions],
         times: vec![0.0],
         fps: 0.0,
         triangles: m.triangles,
+        up,
     }
 }

@@ -6,6 +6,7 @@ use super::scene::{SceneGraph, Trs};
 use super::Source;
 use crate::mesh::sequence::{PoseSequence, SequenceOptions};
 use crate::mesh::MeshError;
+use crate::transfer::UpAxis;
 use glam::{Quat, Vec3, Vec4};
 use gltf::animation::{Interpolation, Property};
 use std::path::Path;
@@ -246,7 +247,7 @@ pub fn load_gltf_pose_source(
         return sample(&src, opts);
     }
     let mesh = super::read::static_mesh(&src, opts.mesh.as_deref())?;
-    Ok(crate::mesh::sequence::single(mesh))
+    Ok(crate::mesh::sequence::single(mesh, UpAxis::Y))
 }
 
 /// Samples an animation of a glTF file into one posed mesh per frame (CPU skinning with the file's
@@ -351,5 +352,6 @@ fn sample(src: &Source, opts: &SequenceOptions) -> Result<PoseSequence, MeshErro
         times,
         fps,
         triangles: raw.triangles.clone(),
+        up: UpAxis::Y,
     })
 }

@@ -1,0 +1,174 @@
+//! `auto` on a real GPU: when the device fails mid-job (out of memory, a lost device, a validation
+//! error), the job goes on on the native CPU backend instead of stopping.
+
+use npt_core::{Backend, BackendError, Network};
+
+/// Called once, with a sentence for the user, when a job moves to the CPU.
+pub type Notice = Box<dyn Fn(&str) + Send>;
+
+pub struct FallbackToCpu {
+    gpu: Option<Box<dyn Backend + Send>>,
+    cpu: Option<Box<dyn Backend + Send>>,
+    network: Network,
+    notice: Option<Notice>,
+    /// Why the GPU was left (shown by `describe`).
+    reason: Option<String>,
+}
+
+impl FallbackToCpu {
+    pub fn new(gpu: Box<dyn Backend + Send>, network: &Network, notice: Option<Notice>) -> Self {
+        Self {
+            gpu: Some(gpu),
+            cpu: None,
+            network: network.clone(),
+            notice,
+            reason: None,
+        }
+    }
+
+    fn leave_gpu(&mut self, error: String) -> Result<(), BackendError> {
+        let gpu = self.gpu.take().map(|g| g.describe()).unwrap_or_default();
+        let cpu = super::backend::cpu(&self.network).map_err(|e| {
+            BackendError::Device(format!("{error}; the CPU fallback failed too: {e}"))
+        })?;
+        let message = format!("{gpu} failed ({error}); continuing on {}", cpu.describe());
+        if let Some(n) = &self.notice {
+            n(&message);
+        }
+        self.reason = Some(error);
+        self.cpu = Some(cpu);
+        Ok(())
+    }
+}
+
+impl Backend for FallbackToCpu {
+    fn describe(&self) -> String {
+        match (&self.gpu, &self.cpu, &self.reason) {
+            (Some(g), _, _) => g.describe(),
+            (None, Some(c), Some(r)) => format!("{} (after a GPU failure: {r})", c.describe()),
+            (None, Some(c), None) => c.describe(),
+            (None, None, _) => "no backend".into(),
+        }
+    }
+
+    fn forward(
+        &mut self,
+        identity: &[glam::Vec3],
+        poses: &[&[glam::Vec3]],
+    ) -> Result<Vec<Vec<glam::Vec3>>, BackendError> {
+        if let Some(gpu) = &mut self.gpu {
+            match gpu.forward(identity, poses) {
+                // Bad input fails the same way everywhere: only device failures move the job.
+                Err(BackendError::Device(e)) => self.leave_gpu(e)?,
+                other => return other,
+            }
+        }
+        match &mut self.cpu {
+            Some(cpu) => cpu.forward(identity, poses),
+            None => Err(BackendError::Device("no backend is open".into())),
+        }
+    }
+
+    fn kernel_profile(
+        &mut self,
+        identity: &[glam::Vec3],
+        poses: &[&[glam::Vec3]],
+    ) -> Result<Option<Vec<(&'static str, f64)>>, BackendError> {
+        match (&mut self.gpu, &mut self.cpu) {
+            (Some(b), _) | (None, Some(b)) => b.kernel_profile(identity, poses),
+            (None, None) => Ok(None),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use npt_core::testing::cloud;
+    use npt_core::{ModelConfig, Variant};
+    use std::sync::{Arc, Mutex};
+
+    /// A device that fails on its second job, as a GPU that runs out of memory would.
+    struct FailingGpu(usize);
+
+    impl Backend for FailingGpu {
+        fn describe(&self) -> String {
+            "gpu: test device".into()
+        }
+        fn forward(
+            &mut self,
+            identity: &[glam::Vec3],
+            poses: &[&[glam::Vec3]],
+        ) -> Result<Vec<Vec<glam::Vec3>>, BackendError> {
+            self.0 += 1;
+            if identity.len() < 4 {
+                return Err(BackendError::Input("too few vertices".into()));
+            }
+            if self.0 >= 2 {
+                return Err(BackendError::Device("out of memory".into()));
+            }
+            Ok(vec![identity.to_vec(); poses.len()])
+        }
+    }
+
+    #[test]
+    fn a_device_failure_moves_the_job_to_the_cpu_once() {
+        let cfg = ModelConfig {
+            variant: Variant::MaxPool,
+            encoder_widths: [4, 4, 4],
+            decoder_widths: [4, 4, 4],
+        };
+        let net = Network::random(cfg, 3);
+        let said = Arc::new(Mutex::new(Vec::<String>::new()));
+        let log = said.clone();
+        let mut be = FallbackToCpu::new(
+            Box::new(FailingGpu(0)),
+            &net,
+            Some(Box::new(move |m: &str| log.lock().unwrap().push(m.into()))),
+        );
+        let (id, pose) = (cloud(40, 1), cloud(40, 2));
+        assert_eq!(
+            be.forward(&id, &[&pose]).unwrap()[0],
+            id,
+            "first job on the GPU"
+        );
+        let want = crate::backend::cpu(&net)
+            .unwrap()
+            .forward(&id, &[&pose])
+            .unwrap();
+        let got = be.forward(&id, &[&pose]).expect("second job falls back");
+        assert!(npt_core::testing::max_abs_err(&got[0], &want[0]) < 1e-6);
+        assert!(
+            be.describe().contains("after a GPU failure: out of memory"),
+            "{}",
+            be.describe()
+        );
+        be.forward(&id, &[&pose]).unwrap();
+        let said = said.lock().unwrap();
+        assert_eq!(said.len(), 1, "one notice: {said:?}");
+        assert!(
+            said[0].contains("gpu: test device failed (out of memory)"),
+            "{}",
+            said[0]
+        );
+    }
+
+    #[test]
+    fn input_errors_do_not_fall_back() {
+        let net = Network::random(
+            ModelConfig {
+                variant: Variant::MaxPool,
+                encoder_widths: [4, 4, 4],
+                decoder_widths: [4, 4, 4],
+            },
+            3,
+        );
+        let mut be = FallbackToCpu::new(Box::new(FailingGpu(0)), &net, None);
+        let tiny = cloud(3, 1);
+        assert!(matches!(
+            be.forward(&tiny, &[&tiny]),
+            Err(BackendError::Input(_))
+        ));
+        assert!(be.describe().starts_with("gpu"), "still on the GPU");
+    }
+}
