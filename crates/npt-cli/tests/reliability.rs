@@ -12,6 +12,21 @@ fn summary(path: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
 }
 
+/// `npt batch` of the sample identity onto `poses`, into `out`, with `extra` options.
+fn batch(poses: &[&str], out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "batch",
+        "--identity",
+        "assets/samples/identity.obj",
+        "--poses",
+    ];
+    args.extend_from_slice(poses);
+    let out = out.to_str().unwrap();
+    args.extend_from_slice(&["-o", out]);
+    args.extend_from_slice(extra);
+    npt(&args)
+}
+
 fn transfer_alone(pose: &Path, out: &Path) {
     let o = npt(&[
         "transfer",
@@ -36,19 +51,11 @@ fn a_batch_of_mixed_up_axes_places_every_pose_by_its_own_file() {
     kit_pose(30, "seen:1", &poses.join("a.obj"));
     kit_pose(31, "unseen:2", &poses.join("b.glb"));
     let out = tmp.path().join("out");
-    let o = npt(&[
-        "batch",
-        "--identity",
-        "assets/samples/identity.obj",
-        "--poses",
-        poses.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--format",
-        "obj",
-        "--pose-facing",
-        "+z",
-    ]);
+    let o = batch(
+        &[poses.to_str().unwrap()],
+        &out,
+        &["--format", "obj", "--pose-facing", "+z"],
+    );
     assert!(o.status.success(), "{}", text(&o));
     for name in ["a", "b"] {
         let ext = if name == "a" { "obj" } else { "glb" };
@@ -74,20 +81,11 @@ fn same_names_in_different_folders_get_different_outputs_across_shards() {
     }
     let out = tmp.path().join("out");
     for shard in ["0/2", "1/2"] {
-        let o = npt(&[
-            "batch",
-            "--identity",
-            "assets/samples/identity.obj",
-            "--poses",
-            poses.to_str().unwrap(),
-            "--recursive",
-            "-o",
-            out.to_str().unwrap(),
-            "--format",
-            "obj",
-            "--shard",
-            shard,
-        ]);
+        let o = batch(
+            &[poses.to_str().unwrap()],
+            &out,
+            &["--recursive", "--format", "obj", "--shard", shard],
+        );
         assert!(o.status.success(), "{}", text(&o));
         let s = summary(&out.join(format!("npt-batch-summary-shard-{}-of-2.json", &shard[..1])));
         assert_eq!(s["ok"], 1, "{s:#}");
@@ -106,20 +104,12 @@ fn same_names_in_different_folders_get_different_outputs_across_shards() {
     // and nothing is written for them.
     let out2 = tmp.path().join("out2");
     for shard in ["0/2", "1/2"] {
-        let o = npt(&[
-            "batch",
-            "--identity",
-            "assets/samples/identity.obj",
-            "--poses",
-            poses.join("x/walk.obj").to_str().unwrap(),
-            poses.join("y/walk.obj").to_str().unwrap(),
-            "-o",
-            out2.to_str().unwrap(),
-            "--format",
-            "obj",
-            "--shard",
-            shard,
-        ]);
+        let (x, y) = (poses.join("x/walk.obj"), poses.join("y/walk.obj"));
+        let o = batch(
+            &[x.to_str().unwrap(), y.to_str().unwrap()],
+            &out2,
+            &["--format", "obj", "--shard", shard],
+        );
         assert!(!o.status.success(), "a clash is a failure: {}", text(&o));
         assert!(
             text(&o).contains("would also be written from"),
@@ -131,24 +121,9 @@ fn same_names_in_different_folders_get_different_outputs_across_shards() {
 }
 
 fn split(out: &Path, end: &str, extra: &[&str]) -> std::process::Output {
-    let mut args = vec![
-        "batch",
-        "--identity",
-        "assets/samples/identity.obj",
-        "--poses",
-        "assets/samples/pose_animation.glb",
-        "-o",
-        out.to_str().unwrap(),
-        "--split",
-        "--format",
-        "obj",
-        "--fps",
-        "2",
-        "--end",
-        end,
-    ];
+    let mut args = vec!["--split", "--format", "obj", "--fps", "2", "--end", end];
     args.extend_from_slice(extra);
-    npt(&args)
+    batch(&["assets/samples/pose_animation.glb"], out, &args)
 }
 
 fn frames_in(dir: &Path) -> Vec<String> {
@@ -258,15 +233,7 @@ fn jobs_that_would_do_nothing_exit_nonzero() {
     let tmp = tmpdir("empty");
     let empty = tmp.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
-    let o = npt(&[
-        "batch",
-        "--identity",
-        "assets/samples/identity.obj",
-        "--poses",
-        empty.to_str().unwrap(),
-        "-o",
-        tmp.path().join("out").to_str().unwrap(),
-    ]);
+    let o = batch(&[empty.to_str().unwrap()], &tmp.path().join("out"), &[]);
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("holds no mesh file"), "{}", text(&o));
     let o = npt(&["eval", "--limit", "0"]);

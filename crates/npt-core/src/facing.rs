@@ -199,8 +199,9 @@ fn choose(
     score: impl Fn(&FacingFound) -> f64,
 ) -> Option<FacingFound> {
     let best = found.iter().min_by(|a, b| score(a).total_cmp(&score(b)))?;
+    // Scores are finite or +inf (never NaN), so "not clearly better" is a plain comparison.
     match found.iter().find(|f| side(f) == default) {
-        Some(d) if !(score(best) < score(d) * FACING_MARGIN) => Some(*d),
+        Some(d) if score(best) >= score(d) * FACING_MARGIN => Some(*d),
         _ => Some(*best),
     }
 }

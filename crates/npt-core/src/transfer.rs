@@ -260,12 +260,7 @@ mod tests {
 
     #[test]
     fn coordinates_near_the_float_limit_are_an_error_not_infinities() {
-        use crate::config::{ModelConfig, Variant};
-        let cfg = ModelConfig {
-            variant: Variant::MaxPool,
-            encoder_widths: [4, 4, 4],
-            decoder_widths: [4, 4, 4],
-        };
+        let cfg = crate::testing::parity::awkward(crate::Variant::MaxPool);
         let mut be = crate::reference::CpuReference::new(crate::Network::random(cfg, 1));
         let body = crate::testing::cloud(64, 3);
         let mut huge = body.clone();

@@ -85,7 +85,8 @@ impl Backend for FallbackToCpu {
 mod tests {
     use super::*;
     use npt_core::testing::cloud;
-    use npt_core::{ModelConfig, Variant};
+    use npt_core::testing::parity::awkward;
+    use npt_core::Variant;
     use std::sync::{Arc, Mutex};
 
     /// A device that fails on its second job, as a GPU that runs out of memory would.
@@ -111,14 +112,13 @@ mod tests {
         }
     }
 
+    fn network() -> Network {
+        Network::random(awkward(Variant::MaxPool), 3)
+    }
+
     #[test]
     fn a_device_failure_moves_the_job_to_the_cpu_once() {
-        let cfg = ModelConfig {
-            variant: Variant::MaxPool,
-            encoder_widths: [4, 4, 4],
-            decoder_widths: [4, 4, 4],
-        };
-        let net = Network::random(cfg, 3);
+        let net = network();
         let said = Arc::new(Mutex::new(Vec::<String>::new()));
         let log = said.clone();
         let mut be = FallbackToCpu::new(
@@ -155,14 +155,7 @@ mod tests {
 
     #[test]
     fn input_errors_do_not_fall_back() {
-        let net = Network::random(
-            ModelConfig {
-                variant: Variant::MaxPool,
-                encoder_widths: [4, 4, 4],
-                decoder_widths: [4, 4, 4],
-            },
-            3,
-        );
+        let net = network();
         let mut be = FallbackToCpu::new(Box::new(FailingGpu(0)), &net, None);
         let tiny = cloud(3, 1);
         assert!(matches!(

@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkSet, Kit};
+use npt_core::mesh::density::{plane_subset, subdivide};
 use npt_core::mesh::save_mesh;
 use npt_core::metrics::{edge_distortion, mean_vertex_distance, pmd};
 use npt_core::normalize::bbox_diagonal;
@@ -42,6 +43,10 @@ pub struct Args {
     /// "third mesh" (the pose mesh's identity in the identity mesh's pose) and the shared topology.
     #[arg(long, value_parser = ["dt"])]
     pub baseline: Option<String>,
+    /// Skip the density rows (identity or pose mesh denser on one side of a random plane than on
+    /// the other, by 4:1; pose mesh subdivided), which triple the run's network passes.
+    #[arg(long)]
+    pub no_density: bool,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
     #[arg(long)]
     pub oracle: bool,
@@ -96,6 +101,30 @@ fn shuffled(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
     perm.iter().map(|&i| points[i as usize]).collect()
 }
 
+/// One transfer as the paper evaluates it: both meshes in independent random vertex orders, the
+/// output put back into the identity's order.
+fn predict(
+    be: &mut dyn npt_core::Backend,
+    identity: &[Vec3],
+    pose: &[Vec3],
+    rng: &mut SplitMix64,
+) -> Result<Vec<Vec3>> {
+    let id_perm = rng.permutation(identity.len());
+    let pose_perm = rng.permutation(pose.len());
+    let id_s = shuffled(identity, &id_perm);
+    let pose_s = shuffled(pose, &pose_perm);
+    let out = transfer_with(be, &id_s, &[&pose_s], &TransferOptions::reference())?.remove(0);
+    // Un-shuffle: output vertex k belongs to identity vertex id_perm[k].
+    let mut pred = vec![Vec3::ZERO; out.len()];
+    for (k, &i) in id_perm.iter().enumerate() {
+        pred[i as usize] = out[k];
+    }
+    Ok(pred)
+}
+
+/// Share of the vertices kept on the sparse side of the density rows' plane.
+const SPARSE_FRACTION: f64 = 0.25;
+
 pub fn run(a: Args) -> Result<()> {
     let kit =
         Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
@@ -138,6 +167,9 @@ pub fn run(a: Args) -> Result<()> {
     let mut copy: BTreeMap<&str, Acc> = BTreeMap::new();
     // Only the edge distortion of the ground truth: what a perfect result scores on that figure.
     let mut truth: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut dens_id: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut dens_pose: BTreeMap<&str, Acc> = BTreeMap::new();
+    let mut fine_pose: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut dt: BTreeMap<&str, Acc> = BTreeMap::new();
     let mut dt_secs = (0.0f64, 0.0f64, 0usize); // factorization, transfer, pairs
     let t0 = std::time::Instant::now();
@@ -158,26 +190,10 @@ pub fn run(a: Args) -> Result<()> {
                 ) * sigma as f32;
             }
         }
-        let id_perm = rng.permutation(identity.positions.len());
-        let pose_perm = rng.permutation(pose_pts.len());
         let pred = if a.oracle {
             gt.positions.clone()
         } else {
-            let id_s = shuffled(&identity.positions, &id_perm);
-            let pose_s = shuffled(&pose_pts, &pose_perm);
-            let out = transfer_with(
-                be.as_mut(),
-                &id_s,
-                &[&pose_s],
-                &TransferOptions::reference(),
-            )?
-            .remove(0);
-            // Un-shuffle: output vertex k belongs to identity vertex id_perm[k].
-            let mut pred = vec![Vec3::ZERO; out.len()];
-            for (k, &i) in id_perm.iter().enumerate() {
-                pred[i as usize] = out[k];
-            }
-            pred
+            predict(be.as_mut(), &identity.positions, &pose_pts, &mut rng)?
         };
         let acc = model.entry(set).or_default();
         if let Some(dir) = a.dump.as_ref().filter(|_| acc.n < a.dump_count) {
@@ -194,6 +210,56 @@ pub fn run(a: Args) -> Result<()> {
         }
         acc.add(&pred, &gt.positions)?;
         acc.add_edge(kit.triangles(), &pred, &identity.positions);
+        if !a.no_density {
+            // Meshes from other tools: the identity denser on one side of a random plane than on
+            // the other (ground truth: the same vertices), the pose mesh so, and the pose mesh
+            // subdivided (four times the triangles). Seeds differ per pair and per row.
+            let seed = 0xde5_0000 + *index as u64 * 4;
+            let (id_sub, kept) = plane_subset(&identity, SPARSE_FRACTION, seed);
+            let gt_sub: Vec<Vec3> = kept.iter().map(|&i| gt.positions[i as usize]).collect();
+            let posem = identity.with_positions(pose_pts.clone());
+            let (pose_sub, _) = plane_subset(&posem, SPARSE_FRACTION, seed + 1);
+            let pose_fine = subdivide(&pose.with_positions(pose_pts.clone()));
+            let rows: [(
+                &mut BTreeMap<&str, Acc>,
+                &[Vec3],
+                &[Vec3],
+                &[Vec3],
+                &[[u32; 3]],
+            ); 3] = [
+                (
+                    &mut dens_id,
+                    &id_sub.positions,
+                    &pose_pts,
+                    &gt_sub,
+                    &id_sub.triangles,
+                ),
+                (
+                    &mut dens_pose,
+                    &identity.positions,
+                    &pose_sub.positions,
+                    &gt.positions,
+                    kit.triangles(),
+                ),
+                (
+                    &mut fine_pose,
+                    &identity.positions,
+                    &pose_fine.positions,
+                    &gt.positions,
+                    kit.triangles(),
+                ),
+            ];
+            for (row, id_pts, pose_in, truth_pts, tris) in rows {
+                let p = if a.oracle {
+                    truth_pts.to_vec()
+                } else {
+                    predict(be.as_mut(), id_pts, pose_in, &mut rng)?
+                };
+                let r = row.entry(set).or_default();
+                r.add(&p, truth_pts)?;
+                r.add_edge(tris, &p, id_pts);
+            }
+        }
         truth
             .entry(set)
             .or_default()
@@ -263,6 +329,11 @@ pub fn run(a: Args) -> Result<()> {
         v["noop"] = row(&noop);
         v["pose_copy"] = row(&copy);
         v["ground_truth"] = row(&truth);
+        if !a.no_density {
+            v["density_identity"] = row(&dens_id);
+            v["density_pose"] = row(&dens_pose);
+            v["subdivided_pose"] = row(&fine_pose);
+        }
         if a.baseline.is_some() {
             let d = row(&dt);
             for s in sets {
@@ -312,6 +383,11 @@ pub fn run(a: Args) -> Result<()> {
     if a.baseline.is_some() {
         rows.push(("deformation transfer", &dt));
     }
+    if !a.no_density {
+        rows.push(("npt, identity 1:4 sides", &dens_id));
+        rows.push(("npt, pose 1:4 sides", &dens_pose));
+        rows.push(("npt, pose subdivided", &fine_pose));
+    }
     for (name, m) in rows {
         print!("{name:<24}");
         for s in sets {
@@ -326,7 +402,13 @@ pub fn run(a: Args) -> Result<()> {
         println!();
     }
     println!("edge-length distortion against the identity mesh (needs no ground truth)");
-    for (name, m) in [(label, &model), ("ground truth", &truth)] {
+    let mut ed_rows = vec![(label, &model), ("ground truth", &truth)];
+    if !a.no_density {
+        ed_rows.push(("npt, identity 1:4 sides", &dens_id));
+        ed_rows.push(("npt, pose 1:4 sides", &dens_pose));
+        ed_rows.push(("npt, pose subdivided", &fine_pose));
+    }
+    for (name, m) in ed_rows {
         print!("{name:<24}");
         for s in sets {
             match m.get(s).and_then(Acc::edge_distortion) {
