@@ -144,6 +144,10 @@ fn eval_oracle_is_zero_and_noop_is_not() {
             ed > 1e-4 && ed < 0.1,
             "{set}: ground-truth edge distortion {ed}"
         );
+        // The density rows compare with the right ground truth (the identity subset's vertices).
+        for row in ["density_identity", "density_pose", "subdivided_pose"] {
+            assert_eq!(oracle[row][format!("{set}_pmd_e4")], 0.0, "{row}: {oracle}");
+        }
     }
     // The WGSL engine (lavapipe in CI) and the native CPU backend agree on the benchmark.
     let gpu = run(&["--backend", "gpu"]);
