@@ -2,38 +2,16 @@
 //! by the Khronos validator), batches that survive bad inputs, skip what exists, and shard.
 
 use glam::Vec3;
-use npt_core::mesh::{load_mesh, save_mesh, Image, Material, Mesh, Surface};
+use npt_core::mesh::density::subdivide;
+use npt_core::mesh::{load_mesh, save_mesh, Image, Material, Surface};
 use npt_core::metrics::mean_vertex_distance;
 use npt_core::transfer::UpAxis;
 use serde_json::Value;
-use std::collections::HashMap;
 use std::path::Path;
 use std::process::Command;
 
 mod common;
 use common::{npt, root, text, tmpdir};
-
-/// Midpoint subdivision: the same surface with another topology and about four times the vertices.
-fn subdivide(m: &Mesh) -> Mesh {
-    let mut pos = m.positions.clone();
-    let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
-    let mut tris = Vec::with_capacity(m.triangles.len() * 4);
-    let mut edge = |a: u32, b: u32, pos: &mut Vec<Vec3>| {
-        *mid.entry((a.min(b), a.max(b))).or_insert_with(|| {
-            pos.push((pos[a as usize] + pos[b as usize]) * 0.5);
-            (pos.len() - 1) as u32
-        })
-    };
-    for &[a, b, c] in &m.triangles {
-        let (ab, bc, ca) = (
-            edge(a, b, &mut pos),
-            edge(b, c, &mut pos),
-            edge(c, a, &mut pos),
-        );
-        tris.extend([[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
-    }
-    Mesh::new(pos, tris).unwrap()
-}
 
 /// The Khronos validator's report (installed by `.ci/run` / `cargo xtask ci` with npm).
 fn validate(file: &Path) -> Value {

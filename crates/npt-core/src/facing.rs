@@ -88,9 +88,10 @@ pub struct FacingFound {
 }
 
 /// How much better a turned candidate must score than the files' own convention to be chosen: a
-/// body that faces the convention keeps it unless the network clearly says otherwise. Measured with
-/// the shipped model on kit bodies, the right facing scores about 0.6x the wrong ones on each
-/// figure (pose distance 0.054 against 0.077-0.11; edge distortion 0.28-0.30 against 0.45-0.77).
+/// body that faces the convention keeps it unless the network clearly says otherwise. Measured on a kit
+/// pair, the right pose facing scores 0.54-0.66x the wrong ones on pose distance; the right
+/// identity facing 0.73x (tiny model) and 0.81x (1.56 M model, mid-training) its 180-degree turn on
+/// mean edge distortion, and about 0.6x the sideways turns.
 pub const FACING_MARGIN: f64 = 0.9;
 
 /// Triangles of the identity sample the candidates are scored on (about 1,500 vertices), and pose
@@ -106,7 +107,7 @@ pub const SAMPLE_POSE_VERTICES: usize = 2048;
 /// ground truth, each deciding the side it sees: a wrongly turned pose gives a body that is not in
 /// the pose's pose, so the pose's facing is the one whose result lies closest to the pose mesh's
 /// surface; a wrongly turned identity gives a torn body, so the identity's facing is the one whose
-/// result (with its best pose facing) keeps the identity's edge lengths best. (A wrong pose facing
+/// results (mean over the pose candidates) keep the identity's edge lengths best. (A wrong pose facing
 /// changes the edge figure little, and a wrong identity facing the surface figure little.) Either
 /// side keeps the files' convention unless a turn beats it by [`FACING_MARGIN`]. Meshes are placed
 /// (centred, scaled) from their full point sets, as the real transfer does; `pose` is one frame (for
@@ -139,8 +140,9 @@ pub fn detect_facing(
     let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
     let pose_facings = candidates(pose_choice);
-    // Per identity candidate: its best pose candidate, by distance to the pose mesh.
-    let mut per_identity: Vec<FacingFound> = Vec::with_capacity(4);
+    // Per identity candidate: its best pose candidate (by distance to the pose mesh), and its own
+    // score, the mean edge distortion over every pose candidate (steadier than one result's).
+    let mut per_identity: Vec<(FacingFound, f64)> = Vec::with_capacity(4);
     for idf in candidates(identity_choice) {
         let id_net = id_place.facing(idf).to_network(&id_points);
         let pose_nets: Vec<Vec<Vec3>> = pose_facings
@@ -172,37 +174,30 @@ pub fn detect_facing(
                 pose_distance: finite_or_inf(Some(relative_surface_distance(out, pose_net))),
             })
             .collect();
-        if let Some(best) = choose(
-            &scored,
-            |f| f.pose,
-            default_of(pose_choice),
-            |f| f.pose_distance,
-        ) {
-            per_identity.push(best);
+        let pose_default = default_of(pose_choice);
+        let identity_score =
+            scored.iter().map(|f| f.edge_distortion).sum::<f64>() / scored.len().max(1) as f64;
+        if let Some(best) = choose(&scored, |f| f.pose == pose_default, |f| f.pose_distance) {
+            per_identity.push((*best, identity_score));
         }
     }
-    choose(
-        &per_identity,
-        |f| f.identity,
-        default_of(identity_choice),
-        |f| f.edge_distortion,
-    )
-    .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))
+    let identity_default = default_of(identity_choice);
+    choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1)
+        .map(|f| f.0)
+        .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))
 }
 
-/// The candidate with the lowest `score`, unless the one facing `default` is within
-/// [`FACING_MARGIN`] of it.
-fn choose(
-    found: &[FacingFound],
-    side: impl Fn(&FacingFound) -> Facing,
-    default: Facing,
-    score: impl Fn(&FacingFound) -> f64,
-) -> Option<FacingFound> {
-    let best = found.iter().min_by(|a, b| score(a).total_cmp(&score(b)))?;
+/// The item with the lowest `score`, unless the default one is within [`FACING_MARGIN`] of it.
+fn choose<T>(
+    items: &[T],
+    is_default: impl Fn(&T) -> bool,
+    score: impl Fn(&T) -> f64,
+) -> Option<&T> {
+    let best = items.iter().min_by(|a, b| score(a).total_cmp(&score(b)))?;
     // Scores are finite or +inf (never NaN), so "not clearly better" is a plain comparison.
-    match found.iter().find(|f| side(f) == default) {
-        Some(d) if score(best) >= score(d) * FACING_MARGIN => Some(*d),
-        _ => Some(*best),
+    match items.iter().find(|f| is_default(f)) {
+        Some(d) if score(best) >= score(d) * FACING_MARGIN => Some(d),
+        _ => Some(best),
     }
 }
 
