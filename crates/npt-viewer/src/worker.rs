@@ -53,6 +53,8 @@ pub enum Reply {
     },
     /// The backend could not be opened; no job will ever finish.
     Unavailable(String),
+    /// What runs the network changed during a job (a GPU failed and the job went on on the CPU).
+    BackendChanged(String),
     Single {
         id: u64,
         positions: Vec<Vec3>,
@@ -142,7 +144,16 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
 
     let mut single: Option<SingleJob> = None;
     let mut batch: Option<BatchState> = None;
+    let mut described = backend.describe();
     loop {
+        // `auto` moves to the CPU when a GPU fails mid-job: tell the UI once it has happened.
+        let now = backend.describe();
+        if now != described {
+            described = now.clone();
+            if !send(Reply::BackendChanged(now)) {
+                return;
+            }
+        }
         // Block only when there is nothing to do; otherwise just collect what has arrived.
         let first = if single.is_none() && batch.is_none() {
             match jobs.recv() {

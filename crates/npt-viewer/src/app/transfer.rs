@@ -110,6 +110,12 @@ impl ViewerApp {
                     note,
                 };
             }
+            Reply::BackendChanged(now) => {
+                self.message(Level::Error, format!("the network now runs on {now}"));
+                if let BackendStatus::Ready { backend, .. } = &mut self.backend {
+                    *backend = now;
+                }
+            }
             Reply::Unavailable(e) => {
                 self.message(Level::Error, format!("no network backend: {e}"));
                 self.backend = BackendStatus::Unavailable(e);
