@@ -192,11 +192,6 @@ impl Kit {
         self.poses[set.code()].kinds.len()
     }
 
-    pub fn pose_kind(&self, pose: PoseRef) -> Result<PoseKind, KitError> {
-        self.check_pose(pose)?;
-        Ok(self.poses[pose.set.code()].kinds[pose.index])
-    }
-
     /// A stored pose: one rotation per bone (axis-angle, radians, Anny local-ref) and the root translation.
     pub fn pose_parameters(&self, pose: PoseRef) -> Result<(&[[f32; 3]], [f32; 3]), KitError> {
         self.check_pose(pose)?;

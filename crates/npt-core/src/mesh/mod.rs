@@ -147,7 +147,7 @@ impl Mesh {
 
 /// Loads an OBJ, glTF or GLB file, chosen by extension.
 pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
-    match extension(path).as_str() {
+    match extension_of(path).as_str() {
         "obj" => load_obj(path),
         "gltf" | "glb" => load_gltf(path, None),
         _ => Err(MeshError::UnknownFormat {
@@ -159,7 +159,7 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
 /// Saves as OBJ, glTF or GLB, chosen by extension. Writes a temporary file and renames it into place,
 /// so an interrupted run never leaves a truncated output.
 pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
-    let bytes = match extension(path).as_str() {
+    let bytes = match extension_of(path).as_str() {
         "obj" => obj::to_obj_string(mesh).into_bytes(),
         "gltf" => gltf::to_gltf_bytes(mesh, false),
         "glb" => gltf::to_gltf_bytes(mesh, true),
@@ -174,10 +174,6 @@ pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
 
 /// Lower-case file extension, "" when there is none.
 pub fn extension_of(path: &Path) -> String {
-    extension(path)
-}
-
-pub(crate) fn extension(path: &Path) -> String {
     path.extension()
         .and_then(|e| e.to_str())
         .unwrap_or("")

@@ -1,6 +1,6 @@
 //! Pose sources with many frames: an animated glTF sampled at a frame rate, or one mesh.
 
-use super::{extension, gltf, load_mesh, MeshError};
+use super::{extension_of, gltf, load_mesh, MeshError};
 use crate::transfer::UpAxis;
 use glam::Vec3;
 use std::path::Path;
@@ -46,7 +46,7 @@ impl PoseSequence {
 /// Loads a pose source: a glTF with an animation gives one frame per `1/fps` seconds; a glTF
 /// without one, or an OBJ, gives a single frame (unless an animation was asked for by name).
 pub fn load_pose_sequence(path: &Path, opts: &SequenceOptions) -> Result<PoseSequence, MeshError> {
-    let ext = extension(path);
+    let ext = extension_of(path);
     if matches!(ext.as_str(), "gltf" | "glb") {
         return gltf::load_gltf_pose_source(path, opts);
     }

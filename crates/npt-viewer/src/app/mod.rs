@@ -154,10 +154,6 @@ impl ViewerApp {
         &self.settings
     }
 
-    pub fn settings_mut(&mut self) -> &mut Settings {
-        &mut self.settings
-    }
-
     pub fn messages(&self) -> &[(Level, String)] {
         &self.messages
     }

@@ -3,7 +3,7 @@
 //! through them. Output is meant to pass the Khronos glTF validator with no errors.
 
 use crate::mesh::material::{Material, MaterialGroup};
-use crate::mesh::{extension, Mesh, MeshError};
+use crate::mesh::{Mesh, MeshError};
 use base64::Engine as _;
 use glam::Vec3;
 use serde_json::{json, Value};
@@ -272,7 +272,7 @@ pub fn to_gltf_bytes(mesh: &Mesh, binary: bool) -> Vec<u8> {
 }
 
 pub fn save_gltf(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
-    let binary = extension(path) == "glb";
+    let binary = crate::mesh::extension_of(path) == "glb";
     crate::mesh::write_atomic(path, &to_gltf_bytes(mesh, binary))
 }
 
