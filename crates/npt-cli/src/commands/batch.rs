@@ -5,7 +5,6 @@ use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::facing::Facing;
 use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
-use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -274,6 +273,92 @@ fn finish(
     bar.inc(1);
 }
 
+/// `npt-batch-summary*.json`: the job, then one entry per item of this shard.
+#[derive(serde::Serialize)]
+struct Summary<'a> {
+    identity: &'a Path,
+    shard: Option<String>,
+    /// Items of the whole job, before sharding.
+    items_total: usize,
+    ok: usize,
+    skipped: usize,
+    failed: usize,
+    model: &'a str,
+    backend: String,
+    items: Vec<ItemReport>,
+}
+
+#[derive(serde::Serialize)]
+#[serde(tag = "status", rename_all = "lowercase")]
+enum ItemReport {
+    Ok {
+        input: PathBuf,
+        frames: usize,
+        seconds: f64,
+        outputs: Vec<PathBuf>,
+        identity_facing: &'static str,
+        pose_facing: &'static str,
+        /// Of the first result against the identity mesh; `implausible` above the warning level.
+        edge_distortion: Option<f64>,
+        implausible: bool,
+    },
+    Skipped {
+        input: PathBuf,
+        seconds: f64,
+        outputs: Vec<PathBuf>,
+        reason: &'static str,
+    },
+    Failed {
+        input: PathBuf,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        seconds: Option<f64>,
+        error: String,
+    },
+}
+
+impl ItemReport {
+    fn new(item: &Item, outcome: Option<(Outcome, f64)>) -> Self {
+        let input = item.input.clone();
+        match outcome {
+            Some((
+                Outcome::Ok {
+                    frames,
+                    written,
+                    placed,
+                },
+                seconds,
+            )) => ItemReport::Ok {
+                input,
+                frames,
+                seconds,
+                outputs: written,
+                identity_facing: placed.identity_facing.name(),
+                pose_facing: placed.pose_facing.name(),
+                edge_distortion: placed.edge_distortion,
+                implausible: placed
+                    .edge_distortion
+                    .is_some_and(|d| d > npt_runtime::DISTORTION_WARNING),
+            },
+            Some((Outcome::Skipped, seconds)) => ItemReport::Skipped {
+                input,
+                seconds,
+                outputs: vec![item.layout.key()],
+                reason: "output exists (use --overwrite)",
+            },
+            Some((Outcome::Failed(e), seconds)) => ItemReport::Failed {
+                input,
+                seconds: Some(seconds),
+                error: format!("{e:#}"),
+            },
+            None => ItemReport::Failed {
+                input,
+                seconds: None,
+                error: "not processed".into(),
+            },
+        }
+    }
+}
+
 /// How one item's meshes were placed, and how plausible its first result is.
 #[derive(Debug, Clone, Copy)]
 struct Placed {
@@ -479,44 +564,15 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
-    let (mut ok, mut skipped, mut failed) = (0usize, 0usize, 0usize);
-    let report: Vec<serde_json::Value> = items
+    let report: Vec<ItemReport> = items
         .iter()
         .zip(outcomes)
-        .map(|(item, o)| match o {
-            Some((
-                Outcome::Ok {
-                    frames,
-                    written,
-                    placed,
-                },
-                secs,
-            )) => {
-                ok += 1;
-                json!({"input": item.input, "status": "ok", "frames": frames, "seconds": secs,
-                       "outputs": written,
-                       "identity_facing": placed.identity_facing.name(),
-                       "pose_facing": placed.pose_facing.name(),
-                       "edge_distortion": placed.edge_distortion,
-                       "implausible": placed.edge_distortion
-                           .is_some_and(|d| d > npt_runtime::DISTORTION_WARNING)})
-            }
-            Some((Outcome::Skipped, secs)) => {
-                skipped += 1;
-                json!({"input": item.input, "status": "skipped", "seconds": secs,
-                       "outputs": [item.layout.key()], "reason": "output exists (use --overwrite)"})
-            }
-            Some((Outcome::Failed(e), secs)) => {
-                failed += 1;
-                json!({"input": item.input, "status": "failed", "seconds": secs,
-                       "error": format!("{e:#}")})
-            }
-            None => {
-                failed += 1;
-                json!({"input": item.input, "status": "failed", "error": "not processed"})
-            }
-        })
+        .map(|(item, o)| ItemReport::new(item, o))
         .collect();
+    let count = |f: fn(&ItemReport) -> bool| report.iter().filter(|r| f(r)).count();
+    let ok = count(|r| matches!(r, ItemReport::Ok { .. }));
+    let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
+    let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
     bar.finish_and_clear();
     let summary_path = a.summary.clone().unwrap_or_else(|| {
         a.output.join(match a.shard {
@@ -524,15 +580,17 @@ pub fn run(a: Args) -> Result<()> {
             None => "npt-batch-summary.json".into(),
         })
     });
-    let summary = json!({
-        "identity": a.identity,
-        "shard": a.shard.map(|(i, n)| format!("{i}/{n}")),
-        "items_total": total,
-        "ok": ok, "skipped": skipped, "failed": failed,
-        "model": model,
-        "backend": conv.backend.describe(),
-        "items": report,
-    });
+    let summary = Summary {
+        identity: &a.identity,
+        shard: a.shard.map(|(i, n)| format!("{i}/{n}")),
+        items_total: total,
+        ok,
+        skipped,
+        failed,
+        model: &model,
+        backend: conv.backend.describe(),
+        items: report,
+    };
     let text = serde_json::to_string_pretty(&summary).context("cannot encode the summary")?;
     write_atomic(&summary_path, text.as_bytes())
         .with_context(|| format!("cannot write {}", summary_path.display()))?;
