@@ -220,32 +220,27 @@ pub fn run(a: Args) -> Result<()> {
             let posem = identity.with_positions(pose_pts.clone());
             let (pose_sub, _) = plane_subset(&posem, SPARSE_FRACTION, seed + 1);
             let pose_fine = subdivide(&pose.with_positions(pose_pts.clone()));
-            let rows: [(
-                &mut BTreeMap<&str, Acc>,
-                &[Vec3],
-                &[Vec3],
-                &[Vec3],
-                &[[u32; 3]],
-            ); 3] = [
+            // (row, identity points, pose points, ground truth, identity triangles)
+            let rows = [
                 (
                     &mut dens_id,
-                    &id_sub.positions,
-                    &pose_pts,
-                    &gt_sub,
-                    &id_sub.triangles,
+                    id_sub.positions.as_slice(),
+                    pose_pts.as_slice(),
+                    gt_sub.as_slice(),
+                    id_sub.triangles.as_slice(),
                 ),
                 (
                     &mut dens_pose,
-                    &identity.positions,
-                    &pose_sub.positions,
-                    &gt.positions,
+                    identity.positions.as_slice(),
+                    pose_sub.positions.as_slice(),
+                    gt.positions.as_slice(),
                     kit.triangles(),
                 ),
                 (
                     &mut fine_pose,
-                    &identity.positions,
-                    &pose_fine.positions,
-                    &gt.positions,
+                    identity.positions.as_slice(),
+                    pose_fine.positions.as_slice(),
+                    gt.positions.as_slice(),
                     kit.triangles(),
                 ),
             ];
