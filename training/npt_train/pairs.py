@@ -42,6 +42,7 @@ class PairSampler:
         pose_sets: list[str],
         subset: int | None,
         seed: int,
+        nonuniform: float = 0.0,
     ):
         self.kit = kit
         self.ids = torch.cat([kit.identity_sets[s] for s in identity_sets])
@@ -54,6 +55,10 @@ class PairSampler:
         self.gen = torch.Generator().manual_seed(seed)
         self.faces = kit.faces
         self.V = kit.vertex_count
+        # Share of samples whose identity and pose subsets are denser on one side of a random plane
+        # than on the other (as meshes from other tools are); 0 draws no extra random numbers, so
+        # runs without it sample exactly as before.
+        self.nonuniform = nonuniform
 
     def state(self) -> torch.Tensor:
         return self.gen.get_state()
@@ -83,27 +88,52 @@ class PairSampler:
         S = self.subset or self.V
         poses, idents, targets, faces = [], [], [], []
         for b in range(batch):
-            vid, f = self._identity_subset(S)
-            vp = torch.randperm(self.V, generator=self.gen)[:S]
+            w_id = self._density(idm[b]) if S < self.V else None
+            w_pose = self._density(posem[b]) if S < self.V else None
+            vid, f = self._identity_subset(S, w_id)
+            if w_pose is None:
+                vp = torch.randperm(self.V, generator=self.gen)[:S]
+            else:
+                vp = torch.multinomial(w_pose, S, replacement=False, generator=self.gen)
             poses.append(posem[b, vp].T)
             idents.append(idm[b, vid].T)
             targets.append(gt[b, vid].T)
             faces.append(f)
         return Batch(torch.stack(poses), torch.stack(idents), torch.stack(targets), faces)
 
-    def _identity_subset(self, S: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def _density(self, mesh: torch.Tensor) -> torch.Tensor | None:
+        """Per-vertex sampling weights for a non-uniform subset, or None for a uniform one: 1 on one
+        side of a random plane through the bounding-box centre, U(0.1, 1) on the other."""
+        if self.nonuniform <= 0:
+            return None
+        if float(torch.rand((), generator=self.gen)) >= self.nonuniform:
+            return None
+        normal = torch.randn(3, generator=self.gen)
+        normal = normal / normal.norm().clamp_min(1e-8)
+        sparse = 0.1 + 0.9 * float(torch.rand((), generator=self.gen))
+        side = (mesh - bbox_center(mesh)[0]) @ normal >= 0
+        return torch.where(side, torch.tensor(1.0), torch.tensor(sparse))
+
+    def _identity_subset(self, S: int, weights: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         F = self.faces.shape[0]
         if S >= self.V:
             perm = torch.randperm(self.V, generator=self.gen)
             inv = torch.empty_like(perm)
             inv[perm] = torch.arange(self.V)
             return perm, inv[self.faces]
-        picked = self.faces[torch.randperm(F, generator=self.gen)[: S // 3]]
+        if weights is None:
+            picked = self.faces[torch.randperm(F, generator=self.gen)[: S // 3]]
+        else:
+            face_w = weights[self.faces].mean(dim=1)
+            picked = self.faces[torch.multinomial(face_w, S // 3, replacement=False, generator=self.gen)]
         verts = torch.unique(picked.reshape(-1))
         mask = torch.ones(self.V, dtype=torch.bool)
         mask[verts] = False
         rest = torch.nonzero(mask)[:, 0]
-        fill = rest[torch.randperm(len(rest), generator=self.gen)[: S - len(verts)]]
+        if weights is None:
+            fill = rest[torch.randperm(len(rest), generator=self.gen)[: S - len(verts)]]
+        else:
+            fill = rest[torch.multinomial(weights[rest], S - len(verts), replacement=False, generator=self.gen)]
         chosen = torch.cat([verts, fill])
         chosen = chosen[torch.randperm(S, generator=self.gen)]
         inv = torch.full((self.V,), -1, dtype=torch.long)

@@ -49,6 +49,9 @@ def parse_args(argv=None):
     p.add_argument("--lr", type=float, default=5e-4)
     p.add_argument("--warmup", type=int, default=200)
     p.add_argument("--edge-weight", type=float, default=5e-4)
+    p.add_argument("--nonuniform", type=float, default=0.0,
+                   help="share of samples whose vertex subsets are denser on one side of a random plane "
+                        "(meshes from other tools are; `npt eval`'s density rows measure it)")
     p.add_argument("--val-every", type=int, default=500)
     p.add_argument("--val-pairs", type=int, default=16)
     p.add_argument("--log-every", type=int, default=50)
@@ -147,7 +150,8 @@ def main(argv=None):
     kit = BodyKit.load(args.kit)
     config = make_config(args)
     ids, poses = DATA[args.data]
-    sampler = PairSampler(kit, ids, poses, args.subset or None, seed=args.seed)
+    sampler = PairSampler(kit, ids, poses, args.subset or None, seed=args.seed,
+                          nonuniform=getattr(args, "nonuniform", 0.0))
     model = NPT(config).to(device)
     init_weights(model, torch.Generator().manual_seed(args.seed))
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)

@@ -72,3 +72,27 @@ def test_identity_pose_sets_and_manifest(kit):
 def test_posing_needs_no_anny():
     code = "import sys, npt_train.kit.body; assert 'anny' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_nonuniform_subsets_are_denser_on_one_side():
+    from npt_train.pairs import PairSampler
+
+    kit = BodyKit.load(KIT)
+    skewed = PairSampler(kit, ["train"], ["seen"], 512, seed=3, nonuniform=1.0)
+    b = skewed.sample(4)
+    assert b.identity.shape == (4, 3, 512) and b.pose.shape == (4, 3, 512)
+    for f in b.faces:
+        assert f.min() >= 0 and f.max() < 512, "faces index the subset"
+    mesh = kit.rest_vertices[0]
+    w = skewed._density(mesh)
+    assert w is not None and float(w.max()) == 1.0 and 0.1 <= float(w.min()) < 1.0
+    # With weight 1 on one half of the vertices and 0.1 on the other, the subset comes mostly
+    # from the dense half.
+    dense = torch.zeros(kit.vertex_count, dtype=torch.bool)
+    dense[: kit.vertex_count // 2] = True
+    vid, _ = skewed._identity_subset(512, torch.where(dense, 1.0, 0.1))
+    assert float(dense[vid].float().mean()) > 0.75
+    # Without --nonuniform nothing extra is drawn: the same seed gives the same batch as before.
+    a1 = PairSampler(kit, ["train"], ["seen"], 256, seed=9).sample(2)
+    a2 = PairSampler(kit, ["train"], ["seen"], 256, seed=9, nonuniform=0.0).sample(2)
+    assert torch.equal(a1.pose, a2.pose) and torch.equal(a1.identity, a2.identity)
