@@ -151,10 +151,7 @@ impl Converter {
             identity,
             identity_path: identity_path.to_path_buf(),
             identity_up: job.frame.identity_axis(UpAxis::of_file(identity_path)),
-            identity_facing: match job.frame.identity_facing() {
-                FacingChoice::Fixed(f) => Some(f),
-                FacingChoice::Auto => None,
-            },
+            identity_facing: job.frame.identity_facing().known(),
             frame: job.frame.clone(),
             batch: job.batch_size,
         };
@@ -169,7 +166,7 @@ impl Converter {
     /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
     /// may frames of different sources share one network batch.
     pub fn pose_facing_is_fixed(&self) -> bool {
-        matches!(self.frame.pose_facing(), FacingChoice::Fixed(_))
+        self.frame.pose_facing().known().is_some()
     }
 
     /// Resolves `auto` facings on the sequence's first frame (the identity's only once per job).

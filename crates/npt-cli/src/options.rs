@@ -39,9 +39,9 @@ pub struct FrameArgs {
     /// Up axis of the identity only (the result keeps it).
     #[arg(long, value_enum)]
     pub identity_up: Option<Up>,
-    /// Which way both bodies face in their files: "auto" tries the four quarter turns about the up
-    /// axis and keeps the most plausible result (lowest edge-length distortion against the
-    /// identity); or +z (glTF's front; also the front of Z-up files such as Anny's, once mapped to
+    /// Which way both bodies face in their files: "auto" tries the quarter turns about the up axis
+    /// and keeps the most plausible result (the pose's facing by the result's distance to the pose
+    /// mesh, the identity's by edge-length distortion against it); or +z (glTF's front; also the front of Z-up files such as Anny's, once mapped to
     /// Y up), -z, +x, -x. `--pose-facing` / `--identity-facing` override it for one side.
     #[arg(long, default_value = "auto", value_parser = parse_facing, allow_hyphen_values = true)]
     pub facing: FacingChoice,
@@ -104,15 +104,11 @@ impl FrameArgs {
     /// Options for one pose source onto an identity whose up axis is already resolved; facings are
     /// the files' convention until [`crate::convert::Converter`] resolves `auto`.
     pub fn options(&self, pose_natural: UpAxis, identity_up: UpAxis) -> TransferOptions {
-        let fixed = |c: FacingChoice| match c {
-            FacingChoice::Fixed(f) => f,
-            FacingChoice::Auto => Facing::PlusZ,
-        };
         TransferOptions {
             identity_up,
             pose_up: self.pose_axis(pose_natural),
-            identity_facing: fixed(self.identity_facing()),
-            pose_facing: fixed(self.pose_facing()),
+            identity_facing: self.identity_facing().or_convention(),
+            pose_facing: self.pose_facing().or_convention(),
             scale: self.scale,
             weld: !self.no_weld,
         }

@@ -7,7 +7,7 @@
 
 use crate::backend::{Backend, BackendError};
 use crate::metrics::edge_distortion;
-use crate::transfer::{Placement, TransferOptions};
+use crate::transfer::{finite_in_network, Placement, TransferOptions};
 use glam::Vec3;
 
 /// The direction a body faces, named in glTF's axes (Y up, +Z is glTF's front). A Z-up file uses the
@@ -76,6 +76,22 @@ pub enum FacingChoice {
     Fixed(Facing),
 }
 
+impl FacingChoice {
+    /// The facing when it is given.
+    pub fn known(self) -> Option<Facing> {
+        match self {
+            FacingChoice::Fixed(f) => Some(f),
+            FacingChoice::Auto => None,
+        }
+    }
+
+    /// The facing when given, else the files' convention (`+z`): what a side keeps unless
+    /// detection finds a clearly better turn.
+    pub fn or_convention(self) -> Facing {
+        self.known().unwrap_or_default()
+    }
+}
+
 /// What [`detect_facing`] chose, with the figures it chose by.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FacingFound {
@@ -121,14 +137,7 @@ pub fn detect_facing(
     identity_choice: FacingChoice,
     pose_choice: FacingChoice,
 ) -> Result<FacingFound, BackendError> {
-    let candidates = |c: FacingChoice| match c {
-        FacingChoice::Auto => Facing::ALL.to_vec(),
-        FacingChoice::Fixed(f) => vec![f],
-    };
-    let default_of = |c: FacingChoice| match c {
-        FacingChoice::Auto => Facing::PlusZ,
-        FacingChoice::Fixed(f) => f,
-    };
+    let candidates = |c: FacingChoice| c.known().map_or(Facing::ALL.to_vec(), |f| vec![f]);
     let (id_points, id_triangles) = face_sample(identity, triangles, SAMPLE_TRIANGLES);
     if id_triangles.is_empty() {
         return Err(BackendError::Input(
@@ -140,27 +149,18 @@ pub fn detect_facing(
     let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
     let pose_facings = candidates(pose_choice);
+    // The pose's candidates do not depend on the identity's: placed once, run with each identity.
+    let pose_nets: Vec<Vec<Vec3>> = pose_facings
+        .iter()
+        .map(|&pf| finite_in_network(pose_place.facing(pf).to_network(&pose_points), "pose"))
+        .collect::<Result<_, _>>()?;
+    let refs: Vec<&[Vec3]> = pose_nets.iter().map(Vec::as_slice).collect();
+    let pose_default = pose_choice.or_convention();
     // Per identity candidate: its best pose candidate (by distance to the pose mesh), and its own
     // score, the mean edge distortion over every pose candidate (steadier than one result's).
     let mut per_identity: Vec<(FacingFound, f64)> = Vec::with_capacity(4);
     for idf in candidates(identity_choice) {
-        let id_net = id_place.facing(idf).to_network(&id_points);
-        let pose_nets: Vec<Vec<Vec3>> = pose_facings
-            .iter()
-            .map(|&pf| pose_place.facing(pf).to_network(&pose_points))
-            .collect();
-        if id_net
-            .iter()
-            .chain(pose_nets.iter().flatten())
-            .any(|p| !p.is_finite())
-        {
-            return Err(BackendError::Input(
-                "a mesh overflows when centred and scaled (coordinates near the floating-point \
-                 limit?)"
-                    .into(),
-            ));
-        }
-        let refs: Vec<&[Vec3]> = pose_nets.iter().map(Vec::as_slice).collect();
+        let id_net = finite_in_network(id_place.facing(idf).to_network(&id_points), "identity")?;
         let outs = backend.forward(&id_net, &refs)?;
         let scored: Vec<FacingFound> = pose_facings
             .iter()
@@ -174,14 +174,13 @@ pub fn detect_facing(
                 pose_distance: finite_or_inf(Some(relative_surface_distance(out, pose_net))),
             })
             .collect();
-        let pose_default = default_of(pose_choice);
         let identity_score =
             scored.iter().map(|f| f.edge_distortion).sum::<f64>() / scored.len().max(1) as f64;
         if let Some(best) = choose(&scored, |f| f.pose == pose_default, |f| f.pose_distance) {
             per_identity.push((*best, identity_score));
         }
     }
-    let identity_default = default_of(identity_choice);
+    let identity_default = identity_choice.or_convention();
     choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1)
         .map(|f| f.0)
         .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))

@@ -240,7 +240,7 @@ pub fn transfer_with(
 /// Coordinates far beyond any body (near `f32::MAX`) overflow the bounding box (its size becomes
 /// infinite and the auto scale 0, collapsing the mesh to a point) or the scaled points; such a mesh
 /// is an input error, not a result of infinities or zeros.
-fn finite_in_network(points: Vec<Vec3>, what: &str) -> Result<Vec<Vec3>, BackendError> {
+pub(crate) fn finite_in_network(points: Vec<Vec3>, what: &str) -> Result<Vec<Vec3>, BackendError> {
     let (lo, hi) = bounds(&points);
     let size = hi - lo;
     if size.is_finite() && size.max_element() > 0.0 && points.iter().all(|p| p.is_finite()) {
