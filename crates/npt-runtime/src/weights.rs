@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_WEIGHTS: &str = "npt-tiny-maxpool.safetensors";
 
 /// Edge-length distortion of a result against its identity mesh above which the apps warn that the
-/// result is implausible. The shipped model scores 0.27-0.29 on the kit benchmark (`npt eval`,
-/// `*_edge_distortion`; the ground truth 0.02-0.04) and 0.28-0.32 on bodies from other sources; a
-/// kit identity given the wrong facing scores 0.51 (`crates/npt-cli/tests/facing.rs`), a sideways
-/// character from another source 1.58. 1.5x the benchmark's worst set lies between.
+/// result is implausible. The shipped model scores 0.27-0.28 on the kit benchmark (`npt eval`,
+/// `*_edge_distortion`; the ground truth 0.02-0.04) and a kit identity given the wrong facing 0.51
+/// (`crates/npt-cli/tests/facing.rs`); an earlier session measured 0.28-0.32 on bodies from other
+/// sources and 1.58 on a sideways character. 1.5x the benchmark's worst set lies between.
 pub const DISTORTION_WARNING: f64 = 0.45;
 
 /// The sentence the apps show when a result's edge distortion is above [`DISTORTION_WARNING`].
