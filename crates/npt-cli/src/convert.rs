@@ -9,7 +9,8 @@ use glam::Vec3;
 use npt_core::facing::{detect_facing, Facing, FacingChoice};
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{
-    extension_of, save_mesh, sync_parent, temporary_sibling, write_atomic, Mesh, PoseSequence,
+    extension_of, save_mesh_with, sync_parent, temporary_sibling, write_atomic, Compression, Mesh,
+    PoseSequence,
 };
 use npt_core::metrics::edge_distortion;
 use npt_core::transfer::{transfer_with, TransferOptions, UpAxis};
@@ -22,6 +23,12 @@ pub struct JobArgs {
     /// Poses per network call (the GPU runs a batch in one pass).
     #[arg(long, default_value_t = 8)]
     pub batch_size: usize,
+    /// How .glb/.gltf outputs store vertices: `quantize` (KHR_mesh_quantization: int16 positions,
+    /// int8 normals; an animation takes about half the bytes, positions within ~0.05 mm for a
+    /// body) or `none` (float32, exact). Default: quantize for animations (many frames in one
+    /// file), none for single meshes and --split frames.
+    #[arg(long, value_enum)]
+    pub compress: Option<CompressArg>,
     #[command(flatten)]
     pub model: ModelArgs,
     #[command(flatten)]
@@ -30,6 +37,21 @@ pub struct JobArgs {
     pub frame: FrameArgs,
     #[command(flatten)]
     pub backend: BackendArgs,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CompressArg {
+    None,
+    Quantize,
+}
+
+impl From<CompressArg> for Compression {
+    fn from(c: CompressArg) -> Self {
+        match c {
+            CompressArg::None => Compression::None,
+            CompressArg::Quantize => Compression::Quantize,
+        }
+    }
 }
 
 /// The results of one pose source and how its meshes were placed.
@@ -72,6 +94,8 @@ pub struct Converter {
     pub frame: FrameArgs,
     /// Poses per network call (the GPU runs a batch in one pass).
     pub batch: usize,
+    /// `--compress`, when given (else [`Converter::compression`]'s defaults).
+    pub compress: Option<Compression>,
 }
 
 /// Where a sequence's results go.
@@ -132,6 +156,24 @@ fn holds_only_split_output(dir: &Path) -> bool {
     })
 }
 
+/// Total size of the files at `paths` (missing ones count 0).
+pub fn bytes_of(paths: &[PathBuf]) -> u64 {
+    paths
+        .iter()
+        .filter_map(|p| std::fs::metadata(p).ok())
+        .map(|m| m.len())
+        .sum()
+}
+
+/// A byte count for people: "812 KB", "12.3 MB".
+pub fn human_bytes(n: u64) -> String {
+    match n {
+        0..=999 => format!("{n} B"),
+        1_000..=999_999 => format!("{:.0} KB", n as f64 / 1e3),
+        _ => format!("{:.1} MB", n as f64 / 1e6),
+    }
+}
+
 fn split_paths(dir: &Path, ext: &str, frames: usize) -> Vec<PathBuf> {
     (0..frames)
         .map(|k| dir.join(format!("frame_{k:05}.{ext}")))
@@ -154,6 +196,7 @@ impl Converter {
             identity_facing: job.frame.identity_facing().known(),
             frame: job.frame.clone(),
             batch: job.batch_size,
+            compress: job.compress.map(Compression::from),
         };
         Ok((conv, model))
     }
@@ -250,6 +293,21 @@ impl Converter {
         positions
     }
 
+    /// How `output` stores vertices: `--compress` if given, else quantized for an animation and
+    /// exact for one mesh. Quantizing is refused for OBJ (text floats), not silently dropped.
+    fn compression(&self, output: &Path, animated: bool) -> Result<Compression> {
+        let gltf = matches!(extension_of(output).as_str(), "glb" | "gltf");
+        match self.compress {
+            Some(Compression::Quantize) if !gltf => bail!(
+                "{}: --compress quantize needs .glb or .gltf output",
+                output.display()
+            ),
+            Some(c) => Ok(c),
+            None if animated && gltf => Ok(Compression::Quantize),
+            None => Ok(Compression::None),
+        }
+    }
+
     /// Writes results of `seq` as `layout` says; every file is written atomically.
     pub fn write(
         &self,
@@ -276,7 +334,7 @@ impl Converter {
             Layout::Split { dir, ext } => self.write_split(results, dir, ext),
             Layout::File(path) if results.len() == 1 => {
                 let r = results.into_iter().next().unwrap_or_default();
-                save_mesh(&self.posed(r, path), path)
+                save_mesh_with(&self.posed(r, path), path, self.compression(path, false)?)
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 Ok(vec![path.clone()])
             }
@@ -297,8 +355,10 @@ impl Converter {
                     .map(|r| self.axes_for(r, path))
                     .collect();
                 let name = seq.name.clone().unwrap_or_else(|| "npt_transfer".into());
-                let bytes = sequence_to_gltf_bytes(&base, &results, &seq.times, &name, binary)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                let compress = self.compression(path, true)?;
+                let bytes =
+                    sequence_to_gltf_bytes(&base, &results, &seq.times, &name, binary, compress)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
                 write_atomic(path, &bytes)
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 Ok(vec![path.clone()])
@@ -322,11 +382,12 @@ impl Converter {
         let tmp = temporary_sibling(dir);
         let _ = std::fs::remove_dir_all(&tmp);
         let frames = results.len();
+        let compress = self.compression(&dir.join(format!("frame.{ext}")), false)?;
         let written = (|| -> Result<()> {
             std::fs::create_dir_all(&tmp)
                 .with_context(|| format!("cannot create {}", tmp.display()))?;
             for (r, p) in results.into_iter().zip(split_paths(&tmp, ext, frames)) {
-                save_mesh(&self.posed(r, &p), &p)
+                save_mesh_with(&self.posed(r, &p), &p, compress)
                     .with_context(|| format!("cannot write {}", p.display()))?;
             }
             write_atomic(&tmp.join(SPLIT_COMPLETE), b"npt --split output, complete\n")?;

@@ -36,8 +36,25 @@ fn validate(file: &Path) -> Value {
     })
 }
 
+/// three.js's GLTFLoader on `file`, its animation played to `time`: what it built and world
+/// positions/normals of `vertices` (tools/gltf-validator/three_load.mjs).
+fn three_load(file: &Path, time: f32, vertices: &[usize]) -> Value {
+    let script = root().join("tools/gltf-validator/three_load.mjs");
+    let out = Command::new("node")
+        .arg(&script)
+        .arg(file)
+        .arg(time.to_string())
+        .args(vertices.iter().map(|v| v.to_string()))
+        .output()
+        .expect("node runs (`npm ci --prefix tools/gltf-validator`)");
+    let line = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(line.lines().next().unwrap_or(""))
+        .unwrap_or_else(|_| panic!("three.js: {line}{}", String::from_utf8_lossy(&out.stderr)))
+}
+
+/// The document's JSON, unvalidated (the gltf crate refuses `KHR_mesh_quantization` as required).
 fn glb_json(path: &Path) -> Value {
-    let g = gltf::Gltf::open(path).unwrap();
+    let g = gltf::Gltf::from_slice_without_validation(&std::fs::read(path).unwrap()).unwrap();
     serde_json::to_value(g.document.into_json()).unwrap()
 }
 
@@ -67,12 +84,18 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     assert_eq!(report["numErrors"], 0, "validator: {report}");
 
     let json = glb_json(&out);
+    // One target per frame (0..2 s at 2 fps), and quantized, a normal-only one beside each frame
+    // whose normal deltas int8 could not hold in one.
+    let names: Vec<&str> = json["meshes"][0]["extras"]["targetNames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    let frames_named: Vec<&&str> = names.iter().filter(|n| !n.ends_with("_normals")).collect();
+    assert_eq!(frames_named.len(), 5, "{names:?}");
     let prim = &json["meshes"][0]["primitives"][0];
-    assert_eq!(
-        prim["targets"].as_array().map(Vec::len),
-        Some(5),
-        "0..2 s at 2 fps"
-    );
+    assert_eq!(prim["targets"].as_array().map(Vec::len), Some(names.len()));
     let anim = &json["animations"][0];
     assert_eq!(anim["channels"][0]["target"]["path"], "weights");
     assert_eq!(anim["samplers"][0]["interpolation"], "STEP");
@@ -82,12 +105,57 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
         .iter()
         .map(|&p| UpAxis::Y.to_network(p))
         .collect();
-    assert!(
-        mean_vertex_distance(&rest, &identity.positions).unwrap() < 1e-6,
-        "base mesh is the identity"
-    );
+    // Animations are quantized by default: int16 steps of ~(extent + displacement) / 32767.
+    assert_eq!(json["extensionsRequired"][0], "KHR_mesh_quantization");
+    let off = mean_vertex_distance(&rest, &identity.positions).unwrap();
+    assert!(off < 1e-4, "base mesh is the identity, to {off} m");
     assert_eq!(base.vertex_count(), identity.vertex_count());
     assert_eq!(base.triangles, identity.triangles);
+
+    // `--compress none`: float32, exact, valid too, and bigger by about 2x.
+    let exact = dir.join("exact.glb");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "assets/samples/pose_animation.glb",
+        "--identity",
+        id_path.to_str().unwrap(),
+        "-o",
+        exact.to_str().unwrap(),
+        "--fps",
+        "2",
+        "--end",
+        "2",
+        "--compress",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report = validate(&exact);
+    assert_eq!(report["numErrors"], 0, "validator: {report}");
+    assert!(glb_json(&exact).get("extensionsRequired").is_none());
+    let rest_exact: Vec<Vec3> = npt_core::mesh::load_gltf(&exact, None)
+        .unwrap()
+        .positions
+        .iter()
+        .map(|&p| UpAxis::Y.to_network(p))
+        .collect();
+    assert!(mean_vertex_distance(&rest_exact, &identity.positions).unwrap() < 1e-6);
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len() as f64;
+    let ratio = size(&exact) / size(&out);
+    assert!(
+        ratio > 1.5,
+        "float {} vs quantized {} bytes",
+        size(&exact),
+        size(&out)
+    );
+    let exact_frames = npt_core::mesh::load_pose_sequence(
+        &exact,
+        &npt_core::mesh::SequenceOptions {
+            fps: Some(2.0),
+            ..Default::default()
+        },
+    )
+    .unwrap();
 
     // Frame 2 (t = 1 s) is the second key pose exactly: the same transfer from a static OBJ of
     // that pose must agree, through the Y-up glTF path and the Z-up OBJ path alike.
@@ -132,6 +200,61 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     );
     let moved = mean_vertex_distance(&z_up(&frames.frames[0]), &single.positions).unwrap();
     assert!(moved > 2e-2, "frame 0 is another pose ({moved} m)");
+    for (q, e) in frames.frames.iter().zip(&exact_frames.frames) {
+        let d = mean_vertex_distance(q, e).unwrap();
+        assert!(d < 1e-4, "quantized frame {d} m from the float one");
+    }
+    // three.js plays both files as npt meant them: at 1.25 s (frame 2, keys every 0.5 s) the
+    // same points (npt's float reading is the reference) and the quantized file's normals within
+    // a few degrees of the float file's, over vertices spread across the body.
+    let n = identity.vertex_count();
+    let picks: Vec<usize> = (0..97).map(|k| k * (n - 1) / 96).collect();
+    let vec = |p: &Value| {
+        Vec3::new(
+            p[0].as_f64().unwrap() as f32,
+            p[1].as_f64().unwrap() as f32,
+            p[2].as_f64().unwrap() as f32,
+        )
+    };
+    let mut float_normals = Vec::new();
+    for (file, typed) in [(&exact, "Float32Array"), (&out, "Int16Array")] {
+        let t = three_load(file, 1.25, &picks);
+        assert_eq!(t["vertices"], n, "{t}");
+        assert_eq!(t["positionType"], typed, "{t}");
+        assert!(t["positionTargets"].as_u64().unwrap() >= 5, "{t}");
+        assert!(t["activeTargets"].as_u64().unwrap() >= 1, "{t}");
+        for (k, &v) in picks.iter().enumerate() {
+            let d = (vec(&t["points"][k]) - exact_frames.frames[2][v]).length();
+            assert!(
+                d < 2e-4,
+                "{}: vertex {v} {d} m off in three.js",
+                file.display()
+            );
+            let normal = vec(&t["normals"][k]);
+            match float_normals.get(k) {
+                None => float_normals.push(normal),
+                Some(f) => assert!(normal.dot(*f) > 0.99, "vertex {v}: {normal} vs {f}"),
+            }
+        }
+    }
+    // Quantizing an OBJ is refused, not silently dropped.
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        pose_obj.to_str().unwrap(),
+        "--identity",
+        id_path.to_str().unwrap(),
+        "-o",
+        dir.join("q.obj").to_str().unwrap(),
+        "--compress",
+        "quantize",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("--compress quantize needs .glb or .gltf"),
+        "{}",
+        text(&o)
+    );
 }
 
 #[test]
@@ -275,10 +398,17 @@ fn shards_split_a_job_without_overlap() {
         assert!(o.status.success(), "{}", text(&o));
         let name = format!("npt-batch-summary-shard-{}-of-2.json", &shard[..1]);
         let s: Value = serde_json::from_slice(&std::fs::read(out.join(name)).unwrap()).unwrap();
+        let mut bytes = 0;
         for i in s["items"].as_array().unwrap() {
             assert_eq!(i["status"], "ok");
             seen.push(i["input"].as_str().unwrap().to_owned());
+            let written = std::fs::metadata(i["outputs"][0].as_str().unwrap())
+                .unwrap()
+                .len();
+            assert_eq!(i["bytes"], written, "the summary reports each item's size");
+            bytes += written;
         }
+        assert_eq!(s["output_bytes"], bytes);
     }
     seen.sort();
     let want: Vec<String> = (0..5)

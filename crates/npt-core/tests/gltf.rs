@@ -345,3 +345,122 @@ fn bad_animations_and_meshes_are_clear_errors() {
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("joint.glb") && e.contains("joint 5"), "{e}");
 }
+
+/// Reads a GLB's JSON chunk (without the gltf crate's validation, which refuses required
+/// extensions it does not know).
+fn glb_json(bytes: &[u8]) -> serde_json::Value {
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+}
+
+#[test]
+fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
+    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, to_gltf_bytes, Compression};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let base = load_mesh(&root.join("assets/samples/identity.obj")).unwrap();
+    let (lo, hi) = base.positions.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(a, b), p| (a.min(*p), b.max(*p)),
+    );
+    let centre = (lo + hi) * 0.5;
+    // Frame 0: a small sway (normal deltas fit int8); frame 1: the body turned round (normals
+    // flip, deltas reach -2, beyond what one int8 target holds).
+    let sway: Vec<Vec3> = base
+        .positions
+        .iter()
+        .map(|p| *p + Vec3::new(0.02 * p.y, 0.0, 0.01))
+        .collect();
+    let turn = Quat::from_rotation_y(std::f32::consts::PI);
+    let turned: Vec<Vec3> = base
+        .positions
+        .iter()
+        .map(|p| centre + turn * (*p - centre))
+        .collect();
+    let frames = vec![sway, turned];
+    let times = [0.0, 0.5];
+    let dir = tmpdir();
+    let mut sizes = Vec::new();
+    for compress in [Compression::None, Compression::Quantize] {
+        let bytes = sequence_to_gltf_bytes(&base, &frames, &times, "clip", true, compress).unwrap();
+        sizes.push(bytes.len());
+        let json = glb_json(&bytes);
+        let quantized = compress == Compression::Quantize;
+        assert_eq!(
+            json["extensionsRequired"].as_array().is_some(),
+            quantized,
+            "{json}"
+        );
+        let prim = &json["meshes"][0]["primitives"][0];
+        let kind = |a: &serde_json::Value| {
+            json["accessors"][a.as_u64().unwrap() as usize]["componentType"].clone()
+        };
+        let (short, byte, float) = (json!(5122), json!(5120), json!(5126));
+        let targets = prim["targets"].as_array().unwrap();
+        if quantized {
+            assert_eq!(kind(&prim["attributes"]["POSITION"]), short);
+            assert_eq!(kind(&prim["attributes"]["NORMAL"]), byte);
+            for t in targets {
+                assert_eq!(kind(&t["POSITION"]), short);
+                assert_eq!(kind(&t["NORMAL"]), byte);
+            }
+            // The sway fits one target; the turn needs a second, normal-only one, sparse over
+            // the vertices whose normal deltas left [-1, 1], and weight 1 at the same key.
+            assert_eq!(targets.len(), 3);
+            let names = &json["meshes"][0]["extras"]["targetNames"];
+            assert_eq!(names[2], "frame_00001_normals");
+            let rest = &json["accessors"][targets[2]["NORMAL"].as_u64().unwrap() as usize];
+            let entries = rest["sparse"]["count"].as_u64().unwrap() as usize;
+            assert!(entries > 0 && entries < base.vertex_count(), "{rest}");
+            let weights = &json["accessors"][json["animations"][0]["samplers"][0]["output"]
+                .as_u64()
+                .unwrap() as usize];
+            assert_eq!(weights["count"], 2 * 3);
+        } else {
+            assert_eq!(targets.len(), 2);
+            assert_eq!(kind(&targets[1]["NORMAL"]), float);
+        }
+        let p = dir.path().join("seq.glb");
+        std::fs::write(&p, &bytes).unwrap();
+        let seq = load_gltf_sequence(
+            &p,
+            &SequenceOptions {
+                fps: Some(2.0),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(seq.len(), 2);
+        // The step is (extent + displacement) / 32767 per axis: 1.7 m body, 0.6 m turn -> ~0.1 mm.
+        let tol = if quantized { 1.5e-4 } else { 1e-6 };
+        for (got, want) in seq.frames.iter().zip(&frames) {
+            let worst = got
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (*a - *b).abs().max_element())
+                .fold(0.0f32, f32::max);
+            assert!(worst < tol, "{compress:?}: {worst} m off");
+        }
+        let still = to_gltf_bytes(&base, true, compress);
+        let s = dir.path().join("still.glb");
+        std::fs::write(&s, &still).unwrap();
+        let back = load_mesh(&s).unwrap();
+        let worst = back
+            .positions
+            .iter()
+            .zip(&base.positions)
+            .map(|(a, b)| (*a - *b).abs().max_element())
+            .fold(0.0f32, f32::max);
+        assert!(worst < tol, "static {compress:?}: {worst} m off");
+        let normals = back.normals.unwrap();
+        assert!(normals.iter().all(|n| (n.length() - 1.0).abs() < 0.02));
+    }
+    // Vertex data (the triangle indices are the same u32s in both): float 24 bytes per vertex for
+    // the base and each frame (72); quantized 12 each (36), plus the shared zero positions (8) and
+    // the turned frame's sparse remainder (7 bytes per entry: a u32 index, three int8).
+    let indices = 12 * base.triangles.len();
+    let (q, f) = (sizes[1] - indices, sizes[0] - indices);
+    assert!(
+        (q as f64) < 0.75 * f as f64,
+        "quantized {q} vs float {f} bytes of vertex data"
+    );
+}

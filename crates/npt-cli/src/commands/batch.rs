@@ -283,6 +283,8 @@ struct Summary<'a> {
     ok: usize,
     skipped: usize,
     failed: usize,
+    /// Bytes written by this shard's finished items.
+    output_bytes: u64,
     model: &'a str,
     backend: String,
     items: Vec<ItemReport>,
@@ -296,6 +298,8 @@ enum ItemReport {
         frames: usize,
         seconds: f64,
         outputs: Vec<PathBuf>,
+        /// Bytes written for this item (all of its files).
+        bytes: u64,
         identity_facing: &'static str,
         pose_facing: &'static str,
         /// Of the first result against the identity mesh; `implausible` above the warning level.
@@ -331,6 +335,7 @@ impl ItemReport {
                 input,
                 frames,
                 seconds,
+                bytes: crate::convert::bytes_of(&written),
                 outputs: written,
                 identity_facing: placed.identity_facing.name(),
                 pose_facing: placed.pose_facing.name(),
@@ -573,6 +578,13 @@ pub fn run(a: Args) -> Result<()> {
     let ok = count(|r| matches!(r, ItemReport::Ok { .. }));
     let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
     let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
+    let output_bytes: u64 = report
+        .iter()
+        .map(|r| match r {
+            ItemReport::Ok { bytes, .. } => *bytes,
+            _ => 0,
+        })
+        .sum();
     bar.finish_and_clear();
     let summary_path = a.summary.clone().unwrap_or_else(|| {
         a.output.join(match a.shard {
@@ -587,6 +599,7 @@ pub fn run(a: Args) -> Result<()> {
         ok,
         skipped,
         failed,
+        output_bytes,
         model: &model,
         backend: conv.backend.describe(),
         items: report,
@@ -595,7 +608,8 @@ pub fn run(a: Args) -> Result<()> {
     write_atomic(&summary_path, text.as_bytes())
         .with_context(|| format!("cannot write {}", summary_path.display()))?;
     println!(
-        "{ok} ok, {skipped} skipped, {failed} failed; summary {}",
+        "{ok} ok, {skipped} skipped, {failed} failed, {} written; summary {}",
+        crate::convert::human_bytes(output_bytes),
         summary_path.display()
     );
     if failed > 0 {

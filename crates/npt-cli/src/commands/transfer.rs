@@ -67,10 +67,11 @@ pub fn run(a: Args) -> Result<()> {
     let placed = done.describe();
     let warning = done.warning();
     let written = conv.write(done.frames, &seq, &layout)?;
+    let size = crate::convert::human_bytes(crate::convert::bytes_of(&written));
     let target = if a.split {
-        format!("{} ({} files)", a.output.display(), written.len())
+        format!("{} ({} files, {size})", a.output.display(), written.len())
     } else {
-        a.output.display().to_string()
+        format!("{} ({size})", a.output.display())
     };
     println!(
         "{} -> {target}: {} vertices, {} triangles, {} frame(s) (pose {} vertices)",

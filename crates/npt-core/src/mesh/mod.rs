@@ -11,7 +11,7 @@ mod weld;
 use glam::{Vec2, Vec3};
 use std::path::{Path, PathBuf};
 
-pub use gltf::{load_gltf, save_gltf};
+pub use gltf::{load_gltf, Compression};
 pub use material::{Image, Material, MaterialGroup, Surface};
 pub use obj::{load_obj, parse_obj, save_obj, to_obj_string};
 pub use sequence::{load_pose_sequence, PoseSequence, SequenceOptions};
@@ -159,10 +159,15 @@ pub fn load_mesh(path: &Path) -> Result<Mesh, MeshError> {
 /// Saves as OBJ, glTF or GLB, chosen by extension. Writes a temporary file and renames it into place,
 /// so an interrupted run never leaves a truncated output.
 pub fn save_mesh(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
+    save_mesh_with(mesh, path, Compression::None)
+}
+
+/// [`save_mesh`] with glTF vertex data stored as `compress` says (OBJ has only text floats).
+pub fn save_mesh_with(mesh: &Mesh, path: &Path, compress: Compression) -> Result<(), MeshError> {
     let bytes = match extension_of(path).as_str() {
         "obj" => obj::to_obj_string(mesh).into_bytes(),
-        "gltf" => gltf::to_gltf_bytes(mesh, false),
-        "glb" => gltf::to_gltf_bytes(mesh, true),
+        "gltf" => gltf::to_gltf_bytes(mesh, false, compress),
+        "glb" => gltf::to_gltf_bytes(mesh, true, compress),
         _ => {
             return Err(MeshError::UnknownFormat {
                 path: path.to_path_buf(),

@@ -13,7 +13,7 @@ pub use anim::{
     MAX_FRAMES, MAX_FRAME_VERTICES,
 };
 pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
-pub use write::{save_gltf, sequence_to_gltf_bytes, to_gltf_bytes, GltfBuilder};
+pub use write::{sequence_to_gltf_bytes, to_gltf_bytes, Compression, GltfBuilder};
 
 use super::MeshError;
 use std::path::{Path, PathBuf};
@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 /// targets, image sources).
 fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
     let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
-    let root = raw.document.into_json();
+    let mut root = raw.document.into_json();
     let accessors = root.accessors.len();
     for (m, mesh) in root.meshes.iter().enumerate() {
         for (p, prim) in mesh.primitives.iter().enumerate() {
@@ -70,6 +70,10 @@ fn parse_validated(bytes: &[u8]) -> Result<gltf::Gltf, String> {
             _ => {}
         }
     }
+    // npt reads KHR_mesh_quantization's attribute types itself (accessors.rs); gltf-json's
+    // validation would refuse the file for requiring an extension it does not know.
+    root.extensions_required
+        .retain(|e| e != "KHR_mesh_quantization");
     let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
     Ok(gltf::Gltf {
         document,

@@ -1,6 +1,7 @@
 //! Reading one mesh instance: primitives merged and triangulated, skin and morph data kept so the
 //! mesh can be posed by an animation, materials carried over.
 
+use super::accessors::read_vec3;
 use super::scene::SceneGraph;
 use super::{images, Source};
 use crate::mesh::material::{Material, Surface};
@@ -200,13 +201,10 @@ impl RawMesh {
             .map(|a| a.index())
             .ok_or_else(|| src.invalid("primitive has no POSITION data"))?;
         let reuse = shared.iter().find(|(a, _, _)| *a == pos_accessor).copied();
-        let pos: Vec<Vec3> = match reuse {
-            Some(_) => Vec::new(),
-            None => reader
-                .read_positions()
-                .ok_or_else(|| src.invalid("primitive has no POSITION data"))?
-                .map(Vec3::from)
-                .collect(),
+        let pos: Vec<Vec3> = match (reuse, prim.get(&gltf::Semantic::Positions)) {
+            (Some(_), _) => Vec::new(),
+            (None, Some(a)) => read_vec3(src, &a)?,
+            (None, None) => return Err(src.invalid("primitive has no POSITION data")),
         };
         let (base, n) = match reuse {
             Some((_, base, n)) => (base, n),
@@ -259,9 +257,10 @@ impl RawMesh {
             return Ok(());
         }
 
-        let normals = reader
-            .read_normals()
-            .map(|it| it.map(Vec3::from).collect::<Vec<_>>());
+        let normals = match prim.get(&gltf::Semantic::Normals) {
+            Some(a) => Some(read_vec3(src, &a)?),
+            None => None,
+        };
         push_optional(&mut self.normals, normals, n);
         let uvs = reader
             .read_tex_coords(0)
@@ -283,13 +282,12 @@ impl RawMesh {
                 }
             }
         }
-        let mut targets = reader.read_morph_targets();
+        let mut targets = prim.morph_targets();
         for t in self.targets.iter_mut() {
-            let offsets: Vec<Vec3> = targets
-                .next()
-                .and_then(|(p, _, _)| p)
-                .map(|p| p.map(Vec3::from).collect())
-                .unwrap_or_default();
+            let offsets: Vec<Vec3> = match targets.next().and_then(|m| m.positions()) {
+                Some(a) => read_vec3(src, &a)?,
+                None => Vec::new(),
+            };
             if offsets.len() == n {
                 t.extend(offsets);
             } else {

@@ -1,18 +1,42 @@
 //! Writing glTF 2.0: a static mesh (one primitive per material group, materials and base colour
 //! textures carried over), or a mesh with one morph target per frame and an animation that steps
 //! through them. Output is meant to pass the Khronos glTF validator with no errors.
+//!
+//! With [`Compression::Quantize`] vertex data uses `KHR_mesh_quantization` (declared as required):
+//! positions and position morph targets as normalized int16, dequantized by the node's translation
+//! and uniform scale, and normals and normal morph targets as normalized int8. A normal morph
+//! target is a difference of two unit vectors, each component in [-2, 2], where int8 holds
+//! [-1, 1]; clamping would shade wrongly wherever a frame turned a normal far (measured: 6-21% of
+//! the vertices of every frame of the sample animation). So the delta is split: the frame's
+//! target holds it clamped to [-1, 1], and where that clamped anything a second target of the
+//! same frame (weight 1 at the same key, positions pointing at one shared zero accessor) holds the
+//! rest as a sparse accessor over those vertices only.
 
 use crate::mesh::material::{Material, MaterialGroup};
-use crate::mesh::{Mesh, MeshError};
+use crate::mesh::Mesh;
 use base64::Engine as _;
 use glam::Vec3;
 use serde_json::{json, Value};
-use std::path::Path;
 
 const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
 const FLOAT: u32 = 5126;
 const UNSIGNED_INT: u32 = 5125;
+const BYTE: u32 = 5120;
+const SHORT: u32 = 5122;
+const QUANTIZATION: &str = "KHR_mesh_quantization";
+
+/// How glTF output stores vertex positions and normals.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Compression {
+    /// float32: exact, 24 bytes per vertex (and per animation frame).
+    #[default]
+    None,
+    /// `KHR_mesh_quantization`: 12 bytes per vertex and frame (int16 positions padded to 8 bytes,
+    /// int8 normals padded to 4, as glTF aligns vertex attributes to 4 bytes); positions to within
+    /// 1/65,534 of the result's extent plus displacement (tens of micrometres for a body).
+    Quantize,
+}
 
 /// Accumulates one binary buffer with its views and accessors; [`GltfBuilder::finish`] adds them to
 /// a document root that the caller fills with nodes, meshes, skins and animations.
@@ -104,6 +128,78 @@ impl GltfBuilder {
         )
     }
 
+    /// A normalized int16 VEC3 accessor (stride 8) of already quantized values; `bounds` adds the
+    /// raw min/max that POSITION accessors need.
+    fn push_snorm16(&mut self, data: &[[i16; 3]], bounds: bool) -> usize {
+        let mut bytes = Vec::with_capacity(data.len() * 8);
+        for q in data {
+            for c in q {
+                bytes.extend_from_slice(&c.to_le_bytes());
+            }
+            bytes.extend_from_slice(&[0, 0]);
+        }
+        self.push_snorm(
+            &bytes,
+            SHORT,
+            8,
+            data.len(),
+            bounds.then(|| int_bounds(data)),
+        )
+    }
+
+    /// A normalized int8 VEC3 accessor (stride 4).
+    fn push_snorm8(&mut self, data: &[[i8; 3]]) -> usize {
+        let mut bytes = Vec::with_capacity(data.len() * 4);
+        for q in data {
+            bytes.extend(q.iter().map(|c| c.to_le_bytes()[0]));
+            bytes.push(0);
+        }
+        self.push_snorm(&bytes, BYTE, 4, data.len(), None)
+    }
+
+    fn push_snorm(
+        &mut self,
+        bytes: &[u8],
+        component_type: u32,
+        stride: usize,
+        count: usize,
+        bounds: Option<([i32; 3], [i32; 3])>,
+    ) -> usize {
+        let view = self.push_view(bytes, Some(ARRAY_BUFFER));
+        self.buffer_views[view]["byteStride"] = json!(stride);
+        let mut a = json!({
+            "bufferView": view, "componentType": component_type, "normalized": true,
+            "count": count, "type": "VEC3",
+        });
+        if let Some((lo, hi)) = bounds.filter(|_| count > 0) {
+            a["min"] = json!(lo);
+            a["max"] = json!(hi);
+        }
+        self.accessors.push(a);
+        self.accessors.len() - 1
+    }
+
+    /// A normalized int8 VEC3 accessor of `count` zeros except at `entries` (a sparse accessor
+    /// without a buffer view: only the entries take bytes).
+    fn push_sparse_snorm8(&mut self, count: usize, entries: &[(u32, [i8; 3])]) -> usize {
+        let indices: Vec<u8> = entries.iter().flat_map(|(v, _)| v.to_le_bytes()).collect();
+        let values: Vec<u8> = entries
+            .iter()
+            .flat_map(|(_, q)| q.map(|c| c.to_le_bytes()[0]))
+            .collect();
+        let iv = self.push_view(&indices, None);
+        let vv = self.push_view(&values, None);
+        self.accessors.push(json!({
+            "componentType": BYTE, "normalized": true, "count": count, "type": "VEC3",
+            "sparse": {
+                "count": entries.len(),
+                "indices": {"bufferView": iv, "componentType": UNSIGNED_INT},
+                "values": {"bufferView": vv},
+            },
+        }));
+        self.accessors.len() - 1
+    }
+
     /// Finishes the document: JSON root plus binary payload, as .glb or .gltf (data URI) bytes.
     pub fn finish(mut self, mut root: Value, binary: bool) -> Vec<u8> {
         while !self.bin.len().is_multiple_of(4) {
@@ -125,6 +221,91 @@ impl GltfBuilder {
             serde_json::to_vec_pretty(&root).unwrap_or_default()
         }
     }
+}
+
+/// Component-wise min and max of quantized values (glTF bounds are the stored integers).
+fn int_bounds(data: &[[i16; 3]]) -> ([i32; 3], [i32; 3]) {
+    let mut lo = [i32::MAX; 3];
+    let mut hi = [i32::MIN; 3];
+    for q in data {
+        for k in 0..3 {
+            lo[k] = lo[k].min(i32::from(q[k]));
+            hi[k] = hi[k].max(i32::from(q[k]));
+        }
+    }
+    (lo, hi)
+}
+
+/// Maps positions into normalized int16: `p = offset + scale * q / 32767`, the node's transform.
+struct Quantizer {
+    offset: Vec3,
+    scale: f32,
+}
+
+impl Quantizer {
+    /// Fits the base positions about their bounding-box centre, and every displacement, in one
+    /// scale (morph targets are added before the node transform, so they share it).
+    fn fit(base: &[Vec3], displacements: &[Vec<Vec3>]) -> Self {
+        let (lo, hi) = base.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let offset = if base.is_empty() {
+            Vec3::ZERO
+        } else {
+            (lo + hi) * 0.5
+        };
+        let reach = |ps: &[Vec3], o: Vec3| {
+            ps.iter()
+                .map(|p| (*p - o).abs().max_element())
+                .fold(0.0f32, f32::max)
+        };
+        let scale = displacements
+            .iter()
+            .map(|d| reach(d, Vec3::ZERO))
+            .fold(reach(base, offset), f32::max);
+        // A single point (or an empty mesh) still needs an invertible node scale.
+        let scale = if scale > 0.0 && scale.is_finite() {
+            scale
+        } else {
+            1.0
+        };
+        Self { offset, scale }
+    }
+
+    fn snorm16(v: Vec3) -> [i16; 3] {
+        v.to_array()
+            .map(|c| (c * 32767.0).round().clamp(-32767.0, 32767.0) as i16)
+    }
+
+    fn position(&self, p: Vec3) -> [i16; 3] {
+        Self::snorm16((p - self.offset) / self.scale)
+    }
+
+    fn displacement(&self, d: Vec3) -> [i16; 3] {
+        Self::snorm16(d / self.scale)
+    }
+}
+
+fn snorm8(v: Vec3) -> [i8; 3] {
+    v.to_array()
+        .map(|c| (c * 127.0).round().clamp(-127.0, 127.0) as i8)
+}
+
+/// A normal morph target split for int8 (see the module note): the delta clamped to [-1, 1] and,
+/// where that clamped, the rest (`(vertex, remainder)`, each component again within [-1, 1]).
+fn split_normal_delta(dn: &[Vec3]) -> (Vec<[i8; 3]>, Vec<(u32, [i8; 3])>) {
+    let mut clamped = Vec::with_capacity(dn.len());
+    let mut rest = Vec::new();
+    for (v, d) in dn.iter().enumerate() {
+        let c = d.clamp(Vec3::splat(-1.0), Vec3::splat(1.0));
+        clamped.push(snorm8(c));
+        let r = snorm8(*d - c);
+        if r != [0; 3] {
+            rest.push((v as u32, r));
+        }
+    }
+    (clamped, rest)
 }
 
 fn components(kind: &str) -> usize {
@@ -158,20 +339,35 @@ fn glb_bytes(json: &str, bin: &[u8]) -> Vec<u8> {
     out
 }
 
-/// Vertex attributes, material groups and materials of `mesh`; returns the primitives' JSON and
-/// the document's materials/textures/images/samplers.
+/// Vertex attributes, material groups and materials of `mesh`, quantized by `quant` if given;
+/// returns the primitives' JSON and the document's materials/textures/images/samplers.
 fn mesh_primitives(
     b: &mut GltfBuilder,
     mesh: &Mesh,
     targets: Option<&[Value]>,
+    quant: Option<&Quantizer>,
 ) -> (Vec<Value>, Value) {
     let mut attributes = serde_json::Map::new();
-    attributes.insert("POSITION".into(), json!(b.push_vec3(&mesh.positions, true)));
     let normals = mesh
         .normals
         .clone()
         .unwrap_or_else(|| mesh.compute_normals());
-    attributes.insert("NORMAL".into(), json!(b.push_vec3(&normals, false)));
+    let (position, normal) = match quant {
+        Some(q) => {
+            let p: Vec<[i16; 3]> = mesh.positions.iter().map(|p| q.position(*p)).collect();
+            let n: Vec<[i8; 3]> = normals
+                .iter()
+                .map(|n| snorm8(n.normalize_or_zero()))
+                .collect();
+            (b.push_snorm16(&p, true), b.push_snorm8(&n))
+        }
+        None => (
+            b.push_vec3(&mesh.positions, true),
+            b.push_vec3(&normals, false),
+        ),
+    };
+    attributes.insert("POSITION".into(), json!(position));
+    attributes.insert("NORMAL".into(), json!(normal));
     if let Some(uv) = &mesh.uvs {
         let raw: Vec<f32> = uv.iter().flat_map(|v| v.to_array()).collect();
         attributes.insert(
@@ -258,26 +454,36 @@ fn merge_surface(root: &mut Value, doc: Value) {
     }
 }
 
-pub fn to_gltf_bytes(mesh: &Mesh, binary: bool) -> Vec<u8> {
+/// The one node that holds the result; with quantized positions its translation and scale are
+/// the dequantization, and the file declares the extension it needs.
+fn result_node(root: &mut Value, quant: Option<&Quantizer>) {
+    let mut node = json!({"mesh": 0, "name": "npt_result"});
+    if let Some(q) = quant {
+        node["translation"] = json!(q.offset.to_array());
+        node["scale"] = json!([q.scale, q.scale, q.scale]);
+        root["extensionsUsed"] = json!([QUANTIZATION]);
+        root["extensionsRequired"] = json!([QUANTIZATION]);
+    }
+    root["nodes"] = json!([node]);
+}
+
+pub fn to_gltf_bytes(mesh: &Mesh, binary: bool, compress: Compression) -> Vec<u8> {
     let mut b = GltfBuilder::new();
-    let (prims, doc) = mesh_primitives(&mut b, mesh, None);
+    let quant = (compress == Compression::Quantize).then(|| Quantizer::fit(&mesh.positions, &[]));
+    let (prims, doc) = mesh_primitives(&mut b, mesh, None, quant.as_ref());
     let mut root = json!({
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": "npt_result"}],
         "meshes": [{"name": "npt_result", "primitives": prims}],
     });
+    result_node(&mut root, quant.as_ref());
     merge_surface(&mut root, doc);
     b.finish(root, binary)
 }
 
-pub fn save_gltf(mesh: &Mesh, path: &Path) -> Result<(), MeshError> {
-    let binary = crate::mesh::extension_of(path) == "glb";
-    crate::mesh::write_atomic(path, &to_gltf_bytes(mesh, binary))
-}
-
-/// `base` with one morph target per frame (positions, and normals recomputed per frame) and an
-/// animation named `name` whose STEP sampler sets weight 1 on frame k at `times[k]` and 0 on the
+/// `base` with one morph target per frame (positions, and normals recomputed per frame; quantized,
+/// a second normal-only target where the first could not hold the normals) and an animation
+/// named `name` whose STEP sampler sets weight 1 on frame k's targets at `times[k]` and 0 on the
 /// others: the file plays the sequence in Blender, three.js and other glTF viewers.
 pub fn sequence_to_gltf_bytes(
     base: &Mesh,
@@ -285,6 +491,7 @@ pub fn sequence_to_gltf_bytes(
     times: &[f32],
     name: &str,
     binary: bool,
+    compress: Compression,
 ) -> Result<Vec<u8>, String> {
     if frames.is_empty() || frames.len() != times.len() {
         return Err(format!(
@@ -312,13 +519,25 @@ pub fn sequence_to_gltf_bytes(
         .normals
         .clone()
         .unwrap_or_else(|| base.compute_normals());
-    let mut targets = Vec::with_capacity(frames.len());
-    for f in frames {
-        let dp: Vec<Vec3> = f
-            .iter()
-            .zip(&base.positions)
-            .map(|(p, q)| *p - *q)
-            .collect();
+    let displacements: Vec<Vec<Vec3>> = frames
+        .iter()
+        .map(|f| {
+            f.iter()
+                .zip(&base.positions)
+                .map(|(p, q)| *p - *q)
+                .collect()
+        })
+        .collect();
+    let quant = (compress == Compression::Quantize)
+        .then(|| Quantizer::fit(&base.positions, &displacements));
+    let n = frames.len();
+    let count = base.positions.len();
+    let mut targets = Vec::with_capacity(n);
+    let mut target_names = Vec::with_capacity(n);
+    // The frame each target belongs to: its weight is 1 at that frame's key.
+    let mut frame_of = Vec::with_capacity(n);
+    let mut zero_positions = None;
+    for (k, (f, dp)) in frames.iter().zip(&displacements).enumerate() {
         let posed = base.with_positions(f.clone());
         let dn: Vec<Vec3> = posed
             .compute_normals()
@@ -326,24 +545,50 @@ pub fn sequence_to_gltf_bytes(
             .zip(&base_normals)
             .map(|(n, m)| *n - *m)
             .collect();
-        targets
-            .push(json!({"POSITION": b.push_vec3(&dp, true), "NORMAL": b.push_vec3(&dn, false)}));
+        let name = format!("frame_{k:05}");
+        match &quant {
+            Some(q) => {
+                let qp: Vec<[i16; 3]> = dp.iter().map(|d| q.displacement(*d)).collect();
+                let (clamped, rest) = split_normal_delta(&dn);
+                let position = b.push_snorm16(&qp, true);
+                let normal = b.push_snorm8(&clamped);
+                targets.push(json!({"POSITION": position, "NORMAL": normal}));
+                target_names.push(name.clone());
+                frame_of.push(k);
+                if !rest.is_empty() {
+                    // three.js takes a missing POSITION as the base mesh, so it is given: zeros,
+                    // stored once (an accessor without a buffer view is zeros by the spec, but
+                    // glTF readers built on the gltf crate refuse it).
+                    let zeros = *zero_positions
+                        .get_or_insert_with(|| b.push_snorm16(&vec![[0i16; 3]; count], true));
+                    let normal = b.push_sparse_snorm8(count, &rest);
+                    targets.push(json!({"POSITION": zeros, "NORMAL": normal}));
+                    target_names.push(format!("{name}_normals"));
+                    frame_of.push(k);
+                }
+            }
+            None => {
+                let position = b.push_vec3(dp, true);
+                let normal = b.push_vec3(&dn, false);
+                targets.push(json!({"POSITION": position, "NORMAL": normal}));
+                target_names.push(name);
+                frame_of.push(k);
+            }
+        }
     }
-    let n = frames.len();
-    let mut weights = vec![0.0f32; n * n];
-    for k in 0..n {
-        weights[k * n + k] = 1.0;
+    let t = targets.len();
+    let mut weights = vec![0.0f32; n * t];
+    for (j, &k) in frame_of.iter().enumerate() {
+        weights[k * t + j] = 1.0;
     }
     let input = b.push_f32(times, "SCALAR", None, true);
     let output = b.push_f32(&weights, "SCALAR", None, false);
-    let (prims, doc) = mesh_primitives(&mut b, base, Some(&targets));
-    let target_names: Vec<String> = (0..n).map(|k| format!("frame_{k:05}")).collect();
+    let (prims, doc) = mesh_primitives(&mut b, base, Some(&targets), quant.as_ref());
     let mut root = json!({
         "scene": 0,
         "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0, "name": "npt_result"}],
         "meshes": [{
-            "name": "npt_result", "primitives": prims, "weights": vec![0.0f32; n],
+            "name": "npt_result", "primitives": prims, "weights": vec![0.0f32; t],
             "extras": {"targetNames": target_names},
         }],
         "animations": [{
@@ -352,6 +597,7 @@ pub fn sequence_to_gltf_bytes(
             "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
         }],
     });
+    result_node(&mut root, quant.as_ref());
     merge_surface(&mut root, doc);
     Ok(b.finish(root, binary))
 }
