@@ -20,7 +20,8 @@ pub fn distortion_warning(edge_distortion: f64) -> Option<String> {
         format!(
             "the result looks implausible: edge-length distortion {edge_distortion:.2} against the \
              identity mesh (the shipped model scores about 0.3 on its benchmark; warning above \
-             {DISTORTION_WARNING}). Likely causes: a wrong facing (--facing) or up axis (--up), \
+             {DISTORTION_WARNING}). Likely causes: a wrong facing or up axis (--facing, --up; \
+             the viewer's facing and up controls), \
              a mesh that is not one human body, or one far from the training bodies' proportions"
         )
     })

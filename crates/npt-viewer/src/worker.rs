@@ -5,6 +5,7 @@
 //! frames at a time in between, dropping any job that a newer one of its kind has replaced.
 
 use glam::Vec3;
+use npt_core::facing::{detect_facing, Facing, FacingChoice};
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_core::Backend;
 use npt_runtime::{load_weights, open_backend, BackendKind};
@@ -24,6 +25,15 @@ pub struct WorkerConfig {
     pub weights: Option<PathBuf>,
 }
 
+/// The facings a job asks for; `auto` ones are found on the worker (as `npt transfer` does:
+/// [`detect_facing`] on the first pose), which needs the identity's triangles.
+#[derive(Debug, Clone)]
+pub struct FacingRequest {
+    pub identity: FacingChoice,
+    pub pose: FacingChoice,
+    pub triangles: Arc<Vec<[u32; 3]>>,
+}
+
 pub enum Job {
     /// One pose onto the identity.
     Single {
@@ -31,6 +41,7 @@ pub enum Job {
         identity: Arc<Vec<Vec3>>,
         pose: Arc<Vec<Vec3>>,
         options: TransferOptions,
+        facing: FacingRequest,
     },
     /// Every frame of an animation onto the identity, reported frame by frame.
     Batch {
@@ -38,6 +49,7 @@ pub enum Job {
         identity: Arc<Vec<Vec3>>,
         frames: Arc<Vec<Vec<Vec3>>>,
         options: TransferOptions,
+        facing: FacingRequest,
     },
     /// Drops the running batch (the animation was closed).
     CancelBatch,
@@ -59,6 +71,8 @@ pub enum Reply {
         id: u64,
         positions: Vec<Vec3>,
         elapsed: Duration,
+        /// How the meshes were placed: identity, pose.
+        facing: (Facing, Facing),
     },
     Frames {
         id: u64,
@@ -116,10 +130,46 @@ struct BatchState {
     identity: Arc<Vec<Vec3>>,
     frames: Arc<Vec<Vec<Vec3>>>,
     options: TransferOptions,
+    /// Taken (and resolved into `options`) before the first chunk.
+    facing: Option<FacingRequest>,
     next: usize,
 }
 
-type SingleJob = (u64, Arc<Vec<Vec3>>, Arc<Vec<Vec3>>, TransferOptions);
+type SingleJob = (
+    u64,
+    Arc<Vec<Vec3>>,
+    Arc<Vec<Vec3>>,
+    TransferOptions,
+    FacingRequest,
+);
+
+/// Puts the requested facings into `options`, finding `auto` ones with the first pose.
+fn place(
+    backend: &mut dyn Backend,
+    identity: &[Vec3],
+    pose: &[Vec3],
+    options: &mut TransferOptions,
+    req: &FacingRequest,
+) -> Result<(), String> {
+    if let (Some(i), Some(p)) = (req.identity.known(), req.pose.known()) {
+        options.identity_facing = i;
+        options.pose_facing = p;
+        return Ok(());
+    }
+    let found = detect_facing(
+        backend,
+        identity,
+        &req.triangles,
+        pose,
+        options,
+        req.identity,
+        req.pose,
+    )
+    .map_err(|e| chain(&e))?;
+    options.identity_facing = found.identity;
+    options.pose_facing = found.pose;
+    Ok(())
+}
 
 fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: impl Fn()) {
     let send = |r: Reply| {
@@ -178,18 +228,21 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
                     identity,
                     pose,
                     options,
-                } => single = Some((id, identity, pose, options)),
+                    facing,
+                } => single = Some((id, identity, pose, options, facing)),
                 Job::Batch {
                     id,
                     identity,
                     frames,
                     options,
+                    facing,
                 } => {
                     batch = Some(BatchState {
                         id,
                         identity,
                         frames,
                         options,
+                        facing: Some(facing),
                         next: 0,
                     })
                 }
@@ -197,24 +250,25 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
             }
         }
 
-        if let Some((id, identity, pose, options)) = single.take() {
+        if let Some((id, identity, pose, mut options, facing)) = single.take() {
             let t = Instant::now();
-            let reply =
-                match transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options) {
-                    Ok(mut out) if !out.is_empty() => Reply::Single {
-                        id,
-                        positions: out.swap_remove(0),
-                        elapsed: t.elapsed(),
-                    },
-                    Ok(_) => Reply::Failed {
-                        id,
-                        message: "the backend returned no result".into(),
-                    },
-                    Err(e) => Reply::Failed {
-                        id,
-                        message: e.to_string(),
-                    },
-                };
+            let reply = match place(backend.as_mut(), &identity, &pose, &mut options, &facing)
+                .and_then(|()| {
+                    transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options)
+                        .map_err(|e| e.to_string())
+                }) {
+                Ok(mut out) if !out.is_empty() => Reply::Single {
+                    id,
+                    positions: out.swap_remove(0),
+                    elapsed: t.elapsed(),
+                    facing: (options.identity_facing, options.pose_facing),
+                },
+                Ok(_) => Reply::Failed {
+                    id,
+                    message: "the backend returned no result".into(),
+                },
+                Err(message) => Reply::Failed { id, message },
+            };
             if !send(reply) {
                 return;
             }
@@ -225,17 +279,23 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
             let end = (b.next + BATCH_CHUNK).min(b.frames.len());
             let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
             let t = Instant::now();
-            let reply = match transfer_with(backend.as_mut(), &b.identity, &chunk, &b.options) {
+            let placed = match (b.facing.take(), chunk.first()) {
+                (Some(req), Some(first)) => {
+                    place(backend.as_mut(), &b.identity, first, &mut b.options, &req)
+                }
+                _ => Ok(()),
+            };
+            let reply = match placed.and_then(|()| {
+                transfer_with(backend.as_mut(), &b.identity, &chunk, &b.options)
+                    .map_err(|e| e.to_string())
+            }) {
                 Ok(out) => Reply::Frames {
                     id: b.id,
                     first: b.next,
                     positions: out,
                     elapsed: t.elapsed(),
                 },
-                Err(e) => Reply::Failed {
-                    id: b.id,
-                    message: e.to_string(),
-                },
+                Err(message) => Reply::Failed { id: b.id, message },
             };
             let failed = matches!(reply, Reply::Failed { .. });
             b.next = end;

@@ -371,3 +371,41 @@ fn pose_noise_perturbs_the_pose_by_the_chosen_sigma_and_reruns_the_transfer() {
         "ground truth stays known"
     );
 }
+
+#[test]
+fn auto_facing_is_found_once_and_a_forced_wrong_one_reads_as_implausible() {
+    use npt_core::facing::{Facing, FacingChoice};
+    use npt_viewer::app::{Level, IDENTITY};
+    let mut h = harness(2);
+    let app = h.state();
+    // Kit bodies face +z (the glTF front): `auto` finds that for both.
+    assert_eq!(app.placed(), Some((Facing::PlusZ, Facing::PlusZ)));
+    assert!(app
+        .messages()
+        .iter()
+        .any(|(_, m)| m == "facing: identity +z (auto) · pose +z (auto)"));
+    let good = app
+        .result()
+        .and_then(|r| r.edge_distortion)
+        .expect("figure");
+
+    // Forcing the identity to face away turns it round before the network: visibly worse, and
+    // the viewer says so in words.
+    h.state_mut()
+        .set_facing(IDENTITY, FacingChoice::Fixed(Facing::MinusZ));
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    assert_eq!(app.placed().map(|p| p.0), Some(Facing::MinusZ));
+    let bad = app
+        .result()
+        .and_then(|r| r.edge_distortion)
+        .expect("figure");
+    assert!(bad > 1.3 * good, "forced -z {bad} vs auto {good}");
+    // Measured with the tiny model: 0.31 auto, 0.91 forced (warning above 0.45).
+    assert!(bad > npt_runtime::DISTORTION_WARNING, "{bad}");
+    assert!(app
+        .messages()
+        .iter()
+        .any(|(l, m)| *l == Level::Error && m.contains("looks implausible")));
+}

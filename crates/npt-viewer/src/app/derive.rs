@@ -5,9 +5,12 @@ use super::{ViewerApp, IDENTITY, POSE};
 use crate::camera::UpAxis;
 use crate::insight;
 use crate::samples::KitSelection;
+use crate::worker::FacingRequest;
 use glam::Vec3;
+use npt_core::facing::{Facing, FacingChoice};
 use npt_core::transfer::TransferOptions;
 use npt_core::Mesh;
+use std::sync::Arc;
 
 /// The inputs as the network sees them: after shuffles and noise.
 #[derive(Default)]
@@ -43,6 +46,33 @@ impl ViewerApp {
             identity_up: self.up_of(IDENTITY),
             pose_up: self.up_of(POSE),
             ..TransferOptions::default()
+        }
+    }
+
+    /// The facings for the next job: the settings, with `auto` replaced by what detection found
+    /// for these inputs when it already ran.
+    pub(super) fn facing_request(&self, identity: &Mesh) -> FacingRequest {
+        let pick = |choice: FacingChoice, found: Option<Facing>| match (choice, found) {
+            (FacingChoice::Auto, Some(f)) => FacingChoice::Fixed(f),
+            (c, _) => c,
+        };
+        FacingRequest {
+            identity: pick(self.settings.identity_facing, self.placed.map(|p| p.0)),
+            pose: pick(self.settings.pose_facing, self.placed.map(|p| p.1)),
+            triangles: Arc::new(identity.triangles.clone()),
+        }
+    }
+
+    /// The facing control of the pose (`slot` POSE) or identity: re-runs the transfer.
+    pub fn set_facing(&mut self, slot: usize, choice: FacingChoice) {
+        let current = if slot == POSE {
+            &mut self.settings.pose_facing
+        } else {
+            &mut self.settings.identity_facing
+        };
+        if *current != choice {
+            *current = choice;
+            self.refresh_inputs(false);
         }
     }
 
@@ -122,6 +152,7 @@ impl ViewerApp {
 
     /// Both inputs (or a setting that affects both) changed.
     pub(crate) fn refresh_inputs(&mut self, refit: bool) {
+        self.placed = None;
         let old_perm = self.derived.identity_perm.take();
         self.derive_identity();
         self.derive_pose();

@@ -23,6 +23,7 @@ use crate::samples::Samples;
 use crate::screenshot::Screenshots;
 use crate::worker::Worker;
 use derive::Derived;
+use npt_core::facing::Facing;
 use npt_core::resample::SplitMix64;
 use npt_core::Mesh;
 use std::time::{Duration, Instant};
@@ -62,6 +63,9 @@ pub struct ViewerApp {
     pub(crate) screenshots: Screenshots,
     pub(crate) layout: Layout,
     frames_since_result: u32,
+    /// Facings (identity, pose) the worker used for the current inputs: `auto` runs detection
+    /// once per input pair, later jobs reuse its answer. Cleared when an input or facing changes.
+    pub(crate) placed: Option<(Facing, Facing)>,
 }
 
 impl ViewerApp {
@@ -107,6 +111,7 @@ impl ViewerApp {
             screenshots: Screenshots::new(options.screenshot.clone()),
             layout: Layout::default(),
             frames_since_result: 0,
+            placed: None,
         };
         if let Some(e) = app.samples.as_ref().err().cloned() {
             app.message(Level::Error, e);
@@ -156,6 +161,11 @@ impl ViewerApp {
 
     pub fn messages(&self) -> &[(Level, String)] {
         &self.messages
+    }
+
+    /// Facings (identity, pose) the current result was made with, once the worker answered.
+    pub fn placed(&self) -> Option<(Facing, Facing)> {
+        self.placed
     }
 
     /// The identity as the network sees it (after the optional shuffle).

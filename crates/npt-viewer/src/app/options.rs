@@ -3,6 +3,7 @@
 
 use crate::camera::UpAxis;
 use crate::worker::WorkerConfig;
+use npt_core::facing::FacingChoice;
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]
@@ -83,6 +84,9 @@ pub struct Settings {
     pub linked: bool,
     pub pose_up: UpChoice,
     pub identity_up: UpChoice,
+    /// Which way each body faces; `auto` finds it as `npt transfer --facing auto` does.
+    pub pose_facing: FacingChoice,
+    pub identity_facing: FacingChoice,
 }
 
 impl Default for Settings {
@@ -99,6 +103,8 @@ impl Default for Settings {
             linked: true,
             pose_up: UpChoice::Auto,
             identity_up: UpChoice::Auto,
+            pose_facing: FacingChoice::Auto,
+            identity_facing: FacingChoice::Auto,
         }
     }
 }

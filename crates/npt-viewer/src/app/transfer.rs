@@ -33,6 +33,7 @@ impl ViewerApp {
             identity: Arc::new(identity.positions.clone()),
             pose: Arc::new(pose.positions.clone()),
             options: self.transfer_options(),
+            facing: self.facing_request(identity),
         });
         if sent {
             self.pending = Some(id);
@@ -59,6 +60,7 @@ impl ViewerApp {
             identity: Arc::new(identity.positions.clone()),
             frames: Arc::new(frames),
             options: self.transfer_options(),
+            facing: self.facing_request(identity),
         };
         if self.worker.send(job) {
             if let Some(a) = self.animation.as_mut() {
@@ -81,6 +83,11 @@ impl ViewerApp {
         let mean_distance =
             gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
         let error_scale = errors.as_deref().map_or(0.0, insight::error_scale);
+        let edge_distortion = npt_core::metrics::edge_distortion(
+            &identity.triangles,
+            &mesh.positions,
+            &identity.positions,
+        );
         self.result = Some(TransferResult {
             mesh,
             elapsed,
@@ -88,6 +95,7 @@ impl ViewerApp {
             pmd,
             mean_distance,
             error_scale,
+            edge_distortion,
         });
         self.views[RESULT].dirty = true;
         self.frames_since_result = 0;
@@ -128,6 +136,7 @@ impl ViewerApp {
                 id,
                 positions,
                 elapsed,
+                facing,
             } => {
                 if self.pending == Some(id) {
                     self.pending = None;
@@ -137,6 +146,11 @@ impl ViewerApp {
                 if id > self.shown_job {
                     self.shown_job = id;
                     self.show_result(positions, elapsed);
+                    let found = self.placed.is_none();
+                    self.placed = Some(facing);
+                    if found {
+                        self.report_placement();
+                    }
                 }
             }
             Reply::Frames {
@@ -180,6 +194,29 @@ impl ViewerApp {
                 }
                 self.message(Level::Error, format!("transfer failed: {message}"));
             }
+        }
+    }
+
+    /// Once per input pair: the facings used and, when the result looks implausible, why.
+    fn report_placement(&mut self) {
+        let Some((identity, pose)) = self.placed else {
+            return;
+        };
+        let auto =
+            |c: npt_core::facing::FacingChoice| if c.known().is_some() { "" } else { " (auto)" };
+        let line = format!(
+            "facing: identity {identity}{} · pose {pose}{}",
+            auto(self.settings.identity_facing),
+            auto(self.settings.pose_facing)
+        );
+        self.message(Level::Info, line);
+        let warning = self
+            .result
+            .as_ref()
+            .and_then(|r| r.edge_distortion)
+            .and_then(npt_runtime::distortion_warning);
+        if let Some(w) = warning {
+            self.message(Level::Error, w);
         }
     }
 

@@ -5,6 +5,7 @@ use crate::app::{BackendStatus, UpChoice, ViewerApp};
 use crate::inputs::{KitBody, Slot};
 use crate::samples::Samples;
 use npt_body::{PoseRef, PoseSet};
+use npt_core::facing::{Facing, FacingChoice};
 use std::path::PathBuf;
 
 pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
@@ -295,6 +296,15 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
                 mean * 1e3
             ));
         }
+        if let Some(d) = r.edge_distortion {
+            let text = format!("edge distortion {d:.3} (against the identity)");
+            if d > npt_runtime::DISTORTION_WARNING {
+                ui.colored_label(ui.visuals().error_fg_color, text)
+                    .on_hover_text("Implausible: see the message below (facing, up axis?)");
+            } else {
+                ui.label(text);
+            }
+        }
     }
     if !has_gt {
         ui.weak("Ground truth is known for kit pairs only.");
@@ -347,6 +357,37 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
             });
             if *value != before {
                 app.refresh_inputs(false);
+                app.fit_pending = true;
+            }
+        });
+    }
+    // Facings too: `auto` runs the network on the candidate turns once per input pair and keeps
+    // the most plausible result (as `npt transfer --facing auto`); the turn it found is shown.
+    for (label, id, slot) in [
+        ("Pose facing", "pose facing", crate::app::POSE),
+        ("Identity facing", "identity facing", crate::app::IDENTITY),
+    ] {
+        ui.horizontal(|ui| {
+            ui.label(label);
+            let (current, found) = if slot == crate::app::POSE {
+                (app.settings.pose_facing, app.placed.map(|p| p.1))
+            } else {
+                (app.settings.identity_facing, app.placed.map(|p| p.0))
+            };
+            let mut value = current;
+            ui.push_id(id, |ui| {
+                let auto = match (current, found) {
+                    (FacingChoice::Auto, Some(f)) => format!("auto: {f}"),
+                    _ => "auto".to_string(),
+                };
+                ui.selectable_value(&mut value, FacingChoice::Auto, auto)
+                    .on_hover_text("Found by trying each turn (glTF: +z is the front)");
+                for f in Facing::ALL {
+                    ui.selectable_value(&mut value, FacingChoice::Fixed(f), f.to_string());
+                }
+            });
+            if value != current {
+                app.set_facing(slot, value);
                 app.fit_pending = true;
             }
         });

@@ -292,9 +292,12 @@ fn snorm8(v: Vec3) -> [i8; 3] {
         .map(|c| (c * 127.0).round().clamp(-127.0, 127.0) as i8)
 }
 
+/// Quantized normal-delta entries of a sparse accessor: (vertex, value).
+type SparseSnorm8 = Vec<(u32, [i8; 3])>;
+
 /// A normal morph target split for int8 (see the module note): the delta clamped to [-1, 1] and,
-/// where that clamped, the rest (`(vertex, remainder)`, each component again within [-1, 1]).
-fn split_normal_delta(dn: &[Vec3]) -> (Vec<[i8; 3]>, Vec<(u32, [i8; 3])>) {
+/// where that clamped, the rest (each component again within [-1, 1]).
+fn split_normal_delta(dn: &[Vec3]) -> (Vec<[i8; 3]>, SparseSnorm8) {
     let mut clamped = Vec::with_capacity(dn.len());
     let mut rest = Vec::new();
     for (v, d) in dn.iter().enumerate() {
