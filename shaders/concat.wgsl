@@ -4,7 +4,8 @@
 // output may itself be split in chunks, so this runs once per encoder chunk and writes only the columns
 // whose source lies in it. Max-pool variant: the pooled feature vector, repeated to every vertex.
 
-struct Params {
+// Mirrored field for field by ConcatParams in crates/npt-gpu/src/params.rs.
+struct ConcatParams {
     e3: u32,
     cols: u32,
     col_offset: u32,
@@ -15,7 +16,7 @@ struct Params {
     write_fixed: u32, // write identity xyz (and pooled features) in this pass
 }
 
-@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(0) var<uniform> p: ConcatParams;
 @group(0) @binding(1) var<storage, read> enc: array<f32>;         // [e3, enc_cols]
 @group(0) @binding(2) var<storage, read> stats: array<vec2<f32>>; // [pose mesh, e3]
 @group(0) @binding(3) var<storage, read> pooled: array<u32>;      // [pose mesh, e3], f32 bits

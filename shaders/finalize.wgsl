@@ -1,7 +1,8 @@
 // Merges the per-chunk Welford partials of each (mesh, channel) into mean and 1/sqrt(var + 1e-5)
 // (biased variance, InstanceNorm1d's eps).
 
-struct Params {
+// Mirrored field for field by FinalizeParams in crates/npt-gpu/src/params.rs.
+struct FinalizeParams {
     channels: u32,
     meshes: u32,
     chunks: u32,
@@ -12,7 +13,7 @@ struct Params {
     _pad1: u32,
 }
 
-@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(0) var<uniform> p: FinalizeParams;
 @group(0) @binding(1) var<storage, read> parts: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read_write> stats: array<vec2<f32>>; // [mesh, channel]: mean, 1/std
 

@@ -9,7 +9,8 @@
 // gamma and beta are 3->C convolutions of the identity vertex's xyz, computed here per element.
 // The epilogue: 0 plain, 1 adds a residual (ResBlock sum), 2 applies 2*tanh (network output).
 
-struct Params {
+// Mirrored field for field by MatmulParams in crates/npt-gpu/src/params.rs.
+struct MatmulParams {
     out_ch: u32,
     in_ch: u32,
     cols: u32,
@@ -20,7 +21,7 @@ struct Params {
     _pad2: u32,
 }
 
-@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(0) var<uniform> p: MatmulParams;
 @group(0) @binding(1) var<storage, read> wb: array<f32>;            // [out, in] weights, then [out] bias
 @group(0) @binding(2) var<storage, read> x: array<f32>;             // [in, cols]
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;       // [out, cols]

@@ -2,7 +2,8 @@
 // After the ReLU every value is >= 0, where the ordering of f32 bit patterns as u32 matches the
 // ordering of the floats, so chunks and workgroups combine with a plain atomicMax.
 
-struct Params {
+// Mirrored field for field by MaxpoolParams in crates/npt-gpu/src/params.rs.
+struct MaxpoolParams {
     channels: u32,
     cols: u32,
     col_offset: u32,
@@ -13,7 +14,7 @@ struct Params {
     _pad2: u32,
 }
 
-@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(0) var<uniform> p: MaxpoolParams;
 @group(0) @binding(1) var<storage, read> x: array<f32>;                 // [channels, cols]
 @group(0) @binding(2) var<storage, read> stats: array<vec2<f32>>;       // [mesh, channel]
 @group(0) @binding(3) var<storage, read_write> pooled: array<atomic<u32>>; // [mesh, channel], zeroed

@@ -2,7 +2,8 @@
 // of one (mesh, channel) row segment in this chunk, then the workgroup merges partial (n, mean, M2)
 // triples with Chan's formula. finalize.wgsl merges the per-chunk partials of a mesh into mean and 1/std.
 
-struct Params {
+// Mirrored field for field by StatsParams in crates/npt-gpu/src/params.rs.
+struct StatsParams {
     channels: u32,
     cols: u32,
     col_offset: u32,
@@ -13,7 +14,7 @@ struct Params {
     _pad: u32,
 }
 
-@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(0) var<uniform> p: StatsParams;
 @group(0) @binding(1) var<storage, read> x: array<f32>;                  // [channels, cols]
 @group(0) @binding(2) var<storage, read_write> partial: array<vec4<f32>>; // [chunk, mesh, channel]
 

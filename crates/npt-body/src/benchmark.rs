@@ -78,7 +78,7 @@ impl PoseKind {
 }
 
 /// The three benchmark sets (72 pairs each).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum BenchmarkSet {
     Seen,
     Unseen,

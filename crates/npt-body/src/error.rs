@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::benchmark::PoseSet;
+use npt_core::tensors::TensorError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum KitError {
@@ -12,23 +13,11 @@ pub enum KitError {
         #[source]
         source: std::io::Error,
     },
-    /// The file ends before the data its header declares.
-    #[error("kit file is truncated: {0}")]
-    Truncated(String),
-    /// Not a safetensors file, or one whose header is corrupt.
-    #[error("kit file is not valid safetensors: {0}")]
-    Format(String),
+    /// A truncated or corrupt file, a missing tensor, one of the wrong dtype or shape.
+    #[error("kit file: {0}")]
+    File(#[from] TensorError),
     #[error("kit metadata: {0}")]
     Metadata(String),
-    #[error("kit has no tensor `{0}`")]
-    MissingTensor(String),
-    /// A tensor of the wrong dtype or shape.
-    #[error("kit tensor `{name}`: expected {expected}, found {found}")]
-    Tensor {
-        name: String,
-        expected: String,
-        found: String,
-    },
     /// Well-formed tensors whose contents are inconsistent (an index out of range, a bad bone order).
     #[error("kit tensor `{name}`: {message}")]
     Invalid { name: String, message: String },

@@ -1,6 +1,6 @@
 //! The kit file: loading, checking, and posing its identities.
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use glam::{DMat3, DVec3, Vec3};
@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use crate::benchmark::{parse_table, BenchmarkPair, PoseKind, PoseRef, PoseSet};
 use crate::error::KitError;
 use crate::skinning::{bone_transforms, skin, IdentityRig, Influences, Rig};
-use crate::tensors::Tensors;
+use npt_core::tensors::Safetensors;
 
 pub const FORMAT: &str = "npt-anny-kit";
 pub const FORMAT_VERSION: &str = "1";
@@ -51,7 +51,7 @@ pub struct Kit {
     benchmark: Vec<BenchmarkPair>,
     checks: Vec<CheckMesh>,
     bone_labels: Vec<String>,
-    metadata: HashMap<String, String>,
+    metadata: BTreeMap<String, String>,
 }
 
 impl Kit {
@@ -64,7 +64,8 @@ impl Kit {
     }
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Kit, KitError> {
-        let (t, metadata) = Tensors::parse(bytes)?;
+        let t = Safetensors::parse(bytes)?;
+        let metadata = t.metadata.clone();
         check_format(&metadata)?;
 
         let (_, faces) = t.i32("faces", &[None, Some(3)])?;
@@ -298,7 +299,7 @@ impl Kit {
     }
 }
 
-fn check_format(metadata: &HashMap<String, String>) -> Result<(), KitError> {
+fn check_format(metadata: &BTreeMap<String, String>) -> Result<(), KitError> {
     match metadata.get("format").map(String::as_str) {
         Some(FORMAT) => {}
         other => {
@@ -342,7 +343,7 @@ fn parse_parents(raw: &[i32]) -> Result<Vec<Option<usize>>, KitError> {
         .collect()
 }
 
-fn parse_influences(t: &Tensors, v: usize, j: usize) -> Result<Influences, KitError> {
+fn parse_influences(t: &Safetensors, v: usize, j: usize) -> Result<Influences, KitError> {
     let (_, idx) = t.i32("skin_indices", &[Some(v), Some(INFLUENCES)])?;
     let (_, w) = t.f32("skin_weights", &[Some(v), Some(INFLUENCES)])?;
     let mut inf = Influences {
@@ -362,7 +363,7 @@ fn parse_influences(t: &Tensors, v: usize, j: usize) -> Result<Influences, KitEr
     Ok(inf)
 }
 
-fn parse_pose_set(t: &Tensors, name: &str, j: usize) -> Result<PoseData, KitError> {
+fn parse_pose_set(t: &Safetensors, name: &str, j: usize) -> Result<PoseData, KitError> {
     let (s, rot) = t.f32(&format!("pose_{name}_rotvec"), &[None, Some(j), Some(3)])?;
     let p = s[0];
     let (_, tr) = t.f32(&format!("pose_{name}_transl"), &[Some(p), Some(3)])?;
@@ -387,7 +388,7 @@ fn parse_pose_set(t: &Tensors, name: &str, j: usize) -> Result<PoseData, KitErro
 }
 
 fn parse_checks(
-    t: &Tensors,
+    t: &Safetensors,
     n: usize,
     v: usize,
     pose_len: &dyn Fn(PoseSet) -> usize,

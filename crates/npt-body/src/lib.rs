@@ -18,11 +18,12 @@ mod benchmark;
 mod error;
 mod gltf_export;
 mod kit;
+mod scoring;
 mod skinning;
-mod tensors;
 
 pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
 pub use error::KitError;
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
+pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;

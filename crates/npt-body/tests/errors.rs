@@ -4,6 +4,7 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 
 use npt_body::{Kit, KitError};
+use npt_core::tensors::TensorError;
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 
@@ -28,7 +29,9 @@ fn truncated_file_is_reported_as_truncated() {
     let bytes = kit_bytes();
     for cut in [4, 100, bytes.len() / 2, bytes.len() - 1] {
         match Kit::from_bytes(&bytes[..cut]) {
-            Err(KitError::Truncated(msg)) => assert!(msg.contains(&cut.to_string()), "{msg}"),
+            Err(KitError::File(TensorError::Truncated(msg))) => {
+                assert!(msg.contains(&cut.to_string()), "{msg}")
+            }
             Err(other) => panic!("cut at {cut}: expected Truncated, got {other}"),
             Ok(_) => panic!("cut at {cut}: loaded"),
         }
@@ -48,7 +51,7 @@ fn truncated_file_is_reported_as_truncated() {
 fn missing_tensor_is_named() {
     let bytes = rewrite(&kit_bytes(), |t| t.retain(|(name, _)| name != "rest_step"));
     match Kit::from_bytes(&bytes) {
-        Err(KitError::MissingTensor(name)) => assert_eq!(name, "rest_step"),
+        Err(KitError::File(TensorError::Missing(name))) => assert_eq!(name, "rest_step"),
         Err(other) => panic!("expected MissingTensor, got {other}"),
         Ok(_) => panic!("loaded without rest_step"),
     }
@@ -69,7 +72,7 @@ fn wrong_dtype_or_shape_is_named() {
         .err()
         .expect("bad faces must not load");
     assert!(
-        matches!(&err, KitError::Tensor { name, .. } if name == "faces"),
+        matches!(&err, KitError::File(TensorError::Mismatch { name, .. }) if name == "faces"),
         "{err}"
     );
     assert!(err.to_string().contains("I32"), "{err}");

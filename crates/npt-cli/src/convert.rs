@@ -13,7 +13,7 @@ use npt_core::mesh::{
     PoseSequence,
 };
 use npt_core::metrics::edge_distortion;
-use npt_core::transfer::{transfer_with, TransferOptions, UpAxis};
+use npt_core::transfer::{output_mesh, transfer_with, TransferOptions, UpAxis};
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
 
@@ -281,11 +281,7 @@ impl Converter {
     /// The identity in one result pose: its faces, UVs and materials, normals recomputed. glTF
     /// outputs are Y up (the specification) whatever the identity's axes; OBJ outputs keep them.
     pub fn posed(&self, positions: Vec<Vec3>, output: &Path) -> Mesh {
-        let mut m = self
-            .identity
-            .with_positions(self.axes_for(positions, output));
-        m.normals = Some(m.compute_normals());
-        m
+        output_mesh(&self.identity, positions, self.identity_up, output)
     }
 
     fn axes_for(&self, mut positions: Vec<Vec3>, output: &Path) -> Vec<Vec3> {

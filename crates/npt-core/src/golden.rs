@@ -1,7 +1,8 @@
 //! Golden vectors exported by the PyTorch reference (`python -m npt_train.export_golden`): weights,
 //! inputs in normalized space, and PyTorch's outputs. Shared by every backend's parity tests.
 
-use crate::weights::{TensorFile, Weights, WeightsError};
+use crate::tensors::{TensorError, TensorFile};
+use crate::weights::{Weights, WeightsError};
 use glam::Vec3;
 use std::path::{Path, PathBuf};
 
@@ -32,16 +33,17 @@ fn points(file: &TensorFile, name: &str) -> Result<Vec<Vec<Vec3>>, WeightsError>
     let t = file
         .tensors
         .get(name)
-        .ok_or_else(|| WeightsError::MissingTensor { name: name.into() })?;
+        .ok_or_else(|| TensorError::Missing(name.into()))?;
     let (b, v) = match t.shape[..] {
         [v, 3] => (1, v),
         [b, v, 3] => (b, v),
         _ => {
-            return Err(WeightsError::Shape {
+            return Err(TensorError::Mismatch {
                 name: name.into(),
-                expected: vec![0, 0, 3],
-                found: t.shape.clone(),
-            })
+                expected: "[V, 3] or [B, V, 3]".into(),
+                found: format!("{:?}", t.shape),
+            }
+            .into())
         }
     };
     Ok((0..b)

@@ -1,7 +1,8 @@
 //! npt-core: everything about Neural Pose Transfer that needs no GPU.
 //!
 //! - [`config`]: the two reference variants and their widths;
-//! - [`weights`] / [`network`]: safetensors files with PyTorch names, typed parameters;
+//! - [`tensors`]: the safetensors format (weights and the body kit);
+//! - [`weights`] / [`network`]: a loaded model with PyTorch names, typed parameters;
 //! - [`mesh`]: the mesh type, OBJ and glTF I/O;
 //! - [`normalize`], [`metrics`]: the reference's centring and PMD;
 //! - [`reference`]: the plain CPU forward pass, the oracle for the fast backends;
@@ -15,8 +16,10 @@ pub mod mesh;
 pub mod metrics;
 pub mod network;
 pub mod normalize;
+pub mod perturb;
 pub mod reference;
 pub mod resample;
+pub mod tensors;
 pub mod testing;
 pub mod transfer;
 pub mod weights;

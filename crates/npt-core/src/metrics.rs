@@ -3,36 +3,40 @@
 use crate::normalize::centered;
 use glam::Vec3;
 
+/// `pred - gt` per vertex after centring both on their bounding-box centres (the alignment PMD
+/// uses). `None` when the vertex counts differ or are zero.
+fn centred_differences(pred: &[Vec3], gt: &[Vec3]) -> Option<Vec<Vec3>> {
+    if pred.len() != gt.len() || pred.is_empty() {
+        return None;
+    }
+    let (p, _) = centered(pred);
+    let (g, _) = centered(gt);
+    Some(p.iter().zip(&g).map(|(a, b)| *a - *b).collect())
+}
+
+/// Per-vertex distance between `pred` and `gt` after that centring: the viewer's heat map.
+pub fn vertex_errors(pred: &[Vec3], gt: &[Vec3]) -> Option<Vec<f32>> {
+    Some(
+        centred_differences(pred, gt)?
+            .iter()
+            .map(|d| d.length())
+            .collect(),
+    )
+}
+
 /// Point-wise mesh distance as the reference computes it: centre both meshes on their bounding-box
 /// centres, then `mean((pred - gt)^2)` over the V x 3 array (mean squared vertex distance / 3).
 /// The paper reports it x 1e-4. Returns `None` when the vertex counts differ or are zero.
 pub fn pmd(pred: &[Vec3], gt: &[Vec3]) -> Option<f64> {
-    if pred.len() != gt.len() || pred.is_empty() {
-        return None;
-    }
-    let (p, _) = centered(pred);
-    let (g, _) = centered(gt);
-    let sum: f64 = p
-        .iter()
-        .zip(&g)
-        .map(|(a, b)| f64::from((*a - *b).length_squared()))
-        .sum();
-    Some(sum / (3 * p.len()) as f64)
+    let d = centred_differences(pred, gt)?;
+    let sum: f64 = d.iter().map(|d| f64::from(d.length_squared())).sum();
+    Some(sum / (3 * d.len()) as f64)
 }
 
 /// Mean per-vertex Euclidean distance after the same centring, in the meshes' units.
 pub fn mean_vertex_distance(pred: &[Vec3], gt: &[Vec3]) -> Option<f64> {
-    if pred.len() != gt.len() || pred.is_empty() {
-        return None;
-    }
-    let (p, _) = centered(pred);
-    let (g, _) = centered(gt);
-    let sum: f64 = p
-        .iter()
-        .zip(&g)
-        .map(|(a, b)| f64::from((*a - *b).length()))
-        .sum();
-    Some(sum / p.len() as f64)
+    let d = centred_differences(pred, gt)?;
+    Some(d.iter().map(|d| f64::from(d.length())).sum::<f64>() / d.len() as f64)
 }
 
 /// Mean edge-length distortion of `result` against `identity` (same vertices and triangles): the
@@ -67,6 +71,15 @@ pub fn edge_distortion(triangles: &[[u32; 3]], result: &[Vec3], identity: &[Vec3
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn errors_ignore_translation_and_need_equal_counts() {
+        let a = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
+        let b: Vec<Vec3> = a.iter().map(|p| *p + Vec3::splat(3.0)).collect();
+        let e = vertex_errors(&a, &b).expect("same count");
+        assert!(e.iter().all(|&x| x < 1e-6));
+        assert!(vertex_errors(&a, &b[..2]).is_none());
+    }
 
     #[test]
     fn edge_distortion_ignores_rigid_motion_and_sees_stretch() {

@@ -1,7 +1,6 @@
 //! The network's parameters in typed form, shared by every backend.
 
 use crate::config::ModelConfig;
-use crate::weights::{TensorFile, WeightsError};
 
 /// A 1x1 convolution: `y[o, v] = bias[o] + sum_i weight[o * inp + i] * x[i, v]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,26 +41,11 @@ pub struct Network {
 }
 
 impl Network {
-    /// Builds the network from a tensor file, checking every name and shape.
-    pub fn from_tensors(config: ModelConfig, file: &TensorFile) -> Result<Self, WeightsError> {
-        config.check().map_err(WeightsError::Metadata)?;
-        Self::build(config, |name, inp, out| {
-            let w = file.expect(&format!("{name}.weight"), &[out, inp, 1])?;
-            let b = file.expect(&format!("{name}.bias"), &[out])?;
-            Ok(Conv {
-                inp,
-                out,
-                weight: w.data.clone(),
-                bias: b.data.clone(),
-            })
-        })
-    }
-
     /// A network with seeded random weights (N(0, 1/fan_in) weights, small biases): for tests,
     /// benchmarks and the clearly-labelled untrained sample model.
     pub fn random(config: ModelConfig, seed: u64) -> Self {
         let mut rng = crate::resample::SplitMix64::new(seed);
-        let result: Result<Self, WeightsError> = Self::build(config, |_, inp, out| {
+        let result: Result<Self, std::convert::Infallible> = Self::build(config, |_, inp, out| {
             let scale = 1.0 / (inp as f64).sqrt();
             let weight = (0..inp * out)
                 .map(|_| (rng.normal() * scale) as f32)
@@ -74,17 +58,18 @@ impl Network {
                 bias,
             })
         });
-        // The closure never fails.
         match result {
             Ok(n) => n,
-            Err(e) => unreachable!("random network: {e}"),
+            Err(never) => match never {},
         }
     }
 
-    fn build(
+    /// The network with each convolution made by `conv(name, in, out)` (PyTorch names without
+    /// `.weight`/`.bias`): from a file, or random.
+    pub(crate) fn build<E>(
         config: ModelConfig,
-        mut conv: impl FnMut(&str, usize, usize) -> Result<Conv, WeightsError>,
-    ) -> Result<Self, WeightsError> {
+        mut conv: impl FnMut(&str, usize, usize) -> Result<Conv, E>,
+    ) -> Result<Self, E> {
         let [e1, e2, e3] = config.encoder_widths;
         let [d1, d2, d3] = config.decoder_widths;
         let encoder = [
@@ -98,9 +83,9 @@ impl Network {
             conv("decoder.conv3", d2, d3)?,
             conv("decoder.conv4", d3, 3)?,
         ];
-        let mut block = |k: usize, c: usize| -> Result<ResBlock, WeightsError> {
+        let mut block = |k: usize, c: usize| -> Result<ResBlock, E> {
             let p = format!("decoder.spadain_block{k}");
-            let mut spadain = |s: &str| -> Result<Spadain, WeightsError> {
+            let mut spadain = |s: &str| -> Result<Spadain, E> {
                 Ok(Spadain {
                     gamma: conv(&format!("{p}.{s}.conv_weight"), 3, c)?,
                     beta: conv(&format!("{p}.{s}.conv_bias"), 3, c)?,

@@ -253,6 +253,22 @@ pub(crate) fn finite_in_network(points: Vec<Vec3>, what: &str) -> Result<Vec<Vec
     }
 }
 
+/// `identity` with a result's `positions` (in the identity's frame, up axis `up`), ready to write
+/// to `output`: glTF files are Y up whatever the identity's axes, OBJ files keep them; normals are
+/// recomputed so viewers and DCC tools shade it right away. Faces, UVs and materials are the
+/// identity's. The one place `npt transfer` and the viewer's export make a result mesh.
+pub fn output_mesh(
+    identity: &crate::mesh::Mesh,
+    mut positions: Vec<Vec3>,
+    up: UpAxis,
+    output: &std::path::Path,
+) -> crate::mesh::Mesh {
+    up.points_for_output(&mut positions, output);
+    let mut m = identity.with_positions(positions);
+    m.normals = Some(m.compute_normals());
+    m
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

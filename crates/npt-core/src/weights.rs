@@ -1,10 +1,11 @@
-//! Safetensors weights with the reference implementation's PyTorch parameter names.
+//! A loaded model: safetensors weights ([`crate::tensors`]) with the reference implementation's
+//! PyTorch parameter names, the architecture from metadata or inferred from shapes.
 
 use crate::config::{ModelConfig, Variant};
-use crate::network::Network;
-use safetensors::{Dtype, SafeTensors};
+use crate::network::{Conv, Network};
+use crate::tensors::{Tensor, TensorError, TensorFile};
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Metadata key holding the architecture as JSON (see [`ModelConfig`]).
 pub const CONFIG_KEY: &str = "config";
@@ -13,105 +14,25 @@ pub const PROVENANCE_KEY: &str = "provenance";
 
 #[derive(Debug, thiserror::Error)]
 pub enum WeightsError {
-    #[error("cannot read or write {path}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("not a valid safetensors file (truncated or corrupt?): {0}")]
-    Format(String),
-    #[error("tensor `{name}` is missing")]
-    MissingTensor { name: String },
-    #[error("tensor `{name}` has shape {found:?}, expected {expected:?}")]
-    Shape {
-        name: String,
-        expected: Vec<usize>,
-        found: Vec<usize>,
-    },
-    #[error("tensor `{name}` has unsupported dtype {dtype} (expected F32, F16, BF16 or F64)")]
-    Dtype { name: String, dtype: String },
-    #[error("tensor `{name}` contains NaN or infinite values")]
-    NonFinite { name: String },
+    /// Reading the file, or a tensor the architecture needs.
+    #[error(transparent)]
+    File(#[from] TensorError),
     #[error("metadata: {0}")]
     Metadata(String),
     #[error("cannot infer the architecture: {0}")]
     Infer(String),
 }
 
-/// One tensor converted to f32, row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tensor {
-    pub shape: Vec<usize>,
-    pub data: Vec<f32>,
+/// What the weights file holds beyond its tensors: the architecture and provenance.
+trait WeightsFile {
+    fn config(&self, default_variant: Variant) -> Result<(ModelConfig, bool), WeightsError>;
+    fn unexpected(&self, config: &ModelConfig) -> Vec<String>;
 }
 
-/// The raw contents of a weights file: every tensor, and the metadata strings.
-#[derive(Debug, Clone, Default)]
-pub struct TensorFile {
-    pub tensors: HashMap<String, Tensor>,
-    pub metadata: BTreeMap<String, String>,
-}
-
-impl TensorFile {
-    pub fn read(path: &Path) -> Result<Self, WeightsError> {
-        let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_bytes(&bytes)
-    }
-
-    pub fn from_bytes(bytes: &[u8]) -> Result<Self, WeightsError> {
-        let st =
-            SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
-        let (_, meta) =
-            SafeTensors::read_metadata(bytes).map_err(|e| WeightsError::Format(e.to_string()))?;
-        let metadata = meta
-            .metadata()
-            .clone()
-            .unwrap_or_default()
-            .into_iter()
-            .collect();
-        let mut tensors = HashMap::new();
-        for (name, view) in st.iter() {
-            let data = to_f32(view.dtype(), view.data()).ok_or_else(|| WeightsError::Dtype {
-                name: name.to_string(),
-                dtype: format!("{:?}", view.dtype()),
-            })?;
-            tensors.insert(
-                name.to_string(),
-                Tensor {
-                    shape: view.shape().to_vec(),
-                    data,
-                },
-            );
-        }
-        Ok(Self { tensors, metadata })
-    }
-
-    /// Takes a tensor by name, checking its shape.
-    pub fn expect(&self, name: &str, shape: &[usize]) -> Result<&Tensor, WeightsError> {
-        let t = self
-            .tensors
-            .get(name)
-            .ok_or_else(|| WeightsError::MissingTensor { name: name.into() })?;
-        if t.shape != shape {
-            return Err(WeightsError::Shape {
-                name: name.into(),
-                expected: shape.to_vec(),
-                found: t.shape.clone(),
-            });
-        }
-        if t.data.iter().any(|x| !x.is_finite()) {
-            return Err(WeightsError::NonFinite { name: name.into() });
-        }
-        Ok(t)
-    }
-
+impl WeightsFile for TensorFile {
     /// The architecture: from the metadata when present, else inferred from the tensor shapes (the
     /// variant cannot be seen in shapes; `default_variant` decides).
-    pub fn config(&self, default_variant: Variant) -> Result<(ModelConfig, bool), WeightsError> {
+    fn config(&self, default_variant: Variant) -> Result<(ModelConfig, bool), WeightsError> {
         if let Some(json) = self.metadata.get(CONFIG_KEY) {
             let c = ModelConfig::from_json(json)
                 .map_err(|e| WeightsError::Metadata(format!("`{CONFIG_KEY}` is not valid: {e}")))?;
@@ -122,7 +43,7 @@ impl TensorFile {
             let t = self
                 .tensors
                 .get(name)
-                .ok_or_else(|| WeightsError::MissingTensor { name: name.into() })?;
+                .ok_or_else(|| TensorError::Missing(name.into()))?;
             t.shape
                 .first()
                 .copied()
@@ -145,16 +66,8 @@ impl TensorFile {
         Ok((c, false))
     }
 
-    /// Provenance metadata parsed as JSON (an empty object when absent or unparsable).
-    pub fn provenance(&self) -> serde_json::Value {
-        self.metadata
-            .get(PROVENANCE_KEY)
-            .and_then(|s| serde_json::from_str(s).ok())
-            .unwrap_or_else(|| serde_json::json!({}))
-    }
-
     /// Names present in the file that the architecture does not use.
-    pub fn unexpected(&self, config: &ModelConfig) -> Vec<String> {
+    fn unexpected(&self, config: &ModelConfig) -> Vec<String> {
         let known: std::collections::HashSet<String> =
             config.tensor_shapes().into_iter().map(|(n, _)| n).collect();
         let mut v: Vec<String> = self
@@ -168,35 +81,30 @@ impl TensorFile {
     }
 }
 
-fn to_f32(dtype: Dtype, bytes: &[u8]) -> Option<Vec<f32>> {
-    Some(match dtype {
-        Dtype::F32 => bytes
-            .chunks_exact(4)
-            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-            .collect(),
-        Dtype::F64 => bytes
-            .chunks_exact(8)
-            .map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as f32)
-            .collect(),
-        Dtype::F16 => bytes
-            .chunks_exact(2)
-            .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
-            .collect(),
-        Dtype::BF16 => bytes
-            .chunks_exact(2)
-            .map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32())
-            .collect(),
-        _ => return None,
-    })
-}
-
 /// A loaded model: the network and what the file says about itself.
 #[derive(Debug, Clone)]
 pub struct Weights {
     pub network: Network,
     /// True when the architecture came from metadata, false when inferred from shapes.
     pub config_from_metadata: bool,
+    /// Tensors in the file that the architecture does not use (sorted).
+    pub unexpected: Vec<String>,
     pub metadata: BTreeMap<String, String>,
+}
+
+/// The network from a tensor file, checking every name and shape.
+fn network_from(config: ModelConfig, file: &TensorFile) -> Result<Network, WeightsError> {
+    config.check().map_err(WeightsError::Metadata)?;
+    Network::build(config, |name, inp, out| {
+        let w = file.expect(&format!("{name}.weight"), &[out, inp, 1])?;
+        let b = file.expect(&format!("{name}.bias"), &[out])?;
+        Ok(Conv {
+            inp,
+            out,
+            weight: w.data.clone(),
+            bias: b.data.clone(),
+        })
+    })
 }
 
 impl Weights {
@@ -215,10 +123,11 @@ impl Weights {
         if let Some(v) = variant {
             config.variant = v;
         }
-        let network = Network::from_tensors(config, &file)?;
+        let network = network_from(config, &file)?;
         Ok(Self {
             network,
             config_from_metadata: from_meta,
+            unexpected: file.unexpected(&config),
             metadata: file.metadata,
         })
     }
@@ -241,36 +150,26 @@ pub fn to_safetensors(
     provenance: &serde_json::Value,
     extra: &[(String, Tensor)],
 ) -> Result<Vec<u8>, WeightsError> {
-    let mut owned: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (name, conv) in network.named_convs() {
-        owned.push((
+        tensors.push((
             format!("{name}.weight"),
-            vec![conv.out, conv.inp, 1],
-            bytemuck::cast_slice(&conv.weight).to_vec(),
+            Tensor {
+                shape: vec![conv.out, conv.inp, 1],
+                data: conv.weight.clone(),
+            },
         ));
-        owned.push((
+        tensors.push((
             format!("{name}.bias"),
-            vec![conv.out],
-            bytemuck::cast_slice(&conv.bias).to_vec(),
+            Tensor {
+                shape: vec![conv.out],
+                data: conv.bias.clone(),
+            },
         ));
     }
-    for (name, t) in extra {
-        owned.push((
-            name.clone(),
-            t.shape.clone(),
-            bytemuck::cast_slice(&t.data).to_vec(),
-        ));
-    }
-    let views = owned
-        .iter()
-        .map(|(n, s, d)| {
-            safetensors::tensor::TensorView::new(Dtype::F32, s.clone(), d)
-                .map(|v| (n.clone(), v))
-                .map_err(|e| WeightsError::Format(e.to_string()))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    tensors.extend(extra.iter().cloned());
     let mut meta = HashMap::new();
     meta.insert(CONFIG_KEY.to_string(), network.config.to_json());
     meta.insert(PROVENANCE_KEY.to_string(), provenance.to_string());
-    safetensors::serialize(views, Some(meta)).map_err(|e| WeightsError::Format(e.to_string()))
+    Ok(TensorFile::serialize(&tensors, meta)?)
 }

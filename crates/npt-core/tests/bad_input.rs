@@ -3,7 +3,8 @@
 use glam::Vec3;
 use npt_core::backend::check_inputs;
 use npt_core::mesh::{load_mesh, save_mesh, Mesh};
-use npt_core::weights::{to_safetensors, Tensor, TensorFile, WeightsError};
+use npt_core::tensors::{Tensor, TensorError, TensorFile};
+use npt_core::weights::{to_safetensors, WeightsError};
 use npt_core::{ModelConfig, Network, Variant, Weights};
 use std::path::{Path, PathBuf};
 
@@ -37,11 +38,14 @@ fn weights_round_trip_with_metadata() {
 }
 
 #[test]
-fn truncated_weights_file_is_a_format_error() {
+fn truncated_weights_file_is_reported_as_truncated() {
     let bytes = to_safetensors(&small(), &serde_json::json!({}), &[]).unwrap();
     for cut in [0, 7, 100, bytes.len() - 1] {
         let e = Weights::from_bytes(&bytes[..cut], None).unwrap_err();
-        assert!(matches!(e, WeightsError::Format(_)), "cut {cut}: {e}");
+        assert!(
+            matches!(&e, WeightsError::File(TensorError::Truncated(m)) if m.contains(&cut.to_string())),
+            "cut {cut}: {e}"
+        );
     }
 }
 
@@ -93,7 +97,9 @@ fn nan_weights_are_rejected() {
         }
     })
     .unwrap_err();
-    assert!(matches!(e, WeightsError::NonFinite { ref name } if name == "encoder.conv1.bias"));
+    assert!(
+        matches!(e, WeightsError::File(TensorError::NonFinite(ref name)) if name == "encoder.conv1.bias")
+    );
 }
 
 #[test]

@@ -13,16 +13,27 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use glam::Vec3;
-use npt_body::{BenchmarkSet, Kit};
+use npt_body::{BenchmarkSet, Kit, Score};
 use npt_dt::{DeformationTransfer, DtError, Options, SLIVER_TOLERANCE};
 
-/// PMD × 1e-4, `None` when the transfer failed (it prints why).
-fn score(result: Result<Vec<Vec3>, DtError>, gt: &[Vec3]) -> Option<f64> {
+/// Scores one result into `into` (a failed transfer counts as a failure and prints why); returns
+/// this pair's PMD × 1e-4 for the per-pair line.
+fn score(
+    into: &mut Score,
+    result: Result<Vec<Vec3>, DtError>,
+    gt: &[Vec3],
+) -> Result<Option<f64>, Box<dyn std::error::Error>> {
     match result {
-        Ok(t1) => npt_core::metrics::pmd(&t1, gt).map(|p| p * 1e4),
+        Ok(t1) => {
+            let mut one = Score::default();
+            one.add(&t1, gt)?;
+            into.add(&t1, gt)?;
+            Ok(one.pmd_e4())
+        }
         Err(e) => {
             println!("    DT failed: {e}");
-            None
+            into.add_failure();
+            Ok(None)
         }
     }
 }
@@ -31,22 +42,21 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or_else(|| "failed".into(), |v| format!("{v:.3}"))
 }
 
+/// Mean seconds of one step.
 #[derive(Default)]
-struct Mean {
+struct Timer {
     sum: f64,
     count: usize,
 }
 
-impl Mean {
-    fn add(&mut self, v: Option<f64>) {
-        if let Some(v) = v {
-            self.sum += v;
-            self.count += 1;
-        }
+impl Timer {
+    fn add(&mut self, t: Instant) {
+        self.sum += t.elapsed().as_secs_f64();
+        self.count += 1;
     }
 
-    fn get(&self) -> f64 {
-        self.sum / self.count.max(1) as f64
+    fn mean_ms(&self) -> f64 {
+        self.sum / self.count.max(1) as f64 * 1e3
     }
 }
 
@@ -66,7 +76,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
 
     let (mut t_new, mut t_transfer, mut t_skip) =
-        (Mean::default(), Mean::default(), Mean::default());
+        (Timer::default(), Timer::default(), Timer::default());
     for set in BenchmarkSet::ALL {
         let pairs: Vec<_> = kit
             .benchmark()
@@ -74,35 +84,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .filter(|p| p.set == set)
             .take(per_set)
             .collect();
-        let (mut plain, mut skip, mut rest) = (Mean::default(), Mean::default(), Mean::default());
+        let (mut plain, mut skip, mut rest) =
+            (Score::default(), Score::default(), Score::default());
         println!("[{}]", set.as_str());
         for pair in &pairs {
             let (third_identity, third_pose) = pair.third_mesh();
             let s0 = kit.posed(third_identity, third_pose)?.positions;
-            let s1 = kit.posed(pair.pose_identity, pair.pose)?.positions;
-            let t0 = kit.posed(pair.identity, pair.identity_pose)?.positions;
-            let (gt_identity, gt_pose) = pair.ground_truth();
-            let gt = kit.posed(gt_identity, gt_pose)?.positions;
+            let m = kit.pair_meshes(pair)?;
+            let (s1, t0, gt) = (
+                &m.pose.positions,
+                &m.identity.positions,
+                &m.ground_truth.positions,
+            );
 
             let t = Instant::now();
-            let dt = DeformationTransfer::new(triangles, &t0);
-            t_new.add(Some(t.elapsed().as_secs_f64()));
+            let dt = DeformationTransfer::new(triangles, t0);
+            t_new.add(t);
             let t = Instant::now();
-            let pmd_plain = score(dt.and_then(|dt| dt.transfer(&s0, &s1)), &gt);
-            t_transfer.add(Some(t.elapsed().as_secs_f64()));
+            let pmd_plain = score(&mut plain, dt.and_then(|dt| dt.transfer(&s0, s1)), gt)?;
+            t_transfer.add(t);
 
             let dt =
-                DeformationTransfer::with_options(triangles, &t0, Options::skip(SLIVER_TOLERANCE))?;
+                DeformationTransfer::with_options(triangles, t0, Options::skip(SLIVER_TOLERANCE))?;
             let t = Instant::now();
-            let out = dt.transfer_detailed(&s0, &s1)?;
-            t_skip.add(Some(t.elapsed().as_secs_f64()));
-            let pmd_skip = npt_core::metrics::pmd(&out.positions, &gt).map(|p| p * 1e4);
-
+            let out = dt.transfer_detailed(&s0, s1)?;
+            t_skip.add(t);
+            let pmd_skip = score(&mut skip, Ok(out.positions.clone()), gt)?;
             // The identity mesh left in its pose, for scale: what doing nothing would score.
-            let pmd_rest = npt_core::metrics::pmd(&t0, &gt).map(|p| p * 1e4);
-            plain.add(pmd_plain);
-            skip.add(pmd_skip);
-            rest.add(pmd_rest);
+            let pmd_rest = score(&mut rest, Ok(t0.clone()), gt)?;
             println!(
                 "  identity {:>3} pose {:<16} PMD x1e-4: DT {:>9}  DT-skip {:>7} (skipped {} T0, {} S0)  untransferred {:>8}",
                 pair.identity,
@@ -115,19 +124,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "  mean PMD x1e-4 over {} pairs: DT {:.3} ({} ok)  DT-skip {:.3}  untransferred {:.3}",
+            "  mean PMD x1e-4 over {} pairs: DT {} ({} ok)  DT-skip {}  untransferred {}",
             pairs.len(),
-            plain.get(),
-            plain.count,
-            skip.get(),
-            rest.get()
+            fmt(plain.pmd_e4()),
+            plain.scored(),
+            fmt(skip.pmd_e4()),
+            fmt(rest.pmd_e4())
         );
     }
     println!(
         "mean time: new (assembly + Cholesky) {:.1} ms, transfer {:.1} ms, DT-skip transfer {:.1} ms (re-factors when S0 has slivers)",
-        t_new.get() * 1e3,
-        t_transfer.get() * 1e3,
-        t_skip.get() * 1e3
+        t_new.mean_ms(),
+        t_transfer.mean_ms(),
+        t_skip.mean_ms()
     );
     Ok(())
 }

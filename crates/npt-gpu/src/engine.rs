@@ -112,8 +112,7 @@ impl GpuEngine {
         let (max_binding, max_groups) = (self.max_binding(), self.max_groups());
         let plan = self.ctx.checked(|| {
             plan::build(
-                &self.ctx.device,
-                &self.ctx.queue,
+                &self.ctx,
                 &self.kernels,
                 &self.net,
                 &self.config,
@@ -122,7 +121,6 @@ impl GpuEngine {
                     max_binding_bytes: max_binding,
                     max_groups,
                 },
-                self.ctx.limits.min_uniform_buffer_offset_alignment,
                 resample,
             )
         })?;
@@ -298,11 +296,6 @@ impl GpuEngine {
             }
         }
         Ok(Some(per))
-    }
-
-    /// Device memory held by the current plan's activations and inputs, in bytes.
-    pub fn plan_bytes(&self) -> u64 {
-        self.plan.as_ref().map_or(0, |p| p.bytes)
     }
 }
 

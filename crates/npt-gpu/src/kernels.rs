@@ -1,6 +1,10 @@
 //! Compute pipelines for every kernel, built once per device.
 
+use crate::params::{
+    ConcatParams, FinalizeParams, MatmulParams, MaxpoolParams, StatsParams, PARAM_BYTES,
+};
 use crate::shaders;
+use std::marker::PhantomData;
 
 /// What the matmul kernel applies to its input while loading it (see `shaders/matmul.wgsl`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -19,23 +23,23 @@ pub enum Epilogue {
     Tanh2 = 2,
 }
 
-/// Size of one dispatch's parameter block in the uniform buffer (8 u32, padded to the alignment).
-pub const PARAM_WORDS: usize = 8;
-
-pub struct Kernel {
+/// A compute pipeline whose uniform holds a `P` (see `params.rs`): the plan cannot hand a kernel
+/// another kernel's parameters.
+pub struct Kernel<P> {
     pub pipeline: wgpu::ComputePipeline,
     pub layout: wgpu::BindGroupLayout,
+    params: PhantomData<P>,
 }
 
 pub struct Kernels {
     device: wgpu::Device,
     /// Built on first use: a network needs 7 of the 12 combinations, and each costs a shader compile.
-    matmul: [std::sync::OnceLock<Kernel>; 12],
-    pub stats: Kernel,
-    pub finalize: Kernel,
-    pub maxpool: Kernel,
-    pub concat_gather: Kernel,
-    pub concat_pooled: Kernel,
+    matmul: [std::sync::OnceLock<Kernel<MatmulParams>>; 12],
+    pub stats: Kernel<StatsParams>,
+    pub finalize: Kernel<FinalizeParams>,
+    pub maxpool: Kernel<MaxpoolParams>,
+    pub concat_gather: Kernel<ConcatParams>,
+    pub concat_pooled: Kernel<ConcatParams>,
 }
 
 /// Binding 0 is the per-dispatch uniform block (dynamic offset); then storage buffers, `true` = writable.
@@ -46,7 +50,7 @@ fn layout(device: &wgpu::Device, label: &str, storage: &[bool]) -> wgpu::BindGro
         ty: wgpu::BindingType::Buffer {
             ty: wgpu::BufferBindingType::Uniform,
             has_dynamic_offset: true,
-            min_binding_size: wgpu::BufferSize::new((PARAM_WORDS * 4) as u64),
+            min_binding_size: wgpu::BufferSize::new(PARAM_BYTES as u64),
         },
         count: None,
     }];
@@ -68,13 +72,13 @@ fn layout(device: &wgpu::Device, label: &str, storage: &[bool]) -> wgpu::BindGro
     })
 }
 
-fn kernel(
+fn kernel<P>(
     device: &wgpu::Device,
     label: &str,
     source: &str,
     storage: &[bool],
     constants: &[(&str, f64)],
-) -> Kernel {
+) -> Kernel<P> {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
         source: wgpu::ShaderSource::Wgsl(source.into()),
@@ -97,7 +101,11 @@ fn kernel(
         },
         cache: None,
     });
-    Kernel { pipeline, layout }
+    Kernel {
+        pipeline,
+        layout,
+        params: PhantomData,
+    }
 }
 
 impl Kernels {
@@ -128,7 +136,7 @@ impl Kernels {
         }
     }
 
-    pub fn matmul(&self, pro: Prologue, epi: Epilogue) -> &Kernel {
+    pub fn matmul(&self, pro: Prologue, epi: Epilogue) -> &Kernel<MatmulParams> {
         let slot = pro as usize * 3 + epi as usize;
         self.matmul[slot].get_or_init(|| {
             kernel(

@@ -8,6 +8,7 @@ mod context;
 mod engine;
 mod error;
 mod kernels;
+mod params;
 mod plan;
 pub mod shaders;
 mod upload;

@@ -65,17 +65,12 @@ impl Input {
 pub enum InputError {
     #[error(transparent)]
     Mesh(#[from] npt_core::MeshError),
-    #[error("{path}: {message}")]
-    Invalid { path: PathBuf, message: String },
 }
 
-/// Loads a mesh file and checks it, so a bad file becomes a message instead of a later panic.
+/// Loads a mesh file, so a bad file becomes a message instead of a later panic: the OBJ and glTF
+/// loaders run `Mesh::check` themselves and report a failure as `MeshError::Invalid`.
 pub fn load_input(path: &Path) -> Result<Input, InputError> {
     let mesh = load_mesh(path)?;
-    mesh.check().map_err(|message| InputError::Invalid {
-        path: path.to_path_buf(),
-        message,
-    })?;
     Ok(Input::from_file(path, mesh))
 }
 
@@ -229,9 +224,7 @@ impl Loader {
 /// glTF files are written Y up (the specification) whatever the identity's axis `up`; OBJ files
 /// keep the identity's axes.
 pub fn export_mesh(mesh: &Mesh, up: UpAxis, path: &Path) -> Result<(), String> {
-    let mut m = mesh.clone();
-    up.points_for_output(&mut m.positions, path);
-    m.normals = Some(m.compute_normals());
+    let m = npt_core::transfer::output_mesh(mesh, mesh.positions.clone(), up, path);
     npt_core::mesh::save_mesh(&m, path).map_err(|e| crate::worker::chain(&e))
 }
 

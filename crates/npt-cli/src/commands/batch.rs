@@ -4,7 +4,9 @@ use crate::convert::{Converter, JobArgs, Layout};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::facing::Facing;
-use npt_core::mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence};
+use npt_core::mesh::{
+    extension_of, load_pose_sequence, write_atomic, PoseSequence, SequenceOptions,
+};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -249,30 +251,6 @@ enum Outcome {
     Failed(anyhow::Error),
 }
 
-fn finish(
-    bar: &ProgressBar,
-    outcomes: &mut [Option<(Outcome, f64)>],
-    k: usize,
-    item: &Item,
-    outcome: Outcome,
-    secs: f64,
-) {
-    match &outcome {
-        Outcome::Failed(e) => bar.suspend(|| eprintln!("failed: {}: {e:#}", item.input.display())),
-        Outcome::Ok { placed, .. } => {
-            if let Some(w) = placed
-                .edge_distortion
-                .and_then(npt_runtime::distortion_warning)
-            {
-                bar.suspend(|| eprintln!("warning: {}: {w}", item.input.display()));
-            }
-        }
-        Outcome::Skipped => {}
-    }
-    outcomes[k] = Some((outcome, secs));
-    bar.inc(1);
-}
-
 /// `npt-batch-summary*.json`: the job, then one entry per item of this shard.
 #[derive(serde::Serialize)]
 struct Summary<'a> {
@@ -392,64 +370,9 @@ fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
     }
 }
 
-/// Runs the waiting single-pose items as one network batch and writes them; if the batch fails,
-/// each item runs alone so that the error lands on the item that caused it.
-fn flush(
-    conv: &mut Converter,
-    items: &[Item],
-    group: &mut Vec<(usize, PoseSequence, f64)>,
-    bar: &ProgressBar,
-    outcomes: &mut [Option<(Outcome, f64)>],
-) {
-    if group.is_empty() {
-        return;
-    }
-    let t = Instant::now();
-    let frames: Vec<Vec<glam::Vec3>> = group.iter().map(|g| g.1.frames[0].clone()).collect();
-    // A group only ever holds sources of one up axis (see `run`): each frame is placed by its own
-    // file's convention.
-    let up = group[0].1.up;
-    let batch = if group.len() > 1 {
-        conv.transfer(up, &frames, |_| {}).ok()
-    } else {
-        None
-    };
-    let share = t.elapsed().as_secs_f64() / group.len() as f64;
-    for (pos, (k, seq, load_secs)) in group.drain(..).enumerate() {
-        let item = &items[k];
-        let t = Instant::now();
-        let outcome = match &batch {
-            Some(t) => match t.frames.get(pos).cloned() {
-                Some(r) => {
-                    let placed = Placed {
-                        identity_facing: t.identity_facing,
-                        pose_facing: t.pose_facing,
-                        edge_distortion: conv.edge_distortion(&r),
-                    };
-                    match conv.write(vec![r], &seq, &item.layout) {
-                        Ok(written) => Outcome::Ok {
-                            frames: 1,
-                            written,
-                            placed,
-                        },
-                        Err(e) => Outcome::Failed(e),
-                    }
-                }
-                None => run_one(conv, item, &seq),
-            },
-            None => run_one(conv, item, &seq),
-        };
-        let secs = load_secs + share + t.elapsed().as_secs_f64();
-        finish(bar, outcomes, k, item, outcome, secs);
-    }
-}
-
-pub fn run(a: Args) -> Result<()> {
-    let sources = collect_sources(&a.poses, a.recursive)?;
-    if sources.is_empty() {
-        bail!("no pose sources given");
-    }
-    let total = sources.len();
+/// Every input of the whole job with its output layout (mirroring sub-folders), the inputs each
+/// output clashes with, and which of them this shard takes.
+fn plan_items(a: &Args, sources: Vec<Source>) -> (Vec<Item>, Vec<(usize, Vec<usize>)>) {
     let all: Vec<Item> = sources
         .into_iter()
         .map(|s| {
@@ -469,151 +392,264 @@ pub fn run(a: Args) -> Result<()> {
             }
         })
         .collect();
-    let clashes = output_clashes(&all);
-    let (items, clashes): (Vec<Item>, Vec<Vec<usize>>) = all
-        .iter()
-        .cloned()
-        .zip(clashes)
+    // Clashes are found over the whole sorted list, before sharding: every shard agrees.
+    let mine = output_clashes(&all)
+        .into_iter()
         .enumerate()
         .filter(|(k, _)| a.shard.is_none_or(|(i, n)| k % n == i))
-        .map(|(_, x)| x)
-        .unzip();
+        .collect();
+    (all, mine)
+}
+
+/// One batch run: the converter, this shard's items, what each came to, and the single-pose
+/// items waiting to share a network batch.
+struct Job<'a> {
+    args: &'a Args,
+    conv: Converter,
+    /// Every item of the whole job (clash messages name other shards' inputs too).
+    all: &'a [Item],
+    /// This shard's items: index into `all`, and the indices their output clashes with.
+    mine: Vec<(usize, Vec<usize>)>,
+    bar: ProgressBar,
+    outcomes: Vec<Option<(Outcome, f64)>>,
+    /// Single-pose items with the same vertex count and up axis: (item, source, load seconds).
+    group: Vec<(usize, PoseSequence, f64)>,
+}
+
+impl Job<'_> {
+    fn item(&self, k: usize) -> &Item {
+        &self.all[self.mine[k].0]
+    }
+
+    fn finish(&mut self, k: usize, outcome: Outcome, secs: f64) {
+        let input = self.item(k).input.display().to_string();
+        match &outcome {
+            Outcome::Failed(e) => self.bar.suspend(|| eprintln!("failed: {input}: {e:#}")),
+            Outcome::Ok { placed, .. } => {
+                if let Some(w) = placed
+                    .edge_distortion
+                    .and_then(npt_runtime::distortion_warning)
+                {
+                    self.bar.suspend(|| eprintln!("warning: {input}: {w}"));
+                }
+            }
+            Outcome::Skipped => {}
+        }
+        self.outcomes[k] = Some((outcome, secs));
+        self.bar.inc(1);
+    }
+
+    /// Why item `k` must not run: its output clashes with another input's, is finished already
+    /// (unless --overwrite), or is something else that --overwrite alone may replace.
+    fn refusal(&self, k: usize) -> Option<Outcome> {
+        let item = self.item(k);
+        let out_key = item.layout.key();
+        let clashes = &self.mine[k].1;
+        if !clashes.is_empty() {
+            let others: Vec<String> = clashes
+                .iter()
+                .map(|&j| self.all[j].input.display().to_string())
+                .collect();
+            return Some(Outcome::Failed(anyhow::anyhow!(
+                "output {} would also be written from {}: rename one, or pass their folder \
+                 with --recursive so outputs keep their sub-folders",
+                out_key.display(),
+                others.join(", ")
+            )));
+        }
+        if self.args.overwrite {
+            return None;
+        }
+        if item.layout.is_done() {
+            return Some(Outcome::Skipped);
+        }
+        item.layout.is_blocked().then(|| {
+            Outcome::Failed(anyhow::anyhow!(
+                "{} exists but is not a finished output (no {} marker, or not a file): \
+                 left as it is; --overwrite replaces it",
+                out_key.display(),
+                crate::convert::SPLIT_COMPLETE
+            ))
+        })
+    }
+
+    /// Loads item `k` and runs it, alone or (a single pose) into the waiting network batch.
+    fn process(&mut self, k: usize, opts: &SequenceOptions) {
+        let t = Instant::now();
+        self.bar
+            .set_message(self.item(k).input.display().to_string());
+        if let Some(outcome) = self.refusal(k) {
+            return self.finish(k, outcome, 0.0);
+        }
+        let seq = match load_pose_sequence(&self.item(k).input, opts)
+            .context("cannot read the pose source")
+        {
+            Ok(seq) => seq,
+            Err(e) => return self.finish(k, Outcome::Failed(e), t.elapsed().as_secs_f64()),
+        };
+        let load_secs = t.elapsed().as_secs_f64();
+        // Sources of one network batch share a placement: with `auto` pose facing each source
+        // needs its own, so they run one by one.
+        let batchable = seq.len() == 1 && !self.args.split && self.conv.pose_facing_is_fixed();
+        let fits = self
+            .group
+            .first()
+            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len() && g.1.up == seq.up);
+        if !batchable || !fits {
+            self.flush();
+        }
+        if batchable {
+            self.group.push((k, seq, load_secs));
+            if self.group.len() >= self.args.job.batch_size.max(1) {
+                self.flush();
+            }
+        } else {
+            let item = self.item(k).clone();
+            let outcome = run_one(&mut self.conv, &item, &seq);
+            self.finish(k, outcome, t.elapsed().as_secs_f64());
+        }
+    }
+
+    /// Runs the waiting single-pose items as one network batch and writes them; if the batch
+    /// fails, each item runs alone so that the error lands on the item that caused it.
+    fn flush(&mut self) {
+        if self.group.is_empty() {
+            return;
+        }
+        let t = Instant::now();
+        let frames: Vec<Vec<glam::Vec3>> =
+            self.group.iter().map(|g| g.1.frames[0].clone()).collect();
+        // A group only ever holds sources of one up axis (see `process`): each frame is placed
+        // by its own file's convention.
+        let up = self.group[0].1.up;
+        let batch = if self.group.len() > 1 {
+            self.conv.transfer(up, &frames, |_| {}).ok()
+        } else {
+            None
+        };
+        let share = t.elapsed().as_secs_f64() / self.group.len() as f64;
+        let group = std::mem::take(&mut self.group);
+        for (pos, (k, seq, load_secs)) in group.into_iter().enumerate() {
+            let item = self.item(k).clone();
+            let t = Instant::now();
+            let from_batch = batch.as_ref().and_then(|b| {
+                let r = b.frames.get(pos).cloned()?;
+                Some((r, b.identity_facing, b.pose_facing))
+            });
+            let outcome = match from_batch {
+                Some((r, identity_facing, pose_facing)) => {
+                    let placed = Placed {
+                        identity_facing,
+                        pose_facing,
+                        edge_distortion: self.conv.edge_distortion(&r),
+                    };
+                    match self.conv.write(vec![r], &seq, &item.layout) {
+                        Ok(written) => Outcome::Ok {
+                            frames: 1,
+                            written,
+                            placed,
+                        },
+                        Err(e) => Outcome::Failed(e),
+                    }
+                }
+                None => run_one(&mut self.conv, &item, &seq),
+            };
+            self.finish(k, outcome, load_secs + share + t.elapsed().as_secs_f64());
+        }
+    }
+
+    /// Writes the summary; returns how many items failed.
+    fn summarize(self, model: &str, total: usize) -> Result<usize> {
+        let a = self.args;
+        let report: Vec<ItemReport> = self
+            .mine
+            .iter()
+            .zip(self.outcomes)
+            .map(|((j, _), o)| ItemReport::new(&self.all[*j], o))
+            .collect();
+        let count = |f: fn(&ItemReport) -> bool| report.iter().filter(|r| f(r)).count();
+        let ok = count(|r| matches!(r, ItemReport::Ok { .. }));
+        let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
+        let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
+        let output_bytes: u64 = report
+            .iter()
+            .map(|r| match r {
+                ItemReport::Ok { bytes, .. } => *bytes,
+                _ => 0,
+            })
+            .sum();
+        self.bar.finish_and_clear();
+        let summary_path = a.summary.clone().unwrap_or_else(|| {
+            a.output.join(match a.shard {
+                Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
+                None => "npt-batch-summary.json".into(),
+            })
+        });
+        let summary = Summary {
+            identity: &a.identity,
+            shard: a.shard.map(|(i, n)| format!("{i}/{n}")),
+            items_total: total,
+            ok,
+            skipped,
+            failed,
+            output_bytes,
+            model,
+            backend: self.conv.backend.describe(),
+            items: report,
+        };
+        let text = serde_json::to_string_pretty(&summary).context("cannot encode the summary")?;
+        write_atomic(&summary_path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", summary_path.display()))?;
+        println!(
+            "{ok} ok, {skipped} skipped, {failed} failed, {} written; summary {}",
+            crate::convert::human_bytes(output_bytes),
+            summary_path.display()
+        );
+        Ok(failed)
+    }
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let sources = collect_sources(&a.poses, a.recursive)?;
+    if sources.is_empty() {
+        bail!("no pose sources given");
+    }
+    let total = sources.len();
+    let (all, mine) = plan_items(&a, sources);
     std::fs::create_dir_all(&a.output)
         .with_context(|| format!("cannot create {}", a.output.display()))?;
-
-    let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
+    let (conv, model) = Converter::open(&a.job, &a.identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",
-        items.len(),
+        mine.len(),
         a.shard
             .map(|(i, n)| format!(" (shard {i}/{n} of {total})"))
             .unwrap_or_default(),
         a.identity.display(),
         conv.backend.describe()
     );
-    let bar = ProgressBar::new(items.len() as u64).with_style(
+    let bar = ProgressBar::new(mine.len() as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let opts = a.job.source.sequence_options();
-    let mut outcomes: Vec<Option<(Outcome, f64)>> = (0..items.len()).map(|_| None).collect();
-    // Single-pose items with the same vertex count and up axis wait here to run through the
-    // network together.
-    let mut group: Vec<(usize, PoseSequence, f64)> = Vec::new();
-    for (k, item) in items.iter().enumerate() {
-        bar.set_message(item.input.display().to_string());
-        let t = Instant::now();
-        let out_key = item.layout.key();
-        if !clashes[k].is_empty() {
-            let others: Vec<String> = clashes[k]
-                .iter()
-                .map(|&j| all[j].input.display().to_string())
-                .collect();
-            let e = anyhow::anyhow!(
-                "output {} would also be written from {}: rename one, or pass their folder \
-                 with --recursive so outputs keep their sub-folders",
-                out_key.display(),
-                others.join(", ")
-            );
-            finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), 0.0);
-            continue;
-        }
-        if !a.overwrite && item.layout.is_done() {
-            finish(&bar, &mut outcomes, k, item, Outcome::Skipped, 0.0);
-            continue;
-        }
-        if !a.overwrite && item.layout.is_blocked() {
-            let e = anyhow::anyhow!(
-                "{} exists but is not a finished output (no {} marker, or not a file): \
-                 left as it is; --overwrite replaces it",
-                out_key.display(),
-                crate::convert::SPLIT_COMPLETE
-            );
-            finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), 0.0);
-            continue;
-        }
-        let seq =
-            match load_pose_sequence(&item.input, &opts).context("cannot read the pose source") {
-                Ok(seq) => seq,
-                Err(e) => {
-                    let secs = t.elapsed().as_secs_f64();
-                    finish(&bar, &mut outcomes, k, item, Outcome::Failed(e), secs);
-                    continue;
-                }
-            };
-        let load_secs = t.elapsed().as_secs_f64();
-        // Sources of one network batch share a placement: with `auto` pose facing each source
-        // needs its own, so they run one by one.
-        let batchable = seq.len() == 1 && !a.split && conv.pose_facing_is_fixed();
-        let fits = group
-            .first()
-            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len() && g.1.up == seq.up);
-        if !batchable || !fits {
-            flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
-        }
-        if batchable {
-            group.push((k, seq, load_secs));
-            if group.len() >= a.job.batch_size.max(1) {
-                flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
-            }
-        } else {
-            let outcome = run_one(&mut conv, item, &seq);
-            finish(
-                &bar,
-                &mut outcomes,
-                k,
-                item,
-                outcome,
-                t.elapsed().as_secs_f64(),
-            );
-        }
-    }
-    flush(&mut conv, &items, &mut group, &bar, &mut outcomes);
-    let report: Vec<ItemReport> = items
-        .iter()
-        .zip(outcomes)
-        .map(|(item, o)| ItemReport::new(item, o))
-        .collect();
-    let count = |f: fn(&ItemReport) -> bool| report.iter().filter(|r| f(r)).count();
-    let ok = count(|r| matches!(r, ItemReport::Ok { .. }));
-    let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
-    let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
-    let output_bytes: u64 = report
-        .iter()
-        .map(|r| match r {
-            ItemReport::Ok { bytes, .. } => *bytes,
-            _ => 0,
-        })
-        .sum();
-    bar.finish_and_clear();
-    let summary_path = a.summary.clone().unwrap_or_else(|| {
-        a.output.join(match a.shard {
-            Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
-            None => "npt-batch-summary.json".into(),
-        })
-    });
-    let summary = Summary {
-        identity: &a.identity,
-        shard: a.shard.map(|(i, n)| format!("{i}/{n}")),
-        items_total: total,
-        ok,
-        skipped,
-        failed,
-        output_bytes,
-        model: &model,
-        backend: conv.backend.describe(),
-        items: report,
+    let n = mine.len();
+    let mut job = Job {
+        args: &a,
+        conv,
+        all: &all,
+        mine,
+        bar,
+        outcomes: (0..n).map(|_| None).collect(),
+        group: Vec::new(),
     };
-    let text = serde_json::to_string_pretty(&summary).context("cannot encode the summary")?;
-    write_atomic(&summary_path, text.as_bytes())
-        .with_context(|| format!("cannot write {}", summary_path.display()))?;
-    println!(
-        "{ok} ok, {skipped} skipped, {failed} failed, {} written; summary {}",
-        crate::convert::human_bytes(output_bytes),
-        summary_path.display()
-    );
+    let opts = a.job.source.sequence_options();
+    for k in 0..n {
+        job.process(k, &opts);
+    }
+    job.flush();
+    let failed = job.summarize(&model, total)?;
     if failed > 0 {
-        bail!("{failed} of {} item(s) failed", items.len());
+        bail!("{failed} of {n} item(s) failed");
     }
     Ok(())
 }

@@ -1,7 +1,7 @@
 //! `npt info`: what a weights file or a mesh file holds.
 
 use anyhow::{Context, Result};
-use npt_core::weights::TensorFile;
+use npt_core::tensors::TensorFile;
 use std::path::PathBuf;
 
 /// Print a weights file's architecture, parameter count and metadata, or a mesh file's meshes,
@@ -27,13 +27,12 @@ pub fn run(a: Args) -> Result<()> {
     }
     let file = TensorFile::read(&a.weights)
         .with_context(|| format!("cannot read {}", a.weights.display()))?;
-    let (config, from_meta) = file
-        .config(npt_core::Variant::MaxPool)
-        .with_context(|| format!("{}", a.weights.display()))?;
     // Validates every tensor's name and shape.
-    let weights = npt_core::Weights::from_file(file.clone(), None)
+    let weights = npt_core::Weights::from_file(file, None)
         .with_context(|| format!("{} is not a valid NPT model", a.weights.display()))?;
-    let extra = file.unexpected(&config);
+    let config = *weights.config();
+    let from_meta = weights.config_from_metadata;
+    let extra = &weights.unexpected;
     if a.json {
         let v = serde_json::json!({
             "file": a.weights,

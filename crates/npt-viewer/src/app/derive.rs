@@ -1,13 +1,14 @@
 //! The inputs as the network sees them (up axes, shuffles, pose noise, ground truth), and the
 //! `refresh_*` entry points that redo them when an input or a setting changes.
 
-use super::{ViewerApp, IDENTITY, POSE};
+use super::{UpChoice, ViewerApp, IDENTITY, POSE};
 use crate::camera::UpAxis;
-use crate::insight;
 use crate::samples::KitSelection;
 use crate::worker::FacingRequest;
 use glam::Vec3;
 use npt_core::facing::{Facing, FacingChoice};
+use npt_core::perturb::{add_noise, normal_field, permute_mesh, permute_points, unpermute_points};
+use npt_core::resample::SplitMix64;
 use npt_core::transfer::TransferOptions;
 use npt_core::Mesh;
 use std::sync::Arc;
@@ -26,6 +27,11 @@ pub(crate) struct Derived {
 const SHUFFLE_IDENTITY_SEED: u64 = 0x1D;
 const SHUFFLE_POSE_SEED: u64 = 0x905E;
 const NOISE_SEED: u64 = 0x0015E;
+
+/// A seeded vertex order: `perm[new] = old`.
+fn permutation(n: usize, seed: u64) -> Vec<u32> {
+    SplitMix64::new(seed).permutation(n)
+}
 
 impl ViewerApp {
     /// Up axis of a viewport's mesh (the result keeps the identity's).
@@ -63,7 +69,8 @@ impl ViewerApp {
         }
     }
 
-    /// The facing control of the pose (`slot` POSE) or identity: re-runs the transfer.
+    /// The facing control of the pose (`slot` POSE) or identity: re-runs the transfer and
+    /// reframes the views.
     pub fn set_facing(&mut self, slot: usize, choice: FacingChoice) {
         let current = if slot == POSE {
             &mut self.settings.pose_facing
@@ -73,17 +80,49 @@ impl ViewerApp {
         if *current != choice {
             *current = choice;
             self.refresh_inputs(false);
+            self.fit_pending = true;
         }
+    }
+
+    /// The up-axis control of the pose (`slot` POSE) or identity: the network was trained Z up,
+    /// so a changed axis re-runs the transfer; the views are reframed in the new axis.
+    pub fn set_up(&mut self, slot: usize, choice: UpChoice) {
+        let current = if slot == POSE {
+            &mut self.settings.pose_up
+        } else {
+            &mut self.settings.identity_up
+        };
+        if *current != choice {
+            *current = choice;
+            self.refresh_inputs(false);
+            self.fit_pending = true;
+        }
+    }
+
+    /// "Shuffle identity vertex order": the identity, its ground truth and the result change.
+    pub fn set_shuffle_identity(&mut self, on: bool) {
+        self.settings.shuffle_identity = on;
+        self.refresh_inputs(false);
+    }
+
+    /// "Shuffle pose vertex order": only the pose (and an animation's frames) change.
+    pub fn set_shuffle_pose(&mut self, on: bool) {
+        self.settings.shuffle_pose = on;
+        self.refresh_pose_settings();
     }
 
     pub(super) fn effective_pose_points(&self, points: &[Vec3]) -> Vec<Vec3> {
         let mut p = if self.settings.noise_percent > 0.0 {
-            insight::add_noise(points, &self.derived.noise, self.settings.noise_percent)
+            add_noise(
+                points,
+                &self.derived.noise,
+                self.settings.noise_percent / 100.0,
+            )
         } else {
             points.to_vec()
         };
         if self.settings.shuffle_pose {
-            p = insight::permute_points(&p, &insight::permutation(p.len(), SHUFFLE_POSE_SEED));
+            p = permute_points(&p, &permutation(p.len(), SHUFFLE_POSE_SEED));
         }
         p
     }
@@ -97,20 +136,21 @@ impl ViewerApp {
         };
         let n = input.mesh.vertex_count();
         if self.derived.noise.len() != n {
-            self.derived.noise = insight::noise_field(n, NOISE_SEED);
+            // One fixed field: the slider scales the same noise rather than drawing new noise.
+            self.derived.noise = normal_field(&mut SplitMix64::new(NOISE_SEED), n);
         }
         let noisy = if self.settings.noise_percent > 0.0 {
-            let p = insight::add_noise(
+            let p = add_noise(
                 &input.mesh.positions,
                 &self.derived.noise,
-                self.settings.noise_percent,
+                self.settings.noise_percent / 100.0,
             );
             input.mesh.with_positions(p)
         } else {
             input.mesh.clone()
         };
         self.derived.pose = Some(if self.settings.shuffle_pose {
-            insight::permute_mesh(&noisy, &insight::permutation(n, SHUFFLE_POSE_SEED))
+            permute_mesh(&noisy, &permutation(n, SHUFFLE_POSE_SEED))
         } else {
             noisy
         });
@@ -127,13 +167,13 @@ impl ViewerApp {
         let perm = self
             .settings
             .shuffle_identity
-            .then(|| insight::permutation(n, SHUFFLE_IDENTITY_SEED));
+            .then(|| permutation(n, SHUFFLE_IDENTITY_SEED));
         self.derived.identity = Some(match &perm {
-            Some(p) => insight::permute_mesh(&input.mesh, p),
+            Some(p) => permute_mesh(&input.mesh, p),
             None => input.mesh.clone(),
         });
         self.derived.ground_truth = self.ground_truth().map(|gt| match &perm {
-            Some(p) => insight::permute_points(&gt, p),
+            Some(p) => permute_points(&gt, p),
             None => gt,
         });
         self.derived.identity_perm = perm;
@@ -169,14 +209,12 @@ impl ViewerApp {
                 .as_ref()
                 .is_some_and(|i| i.vertex_count() == n);
             if same_count {
-                let mut original = r.mesh.positions.clone();
-                if let Some(p) = &old_perm {
-                    for (i, &o) in p.iter().enumerate() {
-                        original[o as usize] = r.mesh.positions[i];
-                    }
-                }
+                let original = match &old_perm {
+                    Some(p) => unpermute_points(&r.mesh.positions, p),
+                    None => r.mesh.positions.clone(),
+                };
                 let positions = match &self.derived.identity_perm {
-                    Some(p) => insight::permute_points(&original, p),
+                    Some(p) => permute_points(&original, p),
                     None => original,
                 };
                 self.show_result(positions, r.elapsed);

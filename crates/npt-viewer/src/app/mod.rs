@@ -1,11 +1,13 @@
-//! The viewer's state and its frame loop. Everything a panel shows is derived here from the two
-//! inputs and the settings; panels only read it and call the `set_*` / `refresh_*` methods.
+//! The viewer's state. Everything a panel shows is derived here from the two inputs and the
+//! settings; panels only read it and call the `set_*` / `refresh_*` methods.
 //!
 //! The `impl ViewerApp` is split by concern: `sources` picks the inputs, `derive` turns them
-//! into what the network sees, `transfer` runs jobs on the worker and shows their results, and
-//! `view` frames and colours the viewports.
+//! into what the network sees, `transfer` runs jobs on the worker and shows their results,
+//! `view` frames and colours the viewports, and `frame` is the frame loop (the only part of the
+//! app that calls into the panels).
 
 mod derive;
+mod frame;
 mod options;
 mod sources;
 mod state;
@@ -45,23 +47,23 @@ pub struct ViewerApp {
     rng: SplitMix64,
     pub(crate) pose: Option<Input>,
     pub(crate) identity: Option<Input>,
-    pub(crate) animation: Option<Animation>,
-    pub(crate) settings: Settings,
+    animation: Option<Animation>,
+    settings: Settings,
     pub(crate) derived: Derived,
     pub(crate) result: Option<TransferResult>,
     next_job: u64,
     pub(crate) pending: Option<u64>,
     shown_job: u64,
     pub(crate) views: [View; 3],
-    pub(crate) cameras: [OrbitCamera; 3],
+    cameras: [OrbitCamera; 3],
     fitted: Option<f32>,
     /// Set when the cameras should be refitted; done by the viewports once they know their aspect.
-    pub(crate) fit_pending: bool,
-    pub(crate) aspect: f32,
+    fit_pending: bool,
+    aspect: f32,
     pub(crate) messages: Vec<(Level, String)>,
-    pub(crate) path_input: String,
+    path_input: String,
     pub(crate) screenshots: Screenshots,
-    pub(crate) layout: Layout,
+    layout: Layout,
     frames_since_result: u32,
     /// Facings (identity, pose) the worker used for the current inputs: `auto` runs detection
     /// once per input pair, later jobs reuse its answer. Cleared when an input or facing changes.
@@ -232,59 +234,8 @@ impl ViewerApp {
             self.messages.remove(0);
         }
     }
-
-    fn poll(&mut self) {
-        while let Some(r) = self.worker.try_recv() {
-            self.on_reply(r);
-        }
-        while let Some(l) = self.loader.try_recv() {
-            self.on_loaded(l);
-        }
-    }
-
-    fn tick_animation(&mut self, dt: f32) {
-        let changed = self
-            .animation
-            .as_mut()
-            .is_some_and(|a| a.tick(Duration::from_secs_f32(dt.clamp(0.0, 0.25))));
-        if changed {
-            self.frame_changed();
-        }
-        if self.animation.as_ref().is_some_and(|a| a.playing) {
-            self.ctx.request_repaint();
-        }
-    }
 }
 
 fn log_line(level: &str, text: &str) {
     eprintln!("npt-viewer {level}: {text}");
-}
-
-impl eframe::App for ViewerApp {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        self.poll();
-        let dt = ui.input(|i| i.stable_dt);
-        self.tick_animation(dt);
-        crate::panels::drop::handle_dropped_files(self, ui.ctx());
-
-        egui::Panel::left("controls")
-            .default_size(290.0)
-            .resizable(true)
-            .show(ui, |ui| crate::panels::controls::show(self, ui));
-        egui::Panel::bottom("status").show(ui, |ui| {
-            let r = crate::panels::status::show(self, ui);
-            self.layout.status = r;
-        });
-        egui::CentralPanel::default().show(ui, |ui| crate::panels::viewports::show(self, ui));
-
-        if self.result.is_some() {
-            self.frames_since_result = self.frames_since_result.saturating_add(1);
-        }
-        let ready = !self.busy() && self.result.is_some() && self.frames_since_result >= 3;
-        let ctx = ui.ctx().clone();
-        let msgs = self.screenshots.poll(&ctx, ready);
-        for (level, text) in msgs {
-            self.message(level, text);
-        }
-    }
 }

@@ -154,6 +154,13 @@ impl ViewerApp {
         }
     }
 
+    /// Play or pause the animation (nothing without one).
+    pub fn set_playing(&mut self, playing: bool) {
+        if let Some(a) = self.animation.as_mut() {
+            a.playing = playing;
+        }
+    }
+
     pub fn set_frame(&mut self, frame: usize) {
         let Some(a) = self.animation.as_mut() else {
             return;
@@ -179,6 +186,15 @@ impl ViewerApp {
             }
             None => self.submit_single(),
         }
+    }
+
+    /// The typed mesh path of the control panel (for machines where no file dialog opens).
+    pub(crate) fn path_input(&self) -> &str {
+        &self.path_input
+    }
+
+    pub(crate) fn set_path_input(&mut self, path: String) {
+        self.path_input = path;
     }
 
     pub(crate) fn on_loaded(&mut self, loaded: Loaded) {

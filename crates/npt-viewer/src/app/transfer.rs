@@ -22,6 +22,11 @@ impl ViewerApp {
         }
     }
 
+    /// "Transfer automatically": takes effect at the next change of an input or setting.
+    pub fn set_auto_transfer(&mut self, on: bool) {
+        self.settings.auto_transfer = on;
+    }
+
     pub(super) fn submit_single(&mut self) {
         let (Some(identity), Some(pose)) = (&self.derived.identity, &self.derived.pose) else {
             return;
@@ -78,7 +83,7 @@ impl ViewerApp {
         }
         let mesh = identity.with_positions(positions);
         let gt = self.derived.ground_truth.as_deref();
-        let errors = gt.and_then(|g| insight::vertex_errors(&mesh.positions, g));
+        let errors = gt.and_then(|g| npt_core::metrics::vertex_errors(&mesh.positions, g));
         let pmd = gt.and_then(|g| npt_core::metrics::pmd(&mesh.positions, g));
         let mean_distance =
             gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
@@ -225,12 +230,12 @@ impl ViewerApp {
     pub fn export_mesh(&self) -> Option<Mesh> {
         let r = self.result.as_ref()?;
         let identity = self.identity.as_ref()?;
-        let mut positions = r.mesh.positions.clone();
-        if let Some(p) = &self.derived.identity_perm {
-            for (j, &o) in p.iter().enumerate() {
-                positions[o as usize] = r.mesh.positions[j];
+        let positions = match &self.derived.identity_perm {
+            Some(p) if p.len() == r.mesh.positions.len() => {
+                npt_core::perturb::unpermute_points(&r.mesh.positions, p)
             }
-        }
+            _ => r.mesh.positions.clone(),
+        };
         (positions.len() == identity.mesh.vertex_count())
             .then(|| identity.mesh.with_positions(positions))
     }

@@ -89,6 +89,65 @@ impl ViewerApp {
             .then(|| insight::index_colors(mesh.vertex_count()))
     }
 
+    /// The camera viewport `slot` is drawn with: the shared one while the cameras are linked.
+    pub(crate) fn camera(&self, slot: usize) -> OrbitCamera {
+        if self.settings.linked {
+            self.cameras[0]
+        } else {
+            self.cameras[slot]
+        }
+    }
+
+    /// A camera moved in viewport `slot` (by the mouse): linked, every view follows it.
+    pub(crate) fn set_camera(&mut self, slot: usize, camera: OrbitCamera) {
+        if self.settings.linked {
+            self.cameras = [camera; 3];
+        } else {
+            self.cameras[slot] = camera;
+        }
+    }
+
+    /// "Link cameras": unlinking starts every view from the shared camera.
+    pub fn set_linked(&mut self, on: bool) {
+        self.settings.linked = on;
+        if !on {
+            self.cameras = [self.cameras[0]; 3];
+        }
+    }
+
+    /// The viewports' aspect ratio, known once they are laid out; a pending refit runs now, as
+    /// framing needs it.
+    pub(crate) fn set_viewport_aspect(&mut self, aspect: f32) {
+        self.aspect = aspect;
+        if self.fit_pending {
+            self.reset_view();
+        }
+    }
+
+    /// "Colour by vertex index" (rainbow by vertex number).
+    pub fn set_color_by_index(&mut self, on: bool) {
+        self.settings.color_by_index = on;
+        self.refresh_display();
+    }
+
+    /// "Error heat map" on the result (shown only where the pair has a ground truth).
+    pub fn set_heat_map(&mut self, on: bool) {
+        self.settings.heat_map = on;
+        self.refresh_display();
+    }
+
+    /// "Wireframe": the meshes are rebuilt with their edges.
+    pub fn set_wireframe(&mut self, on: bool) {
+        self.settings.wireframe = on;
+        self.refresh_display();
+    }
+
+    /// "Ground grid".
+    pub fn set_grid(&mut self, on: bool) {
+        self.settings.grid = on;
+        self.refresh_display();
+    }
+
     /// Whether the result viewport shows the error heat map now.
     pub fn showing_heat_map(&self) -> bool {
         self.settings.heat_map && self.result.as_ref().is_some_and(|r| r.errors.is_some())

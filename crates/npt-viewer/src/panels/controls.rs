@@ -39,14 +39,18 @@ fn inputs(app: &mut ViewerApp, ui: &mut egui::Ui) {
     ui.weak("OBJ / glTF / GLB, or drop files on a view.");
     // A typed path works where no file dialog can open (no desktop portal, no zenity).
     ui.horizontal(|ui| {
-        ui.add(
-            egui::TextEdit::singleline(&mut app.path_input)
+        let mut path = app.path_input().to_string();
+        let r = ui.add(
+            egui::TextEdit::singleline(&mut path)
                 .hint_text("path/to/mesh.obj")
                 .desired_width(ui.available_width() - 4.0),
         );
+        if r.changed() {
+            app.set_path_input(path);
+        }
     });
     ui.horizontal(|ui| {
-        let path = app.path_input.trim().to_string();
+        let path = app.path_input().trim().to_string();
         let ok = !path.is_empty();
         if ui
             .add_enabled(ok, egui::Button::new("Load as pose"))
@@ -98,7 +102,7 @@ fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
         },
     );
     let pose = shown(
-        app.pose.as_ref().filter(|_| app.animation.is_none()),
+        app.pose.as_ref().filter(|_| app.animation().is_none()),
         KitBody {
             identity: 1,
             pose: Some(PoseRef::new(PoseSet::Unseen, 0)),
@@ -106,7 +110,7 @@ fn kit_samples(app: &mut ViewerApp, ui: &mut egui::Ui) {
     );
     let from_kit = |input: Option<&crate::inputs::Input>| input.is_some_and(|i| i.kit.is_some());
     let identity_kit = from_kit(app.identity.as_ref());
-    let pose_kit = from_kit(app.pose.as_ref()) && app.animation.is_none();
+    let pose_kit = from_kit(app.pose.as_ref()) && app.animation().is_none();
     for (slot, title, mut body, allow_rest, on_screen) in [
         (Slot::Identity, "Identity", identity, true, identity_kit),
         (Slot::Pose, "Pose", pose, false, pose_kit),
@@ -190,7 +194,7 @@ fn animation(app: &mut ViewerApp, ui: &mut egui::Ui) {
             app.kit_animation();
         }
     });
-    if let Some(a) = app.animation.as_ref() {
+    if let Some(a) = app.animation() {
         ui.label(format!(
             "{} · {} frames · {} fps",
             a.sequence.name,
@@ -215,7 +219,10 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
         {
             app.transfer_now();
         }
-        ui.checkbox(&mut app.settings.auto_transfer, "automatically");
+        let mut auto = app.settings().auto_transfer;
+        if ui.checkbox(&mut auto, "automatically").changed() {
+            app.set_auto_transfer(auto);
+        }
         if app.pending.is_some() {
             ui.spinner();
         }
@@ -239,36 +246,38 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
     });
-    app.layout.backend = r.response.rect;
+    app.set_backend_rect(r.response.rect);
     // Time per transfer and vertex counts are in the status bar.
 }
 
 fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    // The checkboxes edit copies: the settings change only through the app's setters.
+    let mut s = app.settings().clone();
     if ui
-        .checkbox(&mut app.settings.color_by_index, "Colour by vertex index")
+        .checkbox(&mut s.color_by_index, "Colour by vertex index")
         .on_hover_text(
             "Rainbow by vertex number (paper Fig. 8): the result takes the identity's vertex order",
         )
         .changed()
     {
-        app.refresh_display();
+        app.set_color_by_index(s.color_by_index);
     }
     if ui
-        .checkbox(&mut app.settings.shuffle_identity, "Shuffle identity vertex order")
+        .checkbox(&mut s.shuffle_identity, "Shuffle identity vertex order")
         .on_hover_text("A random permutation of the identity's vertices (faces remapped): the result's shape should not change")
         .changed()
     {
-        app.refresh_inputs(false);
+        app.set_shuffle_identity(s.shuffle_identity);
     }
     if ui
-        .checkbox(&mut app.settings.shuffle_pose, "Shuffle pose vertex order")
+        .checkbox(&mut s.shuffle_pose, "Shuffle pose vertex order")
         .on_hover_text("The pose mesh needs no correspondence either")
         .changed()
     {
-        app.refresh_pose_settings();
+        app.set_shuffle_pose(s.shuffle_pose);
     }
     ui.label("Pose noise (σ, % of bbox diagonal)");
-    let mut noise = app.settings.noise_percent;
+    let mut noise = s.noise_percent;
     if ui
         .add(egui::Slider::new(&mut noise, 0.0..=3.0).step_by(0.05))
         .on_hover_text("Gaussian noise on the pose vertices (paper Fig. 12)")
@@ -280,13 +289,13 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
     if ui
         .add_enabled(
             has_gt,
-            egui::Checkbox::new(&mut app.settings.heat_map, "Error heat map"),
+            egui::Checkbox::new(&mut s.heat_map, "Error heat map"),
         )
         .on_hover_text("Distance of each result vertex from the ground truth (kit pairs only)")
         .on_disabled_hover_text("Needs a kit pair: then the identity's body in the pose is known")
         .changed()
     {
-        app.refresh_display();
+        app.set_heat_map(s.heat_map);
     }
     if let Some(r) = app.result() {
         if let (Some(pmd), Some(mean)) = (r.pmd, r.mean_distance) {
@@ -312,52 +321,48 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
 }
 
 fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    // Widgets edit copies; the app's setters apply them (with the refreshes they need).
+    let mut s = app.settings().clone();
     ui.horizontal(|ui| {
-        if ui
-            .checkbox(&mut app.settings.wireframe, "Wireframe")
-            .changed()
-        {
-            app.refresh_display();
+        if ui.checkbox(&mut s.wireframe, "Wireframe").changed() {
+            app.set_wireframe(s.wireframe);
         }
-        if ui.checkbox(&mut app.settings.grid, "Ground grid").changed() {
-            app.refresh_display();
+        if ui.checkbox(&mut s.grid, "Ground grid").changed() {
+            app.set_grid(s.grid);
         }
     });
     ui.horizontal(|ui| {
-        if ui
-            .checkbox(&mut app.settings.linked, "Link cameras")
-            .changed()
-            && !app.settings.linked
-        {
-            // Unlinking starts every view from the shared camera.
-            app.cameras = [app.cameras[0]; 3];
+        if ui.checkbox(&mut s.linked, "Link cameras").changed() {
+            app.set_linked(s.linked);
         }
         if ui.button("Reset view").clicked() {
             app.reset_view();
         }
     });
     // Up axes matter to the network too (it was trained Z up): a changed axis re-runs the transfer.
-    for (label, id, which) in [("Pose up", "pose up", 0), ("Identity up", "identity up", 1)] {
+    for (label, id, slot) in [
+        ("Pose up", "pose up", crate::app::POSE),
+        ("Identity up", "identity up", crate::app::IDENTITY),
+    ] {
         ui.horizontal(|ui| {
             ui.label(label);
-            let value = if which == 0 {
-                &mut app.settings.pose_up
+            let current = if slot == crate::app::POSE {
+                s.pose_up
             } else {
-                &mut app.settings.identity_up
+                s.identity_up
             };
-            let before = *value;
+            let mut value = current;
             ui.push_id(id, |ui| {
                 for (v, name) in [
                     (UpChoice::Auto, "by file"),
                     (UpChoice::Y, "Y"),
                     (UpChoice::Z, "Z"),
                 ] {
-                    ui.selectable_value(value, v, name);
+                    ui.selectable_value(&mut value, v, name);
                 }
             });
-            if *value != before {
-                app.refresh_inputs(false);
-                app.fit_pending = true;
+            if value != current {
+                app.set_up(slot, value);
             }
         });
     }
@@ -370,9 +375,9 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
         ui.horizontal(|ui| {
             ui.label(label);
             let (current, found) = if slot == crate::app::POSE {
-                (app.settings.pose_facing, app.placed.map(|p| p.1))
+                (s.pose_facing, app.placed().map(|p| p.1))
             } else {
-                (app.settings.identity_facing, app.placed.map(|p| p.0))
+                (s.identity_facing, app.placed().map(|p| p.0))
             };
             let mut value = current;
             ui.push_id(id, |ui| {
@@ -388,7 +393,6 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
             });
             if value != current {
                 app.set_facing(slot, value);
-                app.fit_pending = true;
             }
         });
     }

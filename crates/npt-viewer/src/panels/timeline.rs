@@ -6,23 +6,24 @@ use crate::app::ViewerApp;
 pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
     let mut frame_to = None;
     ui.horizontal(|ui| {
-        let Some(a) = app.animation.as_mut() else {
+        let Some(a) = app.animation() else {
             return;
         };
-        let label = if a.playing { "Pause" } else { "Play" };
+        // Copies, so the setters below can borrow the app.
+        let (playing, frame, done, n) = (a.playing, a.frame, a.done(), a.len());
+        let label = if playing { "Pause" } else { "Play" };
         if ui.button(label).clicked() {
-            a.playing = !a.playing;
+            app.set_playing(!playing);
         }
-        let (done, n) = (a.done(), a.len());
         let last = n.saturating_sub(1);
-        let mut f = a.frame;
+        let mut f = frame;
         let bar = 180.0;
         ui.spacing_mut().slider_width = (ui.available_width() - bar - 90.0).max(80.0);
         if ui
             .add(egui::Slider::new(&mut f, 0..=last).text("frame"))
             .changed()
         {
-            a.playing = false;
+            app.set_playing(false);
             frame_to = Some(f);
         }
         ui.add(

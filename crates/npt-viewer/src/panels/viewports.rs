@@ -18,16 +18,13 @@ pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
     let header =
         2.0 * ui.text_style_height(&egui::TextStyle::Body) + 2.0 * ui.spacing().item_spacing.y;
     // An animation gets a timeline under the viewports.
-    let timeline = if app.animation.is_some() {
+    let timeline = if app.animation().is_some() {
         ui.spacing().interact_size.y + 2.0 * ui.spacing().item_spacing.y
     } else {
         0.0
     };
     let height = (avail.y - header - timeline).max(50.0);
-    app.aspect = width / height;
-    if app.fit_pending {
-        app.reset_view();
-    }
+    app.set_viewport_aspect(width / height);
 
     ui.horizontal_top(|ui| {
         for slot in 0..3 {
@@ -39,7 +36,7 @@ pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
             });
         }
     });
-    if app.animation.is_some() {
+    if app.animation().is_some() {
         crate::panels::timeline::show(app, ui);
     }
 }
@@ -70,17 +67,13 @@ fn viewport(app: &mut ViewerApp, ui: &mut egui::Ui, slot: usize, size: Vec2) {
     ui.strong(VIEW_NAMES[slot]);
     ui.add(egui::Label::new(egui::RichText::new(header_text(app, slot)).weak()).truncate());
     let (rect, response) = ui.allocate_exact_size(size, Sense::click_and_drag());
-    app.layout.viewports[slot] = rect;
+    app.set_viewport_rect(slot, rect);
 
     control_camera(app, ui, slot, &response, rect);
 
     let draw = app.draw_mesh(slot);
-    let cam = if app.settings.linked {
-        app.cameras[0]
-    } else {
-        app.cameras[slot]
-    };
-    let colored = app.settings.color_by_index || (slot == RESULT && app.showing_heat_map());
+    let cam = app.camera(slot);
+    let colored = app.settings().color_by_index || (slot == RESULT && app.showing_heat_map());
     let center = draw.as_ref().map_or(glam::Vec3::ZERO, |d| d.center);
     let callback = ViewportCallback {
         slot,
@@ -93,8 +86,8 @@ fn viewport(app: &mut ViewerApp, ui: &mut egui::Ui, slot: usize, size: Vec2) {
             colored,
         ),
         mesh: draw.clone(),
-        wireframe: app.settings.wireframe,
-        grid: app.settings.grid,
+        wireframe: app.settings().wireframe,
+        grid: app.settings().grid,
         background: BACKGROUND,
         size_points: [rect.width(), rect.height()],
     };
@@ -128,11 +121,7 @@ fn control_camera(
     response: &egui::Response,
     rect: Rect,
 ) {
-    let mut cam = if app.settings.linked {
-        app.cameras[0]
-    } else {
-        app.cameras[slot]
-    };
+    let mut cam = app.camera(slot);
     let before = cam;
     let shift = ui.input(|i| i.modifiers.shift);
     let d = response.drag_delta();
@@ -159,11 +148,7 @@ fn control_camera(
         return;
     }
     if cam != before {
-        if app.settings.linked {
-            app.cameras = [cam; 3];
-        } else {
-            app.cameras[slot] = cam;
-        }
+        app.set_camera(slot, cam);
     }
 }
 

@@ -2,7 +2,10 @@
 
 mod callback;
 mod draw_mesh;
+mod gpu_mesh;
+mod layouts;
 mod pipeline;
+mod target;
 
 pub use callback::ViewportCallback;
 pub use draw_mesh::{DrawMesh, LineVertex, MeshVertex};

@@ -5,14 +5,16 @@
 //! resolved image into egui's pass with a one-triangle blit.
 
 use super::draw_mesh::{DrawMesh, LineVertex, MeshVertex};
+use super::gpu_mesh::upload;
+use super::layouts::Bindings;
+use super::target::ViewTarget;
 use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
-use wgpu::util::DeviceExt;
 
 const SHADER: &str = include_str!("viewer.wgsl");
 /// Offscreen colour: sRGB, so blending, MSAA resolve and shading all happen on linear values.
-const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub(super) const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
@@ -24,37 +26,12 @@ pub struct CameraUniform {
     pub params: [f32; 4],
 }
 
-/// Uploaded copy of one [`DrawMesh`].
-struct GpuMesh {
-    version: u64,
-    vertices: wgpu::Buffer,
-    indices: wgpu::Buffer,
-    index_count: u32,
-    wire: Option<(wgpu::Buffer, u32)>,
-    grid: wgpu::Buffer,
-    grid_count: u32,
-}
-
-struct ViewTarget {
-    size: [u32; 2],
-    /// Multisampled colour (absent when MSAA is off: then we render into `resolved` directly).
-    msaa: Option<wgpu::TextureView>,
-    depth: wgpu::TextureView,
-    resolved: wgpu::TextureView,
-    blit_group: wgpu::BindGroup,
-    camera: wgpu::Buffer,
-    camera_group: wgpu::BindGroup,
-    mesh: Option<GpuMesh>,
-}
-
 /// Lives in egui-wgpu's `callback_resources`; one per render state.
 pub struct ViewerRenderer {
     mesh_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
     blit_pipeline: wgpu::RenderPipeline,
-    camera_layout: wgpu::BindGroupLayout,
-    blit_layout: wgpu::BindGroupLayout,
-    sampler: wgpu::Sampler,
+    bindings: Bindings,
     samples: u32,
     views: HashMap<usize, ViewTarget>,
 }
@@ -79,267 +56,24 @@ impl ViewerRenderer {
             label: Some("npt-viewer"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        // 4x MSAA where both formats allow it (lavapipe does); plain rendering otherwise.
-        let samples = if [SCENE_FORMAT, DEPTH_FORMAT].iter().all(|f| {
-            adapter
-                .get_texture_format_features(*f)
-                .flags
-                .sample_count_supported(4)
-        }) {
-            4
-        } else {
-            1
+        let samples = msaa_samples(adapter);
+        let bindings = Bindings::new(device);
+        let scene = ScenePipeline {
+            module: &module,
+            layout: &device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("npt-viewer scene"),
+                bind_group_layouts: &[Some(&bindings.camera)],
+                immediate_size: 0,
+            }),
+            samples,
         };
-        let camera_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("npt-viewer camera"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
-        let blit_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("npt-viewer blit"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 1,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 2,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let scene_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("npt-viewer scene"),
-            bind_group_layouts: &[Some(&camera_layout)],
-            immediate_size: 0,
-        });
-        let blit_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("npt-viewer blit"),
-            bind_group_layouts: &[Some(&blit_layout)],
-            immediate_size: 0,
-        });
-
-        let depth = Some(wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(true),
-            depth_compare: Some(wgpu::CompareFunction::LessEqual),
-            stencil: wgpu::StencilState::default(),
-            bias: wgpu::DepthBiasState::default(),
-        });
-        let multisample = wgpu::MultisampleState {
-            count: samples,
-            ..Default::default()
-        };
-        let scene_target = [Some(wgpu::ColorTargetState {
-            format: SCENE_FORMAT,
-            blend: None,
-            write_mask: wgpu::ColorWrites::ALL,
-        })];
-
-        let mesh_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
-        let mesh_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("npt-viewer mesh"),
-            layout: Some(&scene_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_mesh"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<MeshVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &mesh_attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: depth.clone(),
-            multisample,
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_mesh"),
-                compilation_options: Default::default(),
-                targets: &scene_target,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-
-        let line_attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4, 2 => Float32];
-        let line_target = [Some(wgpu::ColorTargetState {
-            format: SCENE_FORMAT,
-            blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-            write_mask: wgpu::ColorWrites::ALL,
-        })];
-        let line_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("npt-viewer lines"),
-            layout: Some(&scene_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_line"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<LineVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &line_attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::LineList,
-                ..Default::default()
-            },
-            depth_stencil: depth,
-            multisample,
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_line"),
-                compilation_options: Default::default(),
-                targets: &line_target,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-
-        let blit_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("npt-viewer blit"),
-            layout: Some(&blit_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_blit"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            // egui's pass: no depth attachment, one sample (eframe's default; kittest's too).
-            depth_stencil: None,
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some(if target_format.is_srgb() {
-                    "fs_blit_linear"
-                } else {
-                    "fs_blit_encode"
-                }),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: target_format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-
-        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("npt-viewer blit"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        });
-
         Self {
-            mesh_pipeline,
-            line_pipeline,
-            blit_pipeline,
-            camera_layout,
-            blit_layout,
-            sampler,
+            mesh_pipeline: scene.mesh(device),
+            line_pipeline: scene.lines(device),
+            blit_pipeline: blit_pipeline(device, &module, &bindings.blit, target_format),
+            bindings,
             samples,
             views: HashMap::new(),
-        }
-    }
-
-    fn create_target(
-        &self,
-        device: &wgpu::Device,
-        size: [u32; 2],
-        mesh: Option<GpuMesh>,
-    ) -> ViewTarget {
-        let extent = wgpu::Extent3d {
-            width: size[0],
-            height: size[1],
-            depth_or_array_layers: 1,
-        };
-        let texture = |label, format, samples, usage| {
-            device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: extent,
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-                .create_view(&wgpu::TextureViewDescriptor::default())
-        };
-        let attach = wgpu::TextureUsages::RENDER_ATTACHMENT;
-        let resolved = texture(
-            "npt-viewer scene",
-            SCENE_FORMAT,
-            1,
-            attach | wgpu::TextureUsages::TEXTURE_BINDING,
-        );
-        let msaa = (self.samples > 1)
-            .then(|| texture("npt-viewer msaa", SCENE_FORMAT, self.samples, attach));
-        let depth = texture("npt-viewer depth", DEPTH_FORMAT, self.samples, attach);
-        let blit_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("npt-viewer blit"),
-            layout: &self.blit_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&resolved),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::Sampler(&self.sampler),
-                },
-            ],
-        });
-        let camera = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("npt-viewer camera"),
-            size: std::mem::size_of::<CameraUniform>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let camera_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("npt-viewer camera"),
-            layout: &self.camera_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: camera.as_entire_binding(),
-            }],
-        });
-        ViewTarget {
-            size,
-            msaa,
-            depth,
-            resolved,
-            blit_group,
-            camera,
-            camera_group,
-            mesh,
         }
     }
 
@@ -354,13 +88,11 @@ impl ViewerRenderer {
         frame: &ViewFrame<'_>,
     ) {
         let (mesh_pipeline, line_pipeline) = (&self.mesh_pipeline, &self.line_pipeline);
-        let stale = self
-            .views
-            .get(&slot)
-            .is_none_or(|v| v.size != size.map(|s| s.max(1)));
-        if stale {
+        // A zero-sized texture is invalid: a collapsed viewport renders one pixel.
+        let size = size.map(|s| s.max(1));
+        if self.views.get(&slot).is_none_or(|v| v.size != size) {
             let mesh = self.views.remove(&slot).and_then(|v| v.mesh);
-            let view = self.create_target(device, size.map(|s| s.max(1)), mesh);
+            let view = ViewTarget::new(device, &self.bindings, self.samples, size, mesh);
             self.views.insert(slot, view);
         }
         let Some(target) = self.views.get_mut(&slot) else {
@@ -435,48 +167,159 @@ impl ViewerRenderer {
     }
 }
 
-fn upload(device: &wgpu::Device, m: &DrawMesh) -> GpuMesh {
-    let buffer = |label, contents: &[u8], usage| {
-        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
-            usage,
-        })
-    };
-    let vertex = wgpu::BufferUsages::VERTEX;
-    // An empty buffer is not allowed: a degenerate line stands in for an empty wireframe or grid.
-    let lines = |v: &[LineVertex]| -> Vec<LineVertex> {
-        if v.is_empty() {
-            vec![LineVertex::zeroed(); 2]
-        } else {
-            v.to_vec()
-        }
-    };
-    let grid = lines(&m.grid);
-    GpuMesh {
-        version: m.version,
-        vertices: buffer(
-            "npt-viewer vertices",
-            bytemuck::cast_slice(&m.vertices),
-            vertex,
-        ),
-        indices: buffer(
-            "npt-viewer indices",
-            bytemuck::cast_slice(&m.indices),
-            wgpu::BufferUsages::INDEX,
-        ),
-        index_count: m.indices.len() as u32,
-        wire: (!m.wire.is_empty()).then(|| {
-            (
-                buffer("npt-viewer wire", bytemuck::cast_slice(&m.wire), vertex),
-                m.wire.len() as u32,
-            )
-        }),
-        grid: buffer("npt-viewer grid", bytemuck::cast_slice(&grid), vertex),
-        grid_count: if m.grid.is_empty() {
-            0
-        } else {
-            grid.len() as u32
-        },
+/// 4x MSAA where both offscreen formats allow it (lavapipe does); plain rendering otherwise.
+fn msaa_samples(adapter: &wgpu::Adapter) -> u32 {
+    let supported = [SCENE_FORMAT, DEPTH_FORMAT].iter().all(|f| {
+        adapter
+            .get_texture_format_features(*f)
+            .flags
+            .sample_count_supported(4)
+    });
+    if supported {
+        4
+    } else {
+        1
     }
+}
+
+/// What the mesh and line pipelines share: the shader, the camera's pipeline layout, the
+/// offscreen formats with depth testing, and the sample count.
+struct ScenePipeline<'a> {
+    module: &'a wgpu::ShaderModule,
+    layout: &'a wgpu::PipelineLayout,
+    samples: u32,
+}
+
+impl ScenePipeline<'_> {
+    /// Shaded, opaque triangles; no culling, as the shader lights both sides (meshes do not always
+    /// wind their faces consistently).
+    fn mesh(&self, device: &wgpu::Device) -> wgpu::RenderPipeline {
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
+        self.build(
+            device,
+            "npt-viewer mesh",
+            ("vs_mesh", "fs_mesh"),
+            wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<MeshVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attributes,
+            },
+            wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None,
+                ..Default::default()
+            },
+            None,
+        )
+    }
+
+    /// Wireframe and grid lines, alpha-blended over the mesh.
+    fn lines(&self, device: &wgpu::Device) -> wgpu::RenderPipeline {
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x4, 2 => Float32];
+        self.build(
+            device,
+            "npt-viewer lines",
+            ("vs_line", "fs_line"),
+            wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<LineVertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &attributes,
+            },
+            wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::LineList,
+                ..Default::default()
+            },
+            Some(wgpu::BlendState::ALPHA_BLENDING),
+        )
+    }
+
+    fn build(
+        &self,
+        device: &wgpu::Device,
+        label: &str,
+        (vs, fs): (&str, &str),
+        vertex: wgpu::VertexBufferLayout<'_>,
+        primitive: wgpu::PrimitiveState,
+        blend: Option<wgpu::BlendState>,
+    ) -> wgpu::RenderPipeline {
+        device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(label),
+            layout: Some(self.layout),
+            vertex: wgpu::VertexState {
+                module: self.module,
+                entry_point: Some(vs),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex)],
+            },
+            primitive,
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: wgpu::StencilState::default(),
+                bias: wgpu::DepthBiasState::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: self.samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: self.module,
+                entry_point: Some(fs),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: SCENE_FORMAT,
+                    blend,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    }
+}
+
+/// Copies a resolved offscreen image into egui's pass, in egui's `target_format`.
+fn blit_pipeline(
+    device: &wgpu::Device,
+    module: &wgpu::ShaderModule,
+    blit_layout: &wgpu::BindGroupLayout,
+    target_format: wgpu::TextureFormat,
+) -> wgpu::RenderPipeline {
+    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("npt-viewer blit"),
+        bind_group_layouts: &[Some(blit_layout)],
+        immediate_size: 0,
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("npt-viewer blit"),
+        layout: Some(&layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_blit"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: wgpu::PrimitiveState::default(),
+        // egui's pass: no depth attachment, one sample (eframe's default; kittest's too).
+        depth_stencil: None,
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            // An sRGB target encodes on write; otherwise the shader encodes.
+            entry_point: Some(if target_format.is_srgb() {
+                "fs_blit_linear"
+            } else {
+                "fs_blit_encode"
+            }),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: target_format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }

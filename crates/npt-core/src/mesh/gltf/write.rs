@@ -484,18 +484,8 @@ pub fn to_gltf_bytes(mesh: &Mesh, binary: bool, compress: Compression) -> Vec<u8
     b.finish(root, binary)
 }
 
-/// `base` with one morph target per frame (positions, and normals recomputed per frame; quantized,
-/// a second normal-only target where the first could not hold the normals) and an animation
-/// named `name` whose STEP sampler sets weight 1 on frame k's targets at `times[k]` and 0 on the
-/// others: the file plays the sequence in Blender, three.js and other glTF viewers.
-pub fn sequence_to_gltf_bytes(
-    base: &Mesh,
-    frames: &[Vec<Vec3>],
-    times: &[f32],
-    name: &str,
-    binary: bool,
-    compress: Compression,
-) -> Result<Vec<u8>, String> {
+/// Frames and times that make an animation of `base`.
+fn check_sequence(base: &Mesh, frames: &[Vec<Vec3>], times: &[f32]) -> Result<(), String> {
     if frames.is_empty() || frames.len() != times.len() {
         return Err(format!(
             "{} frames with {} times",
@@ -517,11 +507,84 @@ pub fn sequence_to_gltf_bytes(
     if times.windows(2).any(|w| w[1] <= w[0]) {
         return Err("frame times must increase".into());
     }
+    Ok(())
+}
+
+/// The morph targets of an animation as they are written.
+#[derive(Default)]
+struct FrameTargets {
+    targets: Vec<Value>,
+    names: Vec<String>,
+    /// The frame each target belongs to: its weight is 1 at that frame's key.
+    frame_of: Vec<usize>,
+    /// The shared all-zero position accessor of normal-only targets, once written.
+    zero_positions: Option<usize>,
+}
+
+impl FrameTargets {
+    /// Frame `k`'s target(s) from its displacements `dp` and normal deltas `dn`.
+    fn push_frame(
+        &mut self,
+        b: &mut GltfBuilder,
+        k: usize,
+        dp: &[Vec3],
+        dn: &[Vec3],
+        quant: Option<&Quantizer>,
+    ) {
+        let name = format!("frame_{k:05}");
+        let Some(q) = quant else {
+            let position = b.push_vec3(dp, true);
+            let normal = b.push_vec3(dn, false);
+            self.push(json!({"POSITION": position, "NORMAL": normal}), name, k);
+            return;
+        };
+        let qp: Vec<[i16; 3]> = dp.iter().map(|d| q.displacement(*d)).collect();
+        let (clamped, rest) = split_normal_delta(dn);
+        let position = b.push_snorm16(&qp, true);
+        let normal = b.push_snorm8(&clamped);
+        self.push(
+            json!({"POSITION": position, "NORMAL": normal}),
+            name.clone(),
+            k,
+        );
+        if !rest.is_empty() {
+            // three.js takes a missing POSITION as the base mesh, so it is given: zeros, stored
+            // once (an accessor without a buffer view is zeros by the spec, but glTF readers built
+            // on the gltf crate refuse it).
+            let count = dp.len();
+            let zeros = *self
+                .zero_positions
+                .get_or_insert_with(|| b.push_snorm16(&vec![[0i16; 3]; count], true));
+            let normal = b.push_sparse_snorm8(count, &rest);
+            self.push(
+                json!({"POSITION": zeros, "NORMAL": normal}),
+                format!("{name}_normals"),
+                k,
+            );
+        }
+    }
+
+    fn push(&mut self, target: Value, name: String, frame: usize) {
+        self.targets.push(target);
+        self.names.push(name);
+        self.frame_of.push(frame);
+    }
+}
+
+/// `base` with one morph target per frame (positions, and normals recomputed per frame; quantized,
+/// a second normal-only target where the first could not hold the normals) and an animation
+/// named `name` whose STEP sampler sets weight 1 on frame k's targets at `times[k]` and 0 on the
+/// others: the file plays the sequence in Blender, three.js and other glTF viewers.
+pub fn sequence_to_gltf_bytes(
+    base: &Mesh,
+    frames: &[Vec<Vec3>],
+    times: &[f32],
+    name: &str,
+    binary: bool,
+    compress: Compression,
+) -> Result<Vec<u8>, String> {
+    check_sequence(base, frames, times)?;
     let mut b = GltfBuilder::new();
-    let base_normals = base
-        .normals
-        .clone()
-        .unwrap_or_else(|| base.compute_normals());
     let displacements: Vec<Vec<Vec3>> = frames
         .iter()
         .map(|f| {
@@ -534,51 +597,27 @@ pub fn sequence_to_gltf_bytes(
     let quant = (compress == Compression::Quantize)
         .then(|| Quantizer::fit(&base.positions, &displacements));
     let n = frames.len();
-    let count = base.positions.len();
-    let mut targets = Vec::with_capacity(n);
-    let mut target_names = Vec::with_capacity(n);
-    // The frame each target belongs to: its weight is 1 at that frame's key.
-    let mut frame_of = Vec::with_capacity(n);
-    let mut zero_positions = None;
+    let mut targets = FrameTargets::default();
+    let base_normals = base
+        .normals
+        .clone()
+        .unwrap_or_else(|| base.compute_normals());
     for (k, (f, dp)) in frames.iter().zip(&displacements).enumerate() {
-        let posed = base.with_positions(f.clone());
-        let dn: Vec<Vec3> = posed
+        let dn: Vec<Vec3> = base
+            .with_positions(f.clone())
             .compute_normals()
             .iter()
             .zip(&base_normals)
             .map(|(n, m)| *n - *m)
             .collect();
-        let name = format!("frame_{k:05}");
-        match &quant {
-            Some(q) => {
-                let qp: Vec<[i16; 3]> = dp.iter().map(|d| q.displacement(*d)).collect();
-                let (clamped, rest) = split_normal_delta(&dn);
-                let position = b.push_snorm16(&qp, true);
-                let normal = b.push_snorm8(&clamped);
-                targets.push(json!({"POSITION": position, "NORMAL": normal}));
-                target_names.push(name.clone());
-                frame_of.push(k);
-                if !rest.is_empty() {
-                    // three.js takes a missing POSITION as the base mesh, so it is given: zeros,
-                    // stored once (an accessor without a buffer view is zeros by the spec, but
-                    // glTF readers built on the gltf crate refuse it).
-                    let zeros = *zero_positions
-                        .get_or_insert_with(|| b.push_snorm16(&vec![[0i16; 3]; count], true));
-                    let normal = b.push_sparse_snorm8(count, &rest);
-                    targets.push(json!({"POSITION": zeros, "NORMAL": normal}));
-                    target_names.push(format!("{name}_normals"));
-                    frame_of.push(k);
-                }
-            }
-            None => {
-                let position = b.push_vec3(dp, true);
-                let normal = b.push_vec3(&dn, false);
-                targets.push(json!({"POSITION": position, "NORMAL": normal}));
-                target_names.push(name);
-                frame_of.push(k);
-            }
-        }
+        targets.push_frame(&mut b, k, dp, &dn, quant.as_ref());
     }
+    let FrameTargets {
+        targets,
+        names: target_names,
+        frame_of,
+        ..
+    } = targets;
     let t = targets.len();
     let mut weights = vec![0.0f32; n * t];
     for (j, &k) in frame_of.iter().enumerate() {

@@ -1,0 +1,172 @@
+//! The plan's two multi-dispatch operations, each recorded once per chunk of its column space:
+//! a 1x1 convolution with its fused prologue and epilogue, and instance-norm statistics.
+
+use super::builder::Builder;
+use super::chunking::COLS_PER_GROUP;
+use super::{u, Chunking, Slot};
+use crate::kernels::{Epilogue, Prologue};
+use crate::params::{FinalizeParams, MatmulParams, StatsParams};
+use crate::upload::GpuConv;
+use bytemuck::Zeroable;
+
+/// Output channels one matmul workgroup covers (`TM` in `shaders/matmul.wgsl`; `TN` is
+/// [`COLS_PER_GROUP`]).
+const TILE_ROWS: usize = 64;
+
+/// What a convolution applies to its input while loading it, with the buffers that needs
+/// (see `shaders/matmul.wgsl`).
+pub enum Load<'a> {
+    Plain,
+    /// relu(IN(x)).
+    NormRelu {
+        stats: &'a wgpu::Buffer,
+    },
+    /// relu(IN(x) * gamma(id) + beta(id)): SPAdaIN + ReLU.
+    SpadainRelu {
+        stats: &'a wgpu::Buffer,
+        modulation: &'a wgpu::Buffer,
+        ident: &'a wgpu::Buffer,
+    },
+    /// relu(x * gamma(id) + beta(id)): SPAdaIN without the normalization.
+    ModulateRelu {
+        modulation: &'a wgpu::Buffer,
+        ident: &'a wgpu::Buffer,
+    },
+}
+
+/// What a convolution applies to its output.
+pub enum Store<'a> {
+    Plain,
+    /// Adds this slot (a ResBlock's shortcut).
+    Residual(&'a Slot),
+    /// 2 * tanh (the network output).
+    Tanh2,
+}
+
+/// One 1x1 convolution `y = store(conv(load(x)))` over every chunk of a space.
+pub struct Matmul<'a> {
+    pub conv: &'a GpuConv,
+    pub x: &'a Slot,
+    pub y: &'a Slot,
+    pub load: Load<'a>,
+    pub store: Store<'a>,
+}
+
+impl<'a> Matmul<'a> {
+    /// A plain convolution; `load` and `store` add the fused steps.
+    pub fn new(conv: &'a GpuConv, x: &'a Slot, y: &'a Slot) -> Self {
+        Self {
+            conv,
+            x,
+            y,
+            load: Load::Plain,
+            store: Store::Plain,
+        }
+    }
+    pub fn load(self, load: Load<'a>) -> Self {
+        Self { load, ..self }
+    }
+    pub fn store(self, store: Store<'a>) -> Self {
+        Self { store, ..self }
+    }
+}
+
+impl Builder<'_> {
+    pub fn matmul(&mut self, space: &Chunking, m: Matmul) {
+        // The kernel declares every binding; a variant that does not read one gets the placeholder.
+        let none = self.placeholder.clone();
+        let (pro, stats, modulation, ident) = match m.load {
+            Load::Plain => (Prologue::Plain, &none, &none, &none),
+            Load::NormRelu { stats } => (Prologue::NormRelu, stats, &none, &none),
+            Load::SpadainRelu {
+                stats,
+                modulation,
+                ident,
+            } => (Prologue::SpadainRelu, stats, modulation, ident),
+            Load::ModulateRelu { modulation, ident } => {
+                (Prologue::ModulateRelu, &none, modulation, ident)
+            }
+        };
+        let (epi, residual) = match m.store {
+            Store::Plain => (Epilogue::Plain, None),
+            Store::Residual(r) => (Epilogue::Residual, Some(r)),
+            Store::Tanh2 => (Epilogue::Tanh2, None),
+        };
+        let kernel = self.kernels.matmul(pro, epi);
+        for c in 0..space.count {
+            let (s, n) = space.range(c);
+            let res = residual.map_or(&none, |r| &r[c]);
+            let params = MatmulParams {
+                out_ch: u(m.conv.out),
+                in_ch: u(m.conv.inp),
+                cols: u(n),
+                col_offset: u(s),
+                verts: u(space.verts),
+                ..Zeroable::zeroed()
+            };
+            let buffers = [
+                &m.conv.buffer,
+                &m.x[c],
+                &m.y[c],
+                stats,
+                modulation,
+                ident,
+                res,
+            ];
+            let groups = [
+                u(n.div_ceil(COLS_PER_GROUP)),
+                u(m.conv.out.div_ceil(TILE_ROWS)),
+                1,
+            ];
+            self.push(kernel, "matmul", params, &buffers, groups);
+        }
+    }
+
+    /// Instance-norm statistics of `x` (`channels` wide): a new `[batch, channels]` buffer of
+    /// (mean, 1/std). Each chunk writes Welford partials, then one pass merges them.
+    pub fn stats(&mut self, space: &Chunking, x: &Slot, channels: usize) -> wgpu::Buffer {
+        let out = self.buffer(
+            "stats",
+            self.batch * channels * 2,
+            wgpu::BufferUsages::COPY_DST,
+        );
+        let partial = self.partial.clone();
+        let kernels = self.kernels;
+        for (c, xc) in x.iter().enumerate() {
+            let (s, n) = space.range(c);
+            let (first, meshes) = space.meshes_in(c);
+            let params = StatsParams {
+                channels: u(channels),
+                cols: u(n),
+                col_offset: u(s),
+                verts: u(space.verts),
+                first_mesh: u(first),
+                slot: u(c),
+                meshes: u(self.batch),
+                ..Zeroable::zeroed()
+            };
+            // One workgroup per (channel, mesh overlapping this chunk).
+            let groups = [u(channels), u(meshes), 1];
+            self.push(&kernels.stats, "stats", params, &[xc, &partial], groups);
+        }
+        let params = FinalizeParams {
+            channels: u(channels),
+            meshes: u(self.batch),
+            chunks: u(space.count),
+            chunk_cols: u(space.chunk),
+            total_cols: u(space.total),
+            verts: u(space.verts),
+            ..Zeroable::zeroed()
+        };
+        // finalize.wgsl: one thread per (mesh, channel), 64 per workgroup.
+        let groups = [u((self.batch * channels).div_ceil(64)), 1, 1];
+        self.push(
+            &kernels.finalize,
+            "stats",
+            params,
+            &[&partial, &out],
+            groups,
+        );
+        out
+    }
+}
