@@ -11,6 +11,7 @@
 pub mod backend;
 pub mod config;
 pub mod facing;
+#[cfg(any(test, feature = "testing"))]
 pub mod golden;
 pub mod mesh;
 pub mod metrics;
@@ -20,6 +21,7 @@ pub mod perturb;
 pub mod reference;
 pub mod resample;
 pub mod tensors;
+#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod transfer;
 pub mod weights;

@@ -9,6 +9,8 @@
 //! `floor(Vi/Vp)` or `ceil(Vi/Vp)` times. The permutation is a Fisher-Yates shuffle driven by
 //! splitmix64; `training/npt_train/resample.py` implements the same map bit for bit.
 
+use glam::Vec3;
+
 /// Default seed of the resampling map ("NPT" in ASCII).
 pub const DEFAULT_SEED: u64 = 0x4E5054;
 
@@ -67,6 +69,22 @@ pub fn resample_map(pose_count: usize, identity_count: usize, seed: u64) -> Opti
     }
     let perm = SplitMix64::new(seed).permutation(pose_count);
     Some((0..identity_count).map(|i| perm[i % pose_count]).collect())
+}
+
+/// A body-sized random point cloud (about 0.6 x 0.4 x 1.6 m), centred like the reference: the
+/// input of `npt bench` and of the backends' parity tests.
+pub fn body_cloud(n: usize, seed: u64) -> Vec<Vec3> {
+    let mut r = SplitMix64::new(seed);
+    let pts: Vec<Vec3> = (0..n)
+        .map(|_| {
+            Vec3::new(
+                (r.normal() * 0.3) as f32,
+                (r.normal() * 0.2) as f32,
+                (r.normal() * 0.8) as f32,
+            )
+        })
+        .collect();
+    crate::normalize::centered(&pts).0
 }
 
 #[cfg(test)]

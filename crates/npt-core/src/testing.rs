@@ -1,22 +1,7 @@
-//! Inputs and error measures shared by every backend's parity tests and benchmarks.
+//! Error measures and awkward configurations shared by every backend's parity tests (behind the
+//! `testing` feature: not part of the library's API).
 
-use crate::resample::SplitMix64;
 use glam::Vec3;
-
-/// A body-sized random point cloud (about 0.6 x 0.4 x 1.6 m), centred like the reference.
-pub fn cloud(n: usize, seed: u64) -> Vec<Vec3> {
-    let mut r = SplitMix64::new(seed);
-    let pts: Vec<Vec3> = (0..n)
-        .map(|_| {
-            Vec3::new(
-                (r.normal() * 0.3) as f32,
-                (r.normal() * 0.2) as f32,
-                (r.normal() * 0.8) as f32,
-            )
-        })
-        .collect();
-    crate::normalize::centered(&pts).0
-}
 
 /// Largest coordinate difference; infinite when any coordinate of either side is NaN or infinite,
 /// so a broken output can never pass a tolerance (`f32::max` and glam's `max_element` would drop

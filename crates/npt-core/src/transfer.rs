@@ -278,7 +278,7 @@ mod tests {
     fn coordinates_near_the_float_limit_are_an_error_not_infinities() {
         let cfg = crate::testing::parity::awkward(crate::Variant::MaxPool);
         let mut be = crate::reference::CpuReference::new(crate::Network::random(cfg, 1));
-        let body = crate::testing::cloud(64, 3);
+        let body = crate::resample::body_cloud(64, 3);
         let mut huge = body.clone();
         huge[0] = Vec3::splat(f32::MAX * 0.9);
         huge[1] = Vec3::splat(-f32::MAX * 0.9);

@@ -9,7 +9,7 @@
 //! resident memory of that process from the engine's first run on (inputs and engine included).
 
 use glam::Vec3;
-use npt_core::testing::cloud;
+use npt_core::resample::body_cloud as cloud;
 use npt_core::{Backend, ModelConfig, Network, Variant};
 use npt_cpu::{CpuEngine, CpuOptions};
 use std::time::Instant;

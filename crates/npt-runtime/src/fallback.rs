@@ -84,7 +84,7 @@ impl Backend for FallbackToCpu {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use npt_core::testing::cloud;
+    use npt_core::resample::body_cloud as cloud;
     use npt_core::testing::parity::awkward;
     use npt_core::Variant;
     use std::sync::{Arc, Mutex};

@@ -43,9 +43,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     let net = Network::random(config, 1);
     let mut be = backend::open(&a.backend, &net)?;
-    let identity = npt_core::testing::cloud(a.vertices, 2);
+    let identity = npt_core::resample::body_cloud(a.vertices, 2);
     let poses: Vec<Vec<glam::Vec3>> = (0..a.batch)
-        .map(|b| npt_core::testing::cloud(a.vertices, 3 + b as u64))
+        .map(|b| npt_core::resample::body_cloud(a.vertices, 3 + b as u64))
         .collect();
     let refs: Vec<&[glam::Vec3]> = poses.iter().map(|p| p.as_slice()).collect();
     be.forward(&identity, &refs)?; // warm-up: pipelines, plan, buffers

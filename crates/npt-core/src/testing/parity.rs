@@ -2,8 +2,9 @@
 //! them with a constructor for its own engine (and its own options where a test needs them).
 //! Failures panic with the case named: callers are tests.
 
-use super::{cloud, max_abs_err, max_rel_err};
+use super::{max_abs_err, max_rel_err};
 use crate::reference::forward_one;
+use crate::resample::body_cloud as cloud;
 use crate::resample::{SplitMix64, DEFAULT_SEED};
 use crate::{Backend, ModelConfig, Network, Variant};
 use glam::Vec3;

@@ -10,7 +10,8 @@ pub fn engine(net: &Network, opts: CpuOptions) -> CpuEngine {
     }
 }
 
-pub use npt_core::testing::{cloud, max_abs_err, max_rel_err};
+pub use npt_core::resample::body_cloud as cloud;
+pub use npt_core::testing::{max_abs_err, max_rel_err};
 
 /// The reference checks with the element-wise kernels capped at `level` (a [`npt_cpu::MAX_ISA_ENV`] value).
 /// The level is read once per process, so each level runs in a test binary of its own.

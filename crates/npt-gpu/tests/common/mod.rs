@@ -2,7 +2,8 @@
 #![allow(dead_code, unused_imports)]
 use npt_gpu::{EngineOptions, GpuContext, GpuEngine};
 
-pub use npt_core::testing::{cloud, max_abs_err, max_rel_err};
+pub use npt_core::resample::body_cloud as cloud;
+pub use npt_core::testing::{max_abs_err, max_rel_err};
 
 /// A GPU is required: tests fail loudly instead of skipping when none is found.
 pub fn context() -> GpuContext {
