@@ -65,23 +65,30 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     let identity = subdivide(&load_mesh(&root().join("assets/samples/identity.obj")).unwrap());
     let id_path = dir.join("identity_subdivided.obj");
     save_mesh(&identity, &id_path).unwrap();
-    let out = dir.join("animated.glb");
-    let o = npt(&[
-        "transfer",
-        "--pose",
-        "assets/samples/pose_animation.glb",
-        "--identity",
-        id_path.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--fps",
-        "2",
-        "--end",
-        "2",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let report = validate(&out);
-    assert_eq!(report["numErrors"], 0, "validator: {report}");
+    // The sample animation's first 2 s at 2 fps onto `id_path`, into a validated `name`.
+    let transfer = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec![
+            "transfer",
+            "--pose",
+            "assets/samples/pose_animation.glb",
+            "--identity",
+            id_path.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--fps",
+            "2",
+            "--end",
+            "2",
+        ];
+        args.extend_from_slice(extra);
+        let o = npt(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        let report = validate(&out);
+        assert_eq!(report["numErrors"], 0, "validator: {report}");
+        out
+    };
+    let out = transfer("animated.glb", &[]);
 
     let json = glb_json(&out);
     // One target per frame (0..2 s at 2 fps), and quantized, a normal-only one beside each frame
@@ -113,25 +120,7 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     assert_eq!(base.triangles, identity.triangles);
 
     // `--compress none`: float32, exact, valid too, and bigger by about 2x.
-    let exact = dir.join("exact.glb");
-    let o = npt(&[
-        "transfer",
-        "--pose",
-        "assets/samples/pose_animation.glb",
-        "--identity",
-        id_path.to_str().unwrap(),
-        "-o",
-        exact.to_str().unwrap(),
-        "--fps",
-        "2",
-        "--end",
-        "2",
-        "--compress",
-        "none",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let report = validate(&exact);
-    assert_eq!(report["numErrors"], 0, "validator: {report}");
+    let exact = transfer("exact.glb", &["--compress", "none"]);
     assert!(glb_json(&exact).get("extensionsRequired").is_none());
     let rest_exact: Vec<Vec3> = npt_core::mesh::load_gltf(&exact, None)
         .unwrap()
