@@ -70,7 +70,7 @@ def main(argv=None) -> None:
             rows.append({
                 "size": name, "encoder": enc, "decoder": dec,
                 "macs_per_vertex_m": round(config.macs_per_vertex() / 1e6, 2), "subset": v,
-                "fp32_ms": round(ms["fp32"], 1), "bf16_ms": round(ms["bf16"], 1),
+                "fp32_ms": round(ms["fp32"], 2), "bf16_ms": round(ms["bf16"], 2),
                 "fp32_samples_per_s": round(a.batch / ms["fp32"] * 1e3, 1),
                 "bf16_samples_per_s": round(a.batch / ms["bf16"] * 1e3, 1),
             })

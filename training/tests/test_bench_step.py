@@ -11,4 +11,5 @@ def test_step_time_is_measured_for_both_precisions(capsys):
     (row,) = out["rows"]
     assert row["size"] == "tiny" and row["subset"] == 64
     assert row["fp32_ms"] > 0 and row["bf16_ms"] > 0
-    assert abs(row["fp32_samples_per_s"] - 8 / row["fp32_ms"] * 1e3) < 0.1
+    # samples/s = batch / step time (both rounded for the table).
+    assert abs(row["fp32_samples_per_s"] * row["fp32_ms"] / 1e3 / 8 - 1) < 0.02
