@@ -171,6 +171,112 @@ fn place(
     Ok(())
 }
 
+/// What the worker has to do: the newest single transfer, and the animation batch in progress.
+#[derive(Default)]
+struct Pending {
+    single: Option<SingleJob>,
+    batch: Option<BatchState>,
+}
+
+impl Pending {
+    fn idle(&self) -> bool {
+        self.single.is_none() && self.batch.is_none()
+    }
+
+    /// Newer jobs replace older ones of their kind.
+    fn take(&mut self, job: Job) {
+        match job {
+            Job::Single {
+                id,
+                identity,
+                pose,
+                options,
+                facing,
+            } => self.single = Some((id, identity, pose, options, facing)),
+            Job::Batch {
+                id,
+                identity,
+                frames,
+                options,
+                facing,
+            } => {
+                self.batch = Some(BatchState {
+                    id,
+                    identity,
+                    frames,
+                    options,
+                    facing: Some(facing),
+                    next: 0,
+                })
+            }
+            Job::CancelBatch => self.batch = None,
+        }
+    }
+}
+
+/// Everything that has arrived, blocking first when there is nothing to do. `None` when the UI
+/// has gone.
+fn collect(jobs: &Receiver<Job>, block: bool) -> Option<Vec<Job>> {
+    let mut incoming = Vec::new();
+    if block {
+        incoming.push(jobs.recv().ok()?);
+    }
+    loop {
+        match jobs.try_recv() {
+            Ok(j) => incoming.push(j),
+            Err(TryRecvError::Empty) => return Some(incoming),
+            Err(TryRecvError::Disconnected) => return None,
+        }
+    }
+}
+
+fn run_single(backend: &mut dyn Backend, job: SingleJob) -> Reply {
+    let (id, identity, pose, mut options, facing) = job;
+    let t = Instant::now();
+    let result = place(backend, &identity, &pose, &mut options, &facing).and_then(|()| {
+        transfer_with(backend, &identity, &[pose.as_slice()], &options).map_err(|e| e.to_string())
+    });
+    match result {
+        Ok(mut out) if !out.is_empty() => Reply::Single {
+            id,
+            positions: out.swap_remove(0),
+            elapsed: t.elapsed(),
+            facing: (options.identity_facing, options.pose_facing),
+        },
+        Ok(_) => Reply::Failed {
+            id,
+            message: "the backend returned no result".into(),
+        },
+        Err(message) => Reply::Failed { id, message },
+    }
+}
+
+/// The batch's next chunk of frames (its facings found on the first); true when it is finished.
+fn run_chunk(backend: &mut dyn Backend, b: &mut BatchState) -> (Reply, bool) {
+    let end = (b.next + BATCH_CHUNK).min(b.frames.len());
+    let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
+    let t = Instant::now();
+    let placed = match (b.facing.take(), chunk.first()) {
+        (Some(req), Some(first)) => place(backend, &b.identity, first, &mut b.options, &req),
+        _ => Ok(()),
+    };
+    let result = placed.and_then(|()| {
+        transfer_with(backend, &b.identity, &chunk, &b.options).map_err(|e| e.to_string())
+    });
+    let reply = match result {
+        Ok(out) => Reply::Frames {
+            id: b.id,
+            first: b.next,
+            positions: out,
+            elapsed: t.elapsed(),
+        },
+        Err(message) => Reply::Failed { id: b.id, message },
+    };
+    b.next = end;
+    let done = matches!(reply, Reply::Failed { .. }) || b.next >= b.frames.len();
+    (reply, done)
+}
+
 fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: impl Fn()) {
     let send = |r: Reply| {
         let ok = replies.send(r).is_ok();
@@ -191,9 +297,7 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
             return;
         }
     };
-
-    let mut single: Option<SingleJob> = None;
-    let mut batch: Option<BatchState> = None;
+    let mut pending = Pending::default();
     let mut described = backend.describe();
     loop {
         // `auto` moves to the CPU when a GPU fails mid-job: tell the UI once it has happened.
@@ -204,107 +308,26 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
                 return;
             }
         }
-        // Block only when there is nothing to do; otherwise just collect what has arrived.
-        let first = if single.is_none() && batch.is_none() {
-            match jobs.recv() {
-                Ok(j) => Some(j),
-                Err(_) => return,
-            }
-        } else {
-            None
+        let Some(incoming) = collect(&jobs, pending.idle()) else {
+            return;
         };
-        let mut incoming: Vec<Job> = first.into_iter().collect();
-        loop {
-            match jobs.try_recv() {
-                Ok(j) => incoming.push(j),
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => return,
-            }
-        }
         for job in incoming {
-            match job {
-                Job::Single {
-                    id,
-                    identity,
-                    pose,
-                    options,
-                    facing,
-                } => single = Some((id, identity, pose, options, facing)),
-                Job::Batch {
-                    id,
-                    identity,
-                    frames,
-                    options,
-                    facing,
-                } => {
-                    batch = Some(BatchState {
-                        id,
-                        identity,
-                        frames,
-                        options,
-                        facing: Some(facing),
-                        next: 0,
-                    })
-                }
-                Job::CancelBatch => batch = None,
-            }
+            pending.take(job);
         }
-
-        if let Some((id, identity, pose, mut options, facing)) = single.take() {
-            let t = Instant::now();
-            let reply = match place(backend.as_mut(), &identity, &pose, &mut options, &facing)
-                .and_then(|()| {
-                    transfer_with(backend.as_mut(), &identity, &[pose.as_slice()], &options)
-                        .map_err(|e| e.to_string())
-                }) {
-                Ok(mut out) if !out.is_empty() => Reply::Single {
-                    id,
-                    positions: out.swap_remove(0),
-                    elapsed: t.elapsed(),
-                    facing: (options.identity_facing, options.pose_facing),
-                },
-                Ok(_) => Reply::Failed {
-                    id,
-                    message: "the backend returned no result".into(),
-                },
-                Err(message) => Reply::Failed { id, message },
-            };
-            if !send(reply) {
-                return;
+        // The single transfer first: it is what the user is looking at.
+        let reply = if let Some(job) = pending.single.take() {
+            run_single(backend.as_mut(), job)
+        } else if let Some(b) = pending.batch.as_mut() {
+            let (reply, done) = run_chunk(backend.as_mut(), b);
+            if done {
+                pending.batch = None;
             }
+            reply
+        } else {
             continue;
-        }
-
-        if let Some(b) = batch.as_mut() {
-            let end = (b.next + BATCH_CHUNK).min(b.frames.len());
-            let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
-            let t = Instant::now();
-            let placed = match (b.facing.take(), chunk.first()) {
-                (Some(req), Some(first)) => {
-                    place(backend.as_mut(), &b.identity, first, &mut b.options, &req)
-                }
-                _ => Ok(()),
-            };
-            let reply = match placed.and_then(|()| {
-                transfer_with(backend.as_mut(), &b.identity, &chunk, &b.options)
-                    .map_err(|e| e.to_string())
-            }) {
-                Ok(out) => Reply::Frames {
-                    id: b.id,
-                    first: b.next,
-                    positions: out,
-                    elapsed: t.elapsed(),
-                },
-                Err(message) => Reply::Failed { id: b.id, message },
-            };
-            let failed = matches!(reply, Reply::Failed { .. });
-            b.next = end;
-            if failed || b.next >= b.frames.len() {
-                batch = None;
-            }
-            if !send(reply) {
-                return;
-            }
+        };
+        if !send(reply) {
+            return;
         }
     }
 }
