@@ -23,147 +23,185 @@ pub fn load_obj(path: &Path) -> Result<Mesh, MeshError> {
 pub fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh, MeshError> {
     let text = std::str::from_utf8(bytes)
         .map_err(|e| MeshError::parse(path, format!("not UTF-8 text: {e}")))?;
-    let mut positions: Vec<Vec3> = Vec::new();
-    let mut texcoords: Vec<f32> = Vec::new();
-    let mut normals: Vec<f32> = Vec::new();
-    let mut tris: Vec<[u32; 3]> = Vec::new();
-    let (mut corner_v, mut corner_t, mut corner_n) = (Vec::new(), Vec::new(), Vec::new());
-    let mut all_t = true;
-    let mut all_n = true;
-    let mut surface = Surface::default();
-    let mut current: Option<usize> = None;
-    let mut group_start = 0u32;
+    let mut r = ObjReader::default();
     for (ln, line) in text.lines().enumerate() {
         let bad = |m: &str| MeshError::parse(path, format!("line {}: {m}", ln + 1));
         let mut it = line.split_whitespace();
-        let floats = |it: std::str::SplitWhitespace, n: usize| -> Result<Vec<f32>, MeshError> {
-            let v: Vec<f32> = it
-                .take(n)
-                .map(|t| {
-                    t.parse::<f32>()
-                        .map_err(|_| bad(&format!("bad number {t:?}")))
-                })
-                .collect::<Result<_, _>>()?;
-            if v.len() < n.min(2) {
-                return Err(bad("too few coordinates"));
-            }
-            Ok(v)
-        };
         match it.next() {
             Some("v") => {
-                let v = floats(it, 3)?;
+                let v = floats(it, 3, &bad)?;
                 if v.len() < 3 {
                     return Err(bad("vertex needs 3 coordinates"));
                 }
-                positions.push(Vec3::new(v[0], v[1], v[2]));
+                r.positions.push(Vec3::new(v[0], v[1], v[2]));
             }
             Some("vt") => {
-                let v = floats(it, 2)?;
-                texcoords.extend_from_slice(&v[..2]);
+                let v = floats(it, 2, &bad)?;
+                r.texcoords.extend_from_slice(&v[..2]);
             }
             Some("vn") => {
-                let v = floats(it, 3)?;
+                let v = floats(it, 3, &bad)?;
                 if v.len() < 3 {
                     return Err(bad("normal needs 3 coordinates"));
                 }
-                normals.extend_from_slice(&v);
+                r.normals.extend_from_slice(&v);
             }
-            Some("f") => {
-                let mut face: Vec<(u32, Option<u32>, Option<u32>)> = Vec::new();
-                for tok in it {
-                    let mut parts = tok.split('/');
-                    let resolve =
-                        |s: Option<&str>, count: usize| -> Result<Option<u32>, MeshError> {
-                            match s {
-                                None | Some("") => Ok(None),
-                                Some(s) => {
-                                    let i: i64 =
-                                        s.parse().map_err(|_| bad(&format!("bad index {s:?}")))?;
-                                    let k = if i > 0 { i - 1 } else { count as i64 + i };
-                                    if i == 0 || k < 0 || k >= count as i64 {
-                                        return Err(bad(&format!(
-                                            "index {i} out of range (1..={count})"
-                                        )));
-                                    }
-                                    Ok(Some(k as u32))
-                                }
-                            }
-                        };
-                    let v = resolve(parts.next(), positions.len())?
-                        .ok_or_else(|| bad("face corner without a vertex index"))?;
-                    let t = resolve(parts.next(), texcoords.len() / 2)?;
-                    let n = resolve(parts.next(), normals.len() / 3)?;
-                    face.push((v, t, n));
-                }
-                if face.len() < 3 {
-                    return Err(bad(&format!(
-                        "face with {} corners is not a polygon",
-                        face.len()
-                    )));
-                }
-                for k in 1..face.len() - 1 {
-                    let c = [face[0], face[k], face[k + 1]];
-                    tris.push(c.map(|x| x.0));
-                    for (v, t, n) in c {
-                        corner_v.push(v);
-                        all_t &= t.is_some();
-                        all_n &= n.is_some();
-                        corner_t.push(t.unwrap_or(0));
-                        corner_n.push(n.unwrap_or(0));
-                    }
-                }
-            }
-            Some("usemtl") => {
-                let name = it.collect::<Vec<_>>().join(" ");
-                let m = match surface
-                    .materials
-                    .iter()
-                    .position(|m| m.name.as_deref() == Some(&name))
-                {
-                    Some(m) => m,
-                    None => {
-                        surface.materials.push(Material {
-                            name: Some(name),
-                            ..Material::default()
-                        });
-                        surface.materials.len() - 1
-                    }
-                };
-                surface.push_group(group_start, tris.len() as u32 - group_start, current);
-                group_start = tris.len() as u32;
-                current = Some(m);
-            }
+            Some("f") => r.face(it, &bad)?,
+            Some("usemtl") => r.use_material(it.collect::<Vec<_>>().join(" ")),
             Some("mtllib") => {
                 let name = it.collect::<Vec<_>>().join(" ");
                 if !name.is_empty() {
-                    surface.obj_mtllib = Some(path.parent().unwrap_or(Path::new("")).join(name));
+                    r.surface.obj_mtllib = Some(path.parent().unwrap_or(Path::new("")).join(name));
                 }
             }
             _ => {}
         }
     }
-    surface.push_group(group_start, tris.len() as u32 - group_start, current);
-    if surface.materials.is_empty() {
-        surface.groups.clear();
-    }
-    let nv = positions.len();
-    let mut mesh = Mesh {
-        positions,
-        triangles: tris,
-        normals: None,
-        uvs: None,
-        surface,
-    };
-    if all_t {
-        mesh.uvs = per_vertex::<2>(&texcoords, &corner_t, &corner_v, nv)
-            .map(|v| v.into_iter().map(Vec2::from).collect());
-    }
-    if all_n {
-        mesh.normals = per_vertex::<3>(&normals, &corner_n, &corner_v, nv)
-            .map(|v| v.into_iter().map(Vec3::from).collect());
-    }
+    let mesh = r.finish();
     mesh.check().map_err(|m| MeshError::invalid(path, m))?;
     Ok(mesh)
+}
+
+/// Up to `n` numbers of a line (at least `min(n, 2)`).
+fn floats(
+    it: std::str::SplitWhitespace,
+    n: usize,
+    bad: &impl Fn(&str) -> MeshError,
+) -> Result<Vec<f32>, MeshError> {
+    let v: Vec<f32> = it
+        .take(n)
+        .map(|t| {
+            t.parse::<f32>()
+                .map_err(|_| bad(&format!("bad number {t:?}")))
+        })
+        .collect::<Result<_, _>>()?;
+    if v.len() < n.min(2) {
+        return Err(bad("too few coordinates"));
+    }
+    Ok(v)
+}
+
+/// A 1-based (or negative, relative) OBJ index into a list of `count`, as 0-based; `None` when empty.
+fn resolve(
+    s: Option<&str>,
+    count: usize,
+    bad: &impl Fn(&str) -> MeshError,
+) -> Result<Option<u32>, MeshError> {
+    match s {
+        None | Some("") => Ok(None),
+        Some(s) => {
+            let i: i64 = s.parse().map_err(|_| bad(&format!("bad index {s:?}")))?;
+            let k = if i > 0 { i - 1 } else { count as i64 + i };
+            if i == 0 || k < 0 || k >= count as i64 {
+                return Err(bad(&format!("index {i} out of range (1..={count})")));
+            }
+            Ok(Some(k as u32))
+        }
+    }
+}
+
+/// What the lines read so far hold: the lists of the file, and per triangle corner the indices
+/// its `f` line gave (UVs and normals are resolved per vertex at the end).
+#[derive(Default)]
+struct ObjReader {
+    positions: Vec<Vec3>,
+    texcoords: Vec<f32>,
+    normals: Vec<f32>,
+    tris: Vec<[u32; 3]>,
+    corner_v: Vec<u32>,
+    corner_t: Vec<u32>,
+    corner_n: Vec<u32>,
+    /// Every corner so far had a UV / a normal index.
+    missing_t: bool,
+    missing_n: bool,
+    surface: Surface,
+    current: Option<usize>,
+    group_start: u32,
+}
+
+impl ObjReader {
+    /// An `f` line: its corners resolved, the polygon triangulated as a fan.
+    fn face(
+        &mut self,
+        it: std::str::SplitWhitespace,
+        bad: &impl Fn(&str) -> MeshError,
+    ) -> Result<(), MeshError> {
+        let mut face: Vec<(u32, Option<u32>, Option<u32>)> = Vec::new();
+        for tok in it {
+            let mut parts = tok.split('/');
+            let v = resolve(parts.next(), self.positions.len(), bad)?
+                .ok_or_else(|| bad("face corner without a vertex index"))?;
+            let t = resolve(parts.next(), self.texcoords.len() / 2, bad)?;
+            let n = resolve(parts.next(), self.normals.len() / 3, bad)?;
+            face.push((v, t, n));
+        }
+        if face.len() < 3 {
+            return Err(bad(&format!(
+                "face with {} corners is not a polygon",
+                face.len()
+            )));
+        }
+        for k in 1..face.len() - 1 {
+            let c = [face[0], face[k], face[k + 1]];
+            self.tris.push(c.map(|x| x.0));
+            for (v, t, n) in c {
+                self.corner_v.push(v);
+                self.missing_t |= t.is_none();
+                self.missing_n |= n.is_none();
+                self.corner_t.push(t.unwrap_or(0));
+                self.corner_n.push(n.unwrap_or(0));
+            }
+        }
+        Ok(())
+    }
+
+    /// A `usemtl` line: the triangles so far close a group; later ones use `name`.
+    fn use_material(&mut self, name: String) {
+        let surface = &mut self.surface;
+        let m = match surface
+            .materials
+            .iter()
+            .position(|m| m.name.as_deref() == Some(&name))
+        {
+            Some(m) => m,
+            None => {
+                surface.materials.push(Material {
+                    name: Some(name),
+                    ..Material::default()
+                });
+                surface.materials.len() - 1
+            }
+        };
+        let end = self.tris.len() as u32;
+        surface.push_group(self.group_start, end - self.group_start, self.current);
+        self.group_start = end;
+        self.current = Some(m);
+    }
+
+    fn finish(mut self) -> Mesh {
+        let end = self.tris.len() as u32;
+        self.surface
+            .push_group(self.group_start, end - self.group_start, self.current);
+        if self.surface.materials.is_empty() {
+            self.surface.groups.clear();
+        }
+        let nv = self.positions.len();
+        let uvs = (!self.missing_t)
+            .then(|| per_vertex::<2>(&self.texcoords, &self.corner_t, &self.corner_v, nv))
+            .flatten()
+            .map(|v| v.into_iter().map(Vec2::from).collect());
+        let normals = (!self.missing_n)
+            .then(|| per_vertex::<3>(&self.normals, &self.corner_n, &self.corner_v, nv))
+            .flatten()
+            .map(|v| v.into_iter().map(Vec3::from).collect());
+        Mesh {
+            positions: self.positions,
+            triangles: self.tris,
+            normals,
+            uvs,
+            surface: self.surface,
+        }
+    }
 }
 
 /// One attribute value per position, when every corner of a position uses the same value (the
