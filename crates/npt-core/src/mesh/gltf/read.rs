@@ -193,70 +193,68 @@ impl RawMesh {
         material_of: &mut Vec<(Option<usize>, usize)>,
         shared: &mut Vec<(usize, u32, usize)>,
     ) -> Result<(), MeshError> {
-        let reader = prim.reader(|b| src.buffer(b));
         // Primitives that share their POSITION accessor (one per material over one vertex array,
         // as npt and many exporters write) share vertices: append only their triangles.
-        let pos_accessor = prim
+        let positions = prim
             .get(&gltf::Semantic::Positions)
-            .map(|a| a.index())
             .ok_or_else(|| src.invalid("primitive has no POSITION data"))?;
-        let reuse = shared.iter().find(|(a, _, _)| *a == pos_accessor).copied();
-        let pos: Vec<Vec3> = match (reuse, prim.get(&gltf::Semantic::Positions)) {
-            (Some(_), _) => Vec::new(),
-            (None, Some(a)) => read_vec3(src, &a)?,
-            (None, None) => return Err(src.invalid("primitive has no POSITION data")),
+        let reuse = shared
+            .iter()
+            .find(|(a, _, _)| *a == positions.index())
+            .copied();
+        let pos: Vec<Vec3> = match reuse {
+            Some(_) => Vec::new(),
+            None => read_vec3(src, &positions)?,
         };
         let (base, n) = match reuse {
             Some((_, base, n)) => (base, n),
-            None => (self.positions.len() as u32, pos.len()),
+            None => {
+                let base = self.positions.len() as u32;
+                shared.push((positions.index(), base, pos.len()));
+                (base, pos.len())
+            }
         };
-        if reuse.is_none() {
-            shared.push((pos_accessor, base, n));
-        }
-        let idx: Vec<u32> = match reader.read_indices() {
-            Some(i) => i.into_u32().collect(),
-            None => (0..n as u32).collect(),
-        };
-        if let Some(&bad) = idx.iter().find(|&&i| i as usize >= n) {
-            return Err(src.invalid(format!("index {bad} out of range for {n} vertices")));
-        }
-        let tris: Vec<[u32; 3]> = match prim.mode() {
-            Mode::Triangles => idx.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
-            Mode::TriangleStrip => (2..idx.len())
-                .map(|k| {
-                    if k % 2 == 0 {
-                        [idx[k - 2], idx[k - 1], idx[k]]
-                    } else {
-                        [idx[k - 1], idx[k - 2], idx[k]]
-                    }
-                })
-                .collect(),
-            _ => (2..idx.len())
-                .map(|k| [idx[0], idx[k - 1], idx[k]])
-                .collect(),
-        };
-        // Material: one entry per source material, in first-use order.
-        // Materials: one entry per source material, in first-use order; none for the default one.
-        let material = match prim.material().index() {
-            None => None,
-            Some(key) => Some(match material_of.iter().find(|(k, _)| *k == Some(key)) {
-                Some(&(_, m)) => m,
-                None => {
-                    let m = convert_material(src, &prim.material());
-                    self.surface.materials.push(m);
-                    material_of.push((Some(key), self.surface.materials.len() - 1));
-                    self.surface.materials.len() - 1
-                }
-            }),
-        };
+        let tris = triangles(src, prim, n)?;
+        let material = self.material_of(src, prim, material_of);
         let first = self.triangles.len() as u32;
         self.surface.push_group(first, tris.len() as u32, material);
         self.triangles
             .extend(tris.into_iter().map(|t| t.map(|i| i + base)));
-        if reuse.is_some() {
-            return Ok(());
+        if reuse.is_none() {
+            self.append_vertex_attributes(src, prim, n)?;
+            self.positions.extend(pos);
         }
+        Ok(())
+    }
 
+    /// The mesh's material index for the primitive's material: one entry per source material, in
+    /// first-use order; none for the default material.
+    fn material_of(
+        &mut self,
+        src: &Source,
+        prim: &gltf::Primitive,
+        material_of: &mut Vec<(Option<usize>, usize)>,
+    ) -> Option<usize> {
+        let key = prim.material().index()?;
+        if let Some(&(_, m)) = material_of.iter().find(|(k, _)| *k == Some(key)) {
+            return Some(m);
+        }
+        self.surface
+            .materials
+            .push(convert_material(src, &prim.material()));
+        let m = self.surface.materials.len() - 1;
+        material_of.push((Some(key), m));
+        Some(m)
+    }
+
+    /// Normals, UVs, skin influences and morph target offsets of `n` new vertices.
+    fn append_vertex_attributes(
+        &mut self,
+        src: &Source,
+        prim: &gltf::Primitive,
+        n: usize,
+    ) -> Result<(), MeshError> {
+        let reader = prim.reader(|b| src.buffer(b));
         let normals = match prim.get(&gltf::Semantic::Normals) {
             Some(a) => Some(read_vec3(src, &a)?),
             None => None,
@@ -294,7 +292,6 @@ impl RawMesh {
                 t.extend(std::iter::repeat_n(Vec3::ZERO, n));
             }
         }
-        self.positions.extend(pos);
         Ok(())
     }
 
@@ -416,6 +413,33 @@ impl RawMesh {
                 .collect(),
         ))
     }
+}
+
+/// The primitive's triangles over its `n` vertices (indices checked; strips and fans unrolled).
+fn triangles(src: &Source, prim: &gltf::Primitive, n: usize) -> Result<Vec<[u32; 3]>, MeshError> {
+    let reader = prim.reader(|b| src.buffer(b));
+    let idx: Vec<u32> = match reader.read_indices() {
+        Some(i) => i.into_u32().collect(),
+        None => (0..n as u32).collect(),
+    };
+    if let Some(&bad) = idx.iter().find(|&&i| i as usize >= n) {
+        return Err(src.invalid(format!("index {bad} out of range for {n} vertices")));
+    }
+    Ok(match prim.mode() {
+        Mode::Triangles => idx.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+        Mode::TriangleStrip => (2..idx.len())
+            .map(|k| {
+                if k % 2 == 0 {
+                    [idx[k - 2], idx[k - 1], idx[k]]
+                } else {
+                    [idx[k - 1], idx[k - 2], idx[k]]
+                }
+            })
+            .collect(),
+        _ => (2..idx.len())
+            .map(|k| [idx[0], idx[k - 1], idx[k]])
+            .collect(),
+    })
 }
 
 fn push_optional<T>(acc: &mut Option<Vec<T>>, data: Option<Vec<T>>, n: usize) {
