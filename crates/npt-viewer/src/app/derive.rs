@@ -72,26 +72,35 @@ impl ViewerApp {
     /// The facing control of the pose (`slot` POSE) or identity: re-runs the transfer and
     /// reframes the views.
     pub fn set_facing(&mut self, slot: usize, choice: FacingChoice) {
-        let current = if slot == POSE {
-            &mut self.settings.pose_facing
-        } else {
-            &mut self.settings.identity_facing
-        };
-        if *current != choice {
-            *current = choice;
-            self.refresh_inputs(false);
-            self.fit_pending = true;
-        }
+        self.set_frame_choice(choice, |s| {
+            if slot == POSE {
+                &mut s.pose_facing
+            } else {
+                &mut s.identity_facing
+            }
+        });
     }
 
     /// The up-axis control of the pose (`slot` POSE) or identity: the network was trained Z up,
     /// so a changed axis re-runs the transfer; the views are reframed in the new axis.
     pub fn set_up(&mut self, slot: usize, choice: UpChoice) {
-        let current = if slot == POSE {
-            &mut self.settings.pose_up
-        } else {
-            &mut self.settings.identity_up
-        };
+        self.set_frame_choice(choice, |s| {
+            if slot == POSE {
+                &mut s.pose_up
+            } else {
+                &mut s.identity_up
+            }
+        });
+    }
+
+    /// A per-input placement setting (up axis, facing): when it changes, the inputs are redone
+    /// and the views reframed.
+    fn set_frame_choice<T: PartialEq>(
+        &mut self,
+        choice: T,
+        field: impl FnOnce(&mut super::Settings) -> &mut T,
+    ) {
+        let current = field(&mut self.settings);
         if *current != choice {
             *current = choice;
             self.refresh_inputs(false);
