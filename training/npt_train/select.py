@@ -5,7 +5,8 @@
 Training validates on 16 pairs every few hundred steps, which is noisy (+-5 x 1e-4 between
 neighbouring checkpoints here); this scores candidates on `--pairs` other validation pairs
 (validation identities in train_ext poses, drawn from a different seed) and prints the mean PMD x 1e-4
-of each, best first.
+of each and its mean edge-length distortion against the identity (as `npt eval` reports it), best
+first by PMD.
 """
 
 from __future__ import annotations
@@ -40,9 +41,11 @@ def main(argv=None) -> int:
             raise SystemExit(f"{w}: no config in the file's metadata")
         model = NPT(config)
         model.load_state_dict(state)
-        scores.append((validate(model, kit, pairs, torch.device("cpu")), w, prov.get("steps")))
-    for v, w, steps in sorted(scores, key=lambda s: s[0]):
-        print(f"{v:9.3f}  step {steps}  {w}")
+        pmd, distortion = validate(model, kit, pairs, torch.device("cpu"))
+        scores.append((pmd, distortion, w, prov.get("steps")))
+    print("PMD x1e-4  edge distortion")
+    for v, ed, w, steps in sorted(scores, key=lambda s: s[0]):
+        print(f"{v:9.3f}  {ed:9.4f}  step {steps}  {w}")
     return 0
 
 

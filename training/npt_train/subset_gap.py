@@ -40,7 +40,7 @@ def main(argv=None) -> int:
     model.load_state_dict(state)
     pairs = validation_pairs(kit, a.pairs, seed=a.seed)
     for size in (int(s) for s in a.sizes.split(",")):
-        v = validate(model, kit, pairs, torch.device("cpu"), pose_subset=size or None)
+        v, _ = validate(model, kit, pairs, torch.device("cpu"), pose_subset=size or None)
         print(f"pose vertices {size or kit.vertex_count:6d}: val PMD x1e-4 {v:8.3f}", flush=True)
     return 0
 

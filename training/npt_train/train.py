@@ -109,8 +109,10 @@ def validation_pairs(kit: BodyKit, n: int, seed: int):
 
 
 @torch.no_grad()
-def validate(model: NPT, kit: BodyKit, pairs, device, pose_subset: int | None = None) -> float:
-    """Mean PMD (reference definition) x 1e-4 on full-resolution meshes with shuffled vertex orders.
+def validate(model: NPT, kit: BodyKit, pairs, device, pose_subset: int | None = None) -> tuple[float, float]:
+    """Mean PMD (reference definition) x 1e-4 on full-resolution meshes with shuffled vertex orders, and
+    the mean edge-length distortion of the results against their identity meshes (`npt eval`'s
+    `*_edge_distortion`: mean over unique edges of |len_result / len_identity - 1|).
 
     `pose_subset` keeps only that many random vertices of the pose mesh (the identity stays whole): how
     training sees pose meshes, to measure what the subset does to the max-pooled pose code.
@@ -118,7 +120,8 @@ def validate(model: NPT, kit: BodyKit, pairs, device, pose_subset: int | None = 
     model.eval()
     rot, tr = kit.pose_sets["train_ext"]
     g = torch.Generator().manual_seed(123)
-    total = 0.0
+    edges = unique_edges(kit.faces)
+    total, distortion = 0.0, 0.0
     for ident, other, p_id, p_tgt in pairs:
         m = kit.pose(torch.tensor([ident, other, ident]), rot[[p_id, p_tgt, p_tgt]], tr[[p_id, p_tgt, p_tgt]])
         m = m - bbox_center(m)
@@ -130,8 +133,23 @@ def validate(model: NPT, kit: BodyKit, pairs, device, pose_subset: int | None = 
         pred = model(pose.T[None].to(device), idm.T[None].to(device))[0].T.cpu()
         pred = pred - bbox_center(pred)
         total += float(((pred - gt) ** 2).mean())
+        unshuffled = torch.empty_like(pred)
+        unshuffled[pi] = pred
+        distortion += edge_distortion(unshuffled, m[0], edges)
     model.train()
-    return total / len(pairs) * 1e4
+    return total / len(pairs) * 1e4, distortion / len(pairs)
+
+
+def unique_edges(faces: torch.Tensor) -> torch.Tensor:
+    """[E, 2] vertex pairs, each edge of the triangles once."""
+    e = torch.cat([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]).sort(dim=1).values
+    return torch.unique(e, dim=0)
+
+
+def edge_distortion(result: torch.Tensor, identity: torch.Tensor, edges: torch.Tensor) -> float:
+    lr = (result[edges[:, 0]] - result[edges[:, 1]]).norm(dim=1)
+    li = (identity[edges[:, 0]] - identity[edges[:, 1]]).norm(dim=1).clamp_min(1e-12)
+    return float((lr / li - 1).abs().mean())
 
 
 def main(argv=None):
@@ -198,7 +216,7 @@ def main(argv=None):
         save_weights(model, config, path, prov)
 
     if args.export:
-        v = validate(model, kit, val_pairs, device)
+        v, _ = validate(model, kit, val_pairs, device)
         export(args.export, v)
         print(f"exported step {step} (val PMD x1e-4 {v:.3f}) to {args.export}", flush=True)
         return
@@ -210,7 +228,7 @@ def main(argv=None):
     log = open(log_path, "a", newline="")
     writer = csv.writer(log)
     if new_log:
-        writer.writerow(["step", "elapsed_s", "samples_per_s", "loss", "rec", "edge", "lr", "val_pmd_e4"])
+        writer.writerow(["step", "elapsed_s", "samples_per_s", "loss", "rec", "edge", "lr", "val_pmd_e4", "val_edge"])
 
     t_start = time.time() - elapsed
     t_log, samples = time.time(), 0
@@ -242,10 +260,10 @@ def main(argv=None):
         acc[2] += float(edge.detach())
         acc[3] += 1
         elapsed = time.time() - t_start
-        val = ""
+        val, val_edge = "", ""
         if step % args.val_every == 0 or step == args.steps:
-            v = validate(model, kit, val_pairs, device)
-            val = f"{v:.4f}"
+            v, ed = validate(model, kit, val_pairs, device)
+            val, val_edge = f"{v:.4f}", f"{ed:.4f}"
             if v < best:
                 best = v
                 export(run / "best.safetensors", v)
@@ -253,7 +271,7 @@ def main(argv=None):
             now = time.time()
             n = max(acc[3], 1)
             row = [step, f"{elapsed:.1f}", f"{samples / (now - t_log):.2f}", f"{acc[0] / n:.6g}",
-                   f"{acc[1] / n:.6g}", f"{acc[2] / n:.6g}", f"{lr_at(step, args):.3g}", val]
+                   f"{acc[1] / n:.6g}", f"{acc[2] / n:.6g}", f"{lr_at(step, args):.3g}", val, val_edge]
             writer.writerow(row)
             log.flush()
             print(" ".join(map(str, row)), flush=True)

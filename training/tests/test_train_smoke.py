@@ -51,3 +51,23 @@ def test_resume_continues_and_export_describes_the_run(tmp_path):
     state, config, prov = load_weights(tmp_path / "last.safetensors")
     assert prov["steps"] == 4 and prov["subset_vertices"] == 64 and config.encoder_widths == [8, 8, 8]
     assert prov["val_pmd_e4"] > 0
+    # Validation rows carry the edge distortion of the results, a figure between 0 and a few.
+    rows = [line.split(",") for line in (run / "log.csv").read_text().splitlines()]
+    assert rows[0][-1] == "val_edge"
+    assert all(0 < float(r[-1]) < 10 for r in rows[1:] if r[-1])
+
+
+def test_edge_distortion_is_zero_for_the_identity_and_the_stretch_of_a_scaled_copy():
+    from npt_train.train import edge_distortion, unique_edges
+
+    faces = torch.tensor([[0, 1, 2], [0, 2, 3]])
+    edges = unique_edges(faces)
+    assert edges.tolist() == [[0, 1], [0, 2], [0, 3], [1, 2], [2, 3]]  # the shared edge 0-2 once
+    quad = torch.tensor([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    assert edge_distortion(quad, quad, edges) == 0.0
+    assert abs(edge_distortion(quad * 1.25, quad, edges) - 0.25) < 1e-6
+    # Moving corner 3 to (0, 2, 0) stretches 2-3 to sqrt(2) and 0-3 to 2; 0-1, 0-2, 1-2 keep their lengths.
+    moved = quad.clone()
+    moved[3] = torch.tensor([0.0, 2, 0])
+    expected = ((2**0.5 - 1) + (2 - 1)) / 5
+    assert abs(edge_distortion(moved, quad, edges) - expected) < 1e-6

@@ -92,42 +92,73 @@ impl FacingChoice {
     }
 }
 
-/// What [`detect_facing`] chose, with the figures it chose by.
+/// What [`detect_facing`] chose, with the figures it chose by (one scored candidate pair).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FacingFound {
     pub identity: Facing,
     pub pose: Facing,
-    /// Edge-length distortion of the chosen candidate's result against the identity (sample).
+    /// Edge-length distortion of the candidate's result against the identity (sample).
     pub edge_distortion: f64,
-    /// Its mean surface distance to the pose mesh over the pose's height (sample).
+    /// The result's mean surface distance to the pose mesh over the pose's height (sample).
     pub pose_distance: f64,
+    /// Self-transfer error of the identity turned this way (see [`self_transfer_error`]).
+    pub identity_self: f64,
+    /// Self-transfer error of the pose mesh turned this way.
+    pub pose_self: f64,
+}
+
+impl FacingFound {
+    /// What the identity's facing is chosen by (lower is better), for one pose candidate.
+    pub fn identity_score(&self) -> f64 {
+        product(self.edge_distortion, self.identity_self)
+    }
+
+    /// What the pose's facing is chosen by (lower is better).
+    pub fn pose_score(&self) -> f64 {
+        product(self.pose_distance, self.pose_self)
+    }
+}
+
+/// `a * b` for figures in [0, +inf]; 0 x inf counts as unusable (+inf), never NaN.
+fn product(a: f64, b: f64) -> f64 {
+    let p = a * b;
+    if p.is_nan() {
+        f64::INFINITY
+    } else {
+        p
+    }
 }
 
 /// How much better a turned candidate must score than the files' own convention to be chosen: a
-/// body that faces the convention keeps it unless the network clearly says otherwise. Measured on a kit
-/// pair, the right pose facing scores 0.54-0.66x the wrong ones on pose distance; the right
-/// identity facing 0.73x (tiny model) and 0.81x (1.56 M model, mid-training) its 180-degree turn on
-/// mean edge distortion, and about 0.6x the sideways turns.
+/// body that faces the convention keeps it unless the network clearly says otherwise. The scores
+/// are products of two figures; on 30 kit meshes per benchmark set turned every quarter way
+/// (`crates/npt-runtime/examples/facing_scores.rs` prints them for any pair), the right facing's
+/// self-transfer error alone is a median 0.15-0.25x the best wrong one's on seen and unseen poses
+/// and 0.5-0.7x on the wide set's extreme ones; the surface distance alone separates far less
+/// (median 0.57-0.71x, 0.8x on the wide set).
 pub const FACING_MARGIN: f64 = 0.9;
 
 /// Triangles of the identity sample the candidates are scored on (about 1,500 vertices), and pose
 /// vertices they see. The network was trained on 1,024-vertex subsets (its statistics and max-pool
 /// are estimated from them), so a sample of this size ranks candidates as the whole mesh would, at a
-/// fraction of the cost: 16 candidates cost about as much as 2 full transfers of a kit body.
+/// fraction of the cost: 16 candidates and 8 self-transfers cost about as much as 3 full transfers
+/// of a kit body.
 pub const SAMPLE_TRIANGLES: usize = 512;
 pub const SAMPLE_POSE_VERTICES: usize = 2048;
 
-/// Finds the facings (of the sides set to `Auto`) whose transfer is most plausible. Every candidate
-/// pair of quarter turns runs through the network on a sample of the meshes (every pose candidate in
-/// one batch per identity candidate: 4 calls at most) and is scored by two figures that need no
-/// ground truth, each deciding the side it sees: a wrongly turned pose gives a body that is not in
-/// the pose's pose, so the pose's facing is the one whose result lies closest to the pose mesh's
-/// surface; a wrongly turned identity gives a torn body, so the identity's facing is the one whose
-/// results (mean over the pose candidates) keep the identity's edge lengths best. (A wrong pose facing
-/// changes the edge figure little, and a wrong identity facing the surface figure little.) Either
-/// side keeps the files' convention unless a turn beats it by [`FACING_MARGIN`]. Meshes are placed
-/// (centred, scaled) from their full point sets, as the real transfer does; `pose` is one frame (for
-/// an animation, its first).
+/// Finds the facings (of the sides set to `Auto`) whose transfer is most plausible, by figures that
+/// need no ground truth. The network only knows bodies that face its front, so a mesh turned the
+/// wrong way is out of its range, and two things show it:
+/// - **Self-transfer.** A mesh given as both pose and identity should come back unchanged; turned
+///   wrongly, it comes back changed (a torn or differently posed body). This is each side's
+///   strongest evidence.
+/// - **The transfer itself.** A wrongly turned pose gives a body that is not in the pose's pose (its
+///   result lies further from the pose mesh's surface); a wrongly turned identity gives a torn body
+///   (its results keep the identity's edge lengths worse, averaged over the pose candidates).
+///
+/// Each side is chosen by the product of its two figures, and keeps the files' convention unless a
+/// turn beats it by [`FACING_MARGIN`]. Meshes are placed (centred, scaled) from their full point
+/// sets, as the real transfer does; `pose` is one frame (for an animation, its first).
 pub fn detect_facing(
     backend: &mut dyn Backend,
     identity: &[Vec3],
@@ -137,6 +168,32 @@ pub fn detect_facing(
     identity_choice: FacingChoice,
     pose_choice: FacingChoice,
 ) -> Result<FacingFound, BackendError> {
+    let scored = score_facings(
+        backend,
+        identity,
+        triangles,
+        pose,
+        opts,
+        identity_choice,
+        pose_choice,
+    )?;
+    pick_facing(&scored, identity_choice, pose_choice)
+        .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))
+}
+
+/// Every candidate pair of facings (of the sides set to `Auto`) with its figures, in
+/// identity-major order: what [`detect_facing`] chooses from, for tools that show the evidence.
+/// Network calls: one per candidate of each side for the self-transfers, and one per identity
+/// candidate for the transfers (all pose candidates in its batch).
+pub fn score_facings(
+    backend: &mut dyn Backend,
+    identity: &[Vec3],
+    triangles: &[[u32; 3]],
+    pose: &[Vec3],
+    opts: &TransferOptions,
+    identity_choice: FacingChoice,
+    pose_choice: FacingChoice,
+) -> Result<Vec<FacingFound>, BackendError> {
     let candidates = |c: FacingChoice| c.known().map_or(Facing::ALL.to_vec(), |f| vec![f]);
     let (id_points, id_triangles) = face_sample(identity, triangles, SAMPLE_TRIANGLES);
     if id_triangles.is_empty() {
@@ -149,41 +206,93 @@ pub fn detect_facing(
     let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
     let pose_facings = candidates(pose_choice);
-    // The pose's candidates do not depend on the identity's: placed once, run with each identity.
+    // The pose's candidates do not depend on the identity's: placed and self-transferred once.
     let pose_nets: Vec<Vec<Vec3>> = pose_facings
         .iter()
         .map(|&pf| finite_in_network(pose_place.facing(pf).to_network(&pose_points), "pose"))
         .collect::<Result<_, _>>()?;
+    let pose_selfs: Vec<f64> = pose_nets
+        .iter()
+        .map(|p| self_transfer_error(backend, p))
+        .collect::<Result<_, _>>()?;
     let refs: Vec<&[Vec3]> = pose_nets.iter().map(Vec::as_slice).collect();
-    let pose_default = pose_choice.or_convention();
-    // Per identity candidate: its best pose candidate (by distance to the pose mesh), and its own
-    // score, the mean edge distortion over every pose candidate (steadier than one result's).
-    let mut per_identity: Vec<(FacingFound, f64)> = Vec::with_capacity(4);
+    let mut scored = Vec::with_capacity(16);
     for idf in candidates(identity_choice) {
         let id_net = finite_in_network(id_place.facing(idf).to_network(&id_points), "identity")?;
+        let identity_self = self_transfer_error(backend, &id_net)?;
         let outs = backend.forward(&id_net, &refs)?;
-        let scored: Vec<FacingFound> = pose_facings
+        for (((&pf, out), pose_net), &pose_self) in pose_facings
             .iter()
             .zip(&outs)
             .zip(&pose_nets)
-            .map(|((&pf, out), pose_net)| FacingFound {
+            .zip(&pose_selfs)
+        {
+            scored.push(FacingFound {
                 identity: idf,
                 pose: pf,
                 // Edge ratios do not change with the placement's scale: the network frame will do.
                 edge_distortion: finite_or_inf(edge_distortion(&id_triangles, out, &id_net)),
                 pose_distance: finite_or_inf(Some(relative_surface_distance(out, pose_net))),
-            })
+                identity_self,
+                pose_self,
+            });
+        }
+    }
+    Ok(scored)
+}
+
+/// How much the network changes a mesh given as both its pose and its identity: the mean squared
+/// difference (bounding-box centres aligned, as PMD does) over the squared height. 0 for a perfect
+/// network on any body it knows; `+inf` when the result is not finite.
+pub fn self_transfer_error(
+    backend: &mut dyn Backend,
+    points: &[Vec3],
+) -> Result<f64, BackendError> {
+    let out = backend.forward(points, &[points])?;
+    let Some(out) = out.first() else {
+        return Ok(f64::INFINITY);
+    };
+    let (lo, hi) = crate::normalize::bounds(points);
+    let (olo, ohi) = crate::normalize::bounds(out);
+    let shift = (olo + ohi) * 0.5 - (lo + hi) * 0.5;
+    let height = f64::from((hi - lo).z).max(1e-6);
+    let sum: f64 = out
+        .iter()
+        .zip(points)
+        .map(|(o, p)| f64::from((*o - shift).distance_squared(*p)))
+        .sum();
+    Ok(finite_or_inf(Some(
+        sum / points.len().max(1) as f64 / (height * height),
+    )))
+}
+
+/// The choice among scored candidates: per identity candidate, its best pose candidate by
+/// [`FacingFound::pose_score`], and its own score, [`FacingFound::identity_score`] averaged over
+/// every pose candidate (steadier than one result's); then the best identity candidate.
+fn pick_facing(
+    scored: &[FacingFound],
+    identity_choice: FacingChoice,
+    pose_choice: FacingChoice,
+) -> Option<FacingFound> {
+    let pose_default = pose_choice.or_convention();
+    let mut per_identity: Vec<(FacingFound, f64)> = Vec::with_capacity(4);
+    for idf in Facing::ALL {
+        let of_idf: Vec<FacingFound> = scored
+            .iter()
+            .copied()
+            .filter(|f| f.identity == idf)
             .collect();
+        if of_idf.is_empty() {
+            continue;
+        }
         let identity_score =
-            scored.iter().map(|f| f.edge_distortion).sum::<f64>() / scored.len().max(1) as f64;
-        if let Some(best) = choose(&scored, |f| f.pose == pose_default, |f| f.pose_distance) {
+            of_idf.iter().map(FacingFound::identity_score).sum::<f64>() / of_idf.len() as f64;
+        if let Some(best) = choose(&of_idf, |f| f.pose == pose_default, FacingFound::pose_score) {
             per_identity.push((*best, identity_score));
         }
     }
     let identity_default = identity_choice.or_convention();
-    choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1)
-        .map(|f| f.0)
-        .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))
+    choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1).map(|f| f.0)
 }
 
 /// The item with the lowest `score`, unless the default one is within [`FACING_MARGIN`] of it.
@@ -278,5 +387,128 @@ mod tests {
             assert_eq!(Facing::parse(f.name()), Some(f));
         }
         assert_eq!(Facing::parse("+y"), None);
+    }
+
+    /// A tube standing on Z with a nose on its front (-Y) and 3 extra ridges so no turn looks alike.
+    fn body(width: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+        const RINGS: u32 = 24;
+        const AROUND: u32 = 16;
+        let mut points = Vec::new();
+        for k in 0..RINGS {
+            for j in 0..AROUND {
+                // j = 0 looks along -Y.
+                let t =
+                    -std::f32::consts::FRAC_PI_2 + j as f32 * std::f32::consts::TAU / AROUND as f32;
+                let r = match j {
+                    0 if k == RINGS - 3 => 0.45, // the nose
+                    0 => 0.2,
+                    4 | 8 | 12 => 0.15 + 0.0025 * j as f32,
+                    _ => 0.14,
+                };
+                points.push(Vec3::new(
+                    width * r * t.cos(),
+                    r * t.sin(),
+                    1.7 * k as f32 / (RINGS - 1) as f32,
+                ));
+            }
+        }
+        let mut triangles = Vec::new();
+        for k in 0..RINGS - 1 {
+            for j in 0..AROUND {
+                let (a, b) = (k * AROUND + j, k * AROUND + (j + 1) % AROUND);
+                triangles.push([a, b, b + AROUND]);
+                triangles.push([a, b + AROUND, a + AROUND]);
+            }
+        }
+        (points, triangles)
+    }
+
+    /// Where a test body's nose points from the vertical through its centroid.
+    fn nose(points: &[Vec3]) -> Vec3 {
+        let c = points.iter().copied().sum::<Vec3>() / points.len().max(1) as f32;
+        let horizontal = |p: &Vec3| (*p - c).truncate().length();
+        points
+            .iter()
+            .max_by(|a, b| horizontal(a).total_cmp(&horizontal(b)))
+            .map_or(Vec3::ZERO, |p| *p - c)
+    }
+
+    /// Stands in for a network that only knows front-facing identities and follows any pose: an
+    /// identity whose nose looks along -Y comes back turned the way the pose's nose looks, any other
+    /// is torn (stretched along X). Every pose candidate then gives a result as close to its pose,
+    /// so only the pose's self-transfer (a torn body when the pose, as identity, is turned wrongly)
+    /// tells the pose's facing.
+    struct FrontOnly;
+
+    impl Backend for FrontOnly {
+        fn describe(&self) -> String {
+            "front-only".into()
+        }
+
+        fn forward(
+            &mut self,
+            identity: &[Vec3],
+            poses: &[&[Vec3]],
+        ) -> Result<Vec<Vec<Vec3>>, BackendError> {
+            let n = nose(identity);
+            let knows = n.y < -n.x.abs();
+            Ok(poses
+                .iter()
+                .map(|pose| {
+                    let to = nose(pose);
+                    let turns = (0..4u8)
+                        .max_by(|&a, &b| {
+                            let along = |k| quarter_turns(Vec3::NEG_Y, k).dot(to);
+                            along(a).total_cmp(&along(b))
+                        })
+                        .unwrap_or(0);
+                    identity
+                        .iter()
+                        .map(|&p| {
+                            let p = if knows {
+                                p
+                            } else {
+                                Vec3::new(p.x * 1.5, p.y, p.z)
+                            };
+                            quarter_turns(p, turns)
+                        })
+                        .collect()
+                })
+                .collect())
+        }
+    }
+
+    #[test]
+    fn each_side_gets_the_facing_whose_self_transfer_comes_back_unchanged() {
+        let (identity, triangles) = body(1.0);
+        let (pose, _) = body(1.3);
+        let opts = TransferOptions::default();
+        for (idf, pf) in [
+            (Facing::PlusZ, Facing::PlusZ),
+            (Facing::PlusX, Facing::MinusX),
+            (Facing::MinusZ, Facing::PlusX),
+            (Facing::MinusX, Facing::MinusZ),
+        ] {
+            // A body facing `f` in its file, made from the front-facing one.
+            let facing = |points: &[Vec3], f: Facing| -> Vec<Vec3> {
+                points
+                    .iter()
+                    .map(|&p| quarter_turns(p, 4 - f.turns()))
+                    .collect()
+            };
+            let found = detect_facing(
+                &mut FrontOnly,
+                &facing(&identity, idf),
+                &triangles,
+                &facing(&pose, pf),
+                &opts,
+                FacingChoice::Auto,
+                FacingChoice::Auto,
+            )
+            .unwrap();
+            assert_eq!((found.identity, found.pose), (idf, pf));
+            assert_eq!(found.identity_self, 0.0);
+            assert_eq!(found.pose_self, 0.0);
+        }
     }
 }
