@@ -1,6 +1,6 @@
 """Train as you infer? Validation PMD of a model against the size of the pose mesh it is given.
 
-    python -m npt_train.subset_gap assets/weights/npt-tiny-maxpool.safetensors --sizes 512,1024,2048,4096,0
+    python -m npt_train.subset_gap assets/weights/npt-mid-maxpool.safetensors --sizes 512,1024,2048,4096,0
 
 Training feeds the network random vertex subsets (1,024 by default) of the pose mesh; inference feeds the
 whole mesh (13,718 kit vertices). In the max-pool variant the pose code is a maximum over the pose

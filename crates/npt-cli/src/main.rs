@@ -17,7 +17,7 @@ use std::process::ExitCode;
     long_about = "Neural Pose Transfer (Wang et al., CVPR 2020) on any GPU through wgpu, or on the CPU.\n\
                   The pose mesh and the identity mesh need no correspondence and may have any vertex \
                   order; the result has the identity's vertices, faces and UVs, in the pose.",
-    after_help = "Examples:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o out.obj\n  npt transfer --pose assets/samples/pose_animation.glb --identity assets/samples/identity.obj -o animated.glb\n  npt batch --identity assets/samples/identity.obj --poses poses/ -o out/ --shard 0/4\n  npt info assets/weights/npt-tiny-maxpool.safetensors\n  npt eval --json\n  npt bench --config paper --vertices 6890 --batch 1 --json"
+    after_help = "Examples:\n  npt transfer --pose assets/samples/pose.obj --identity assets/samples/identity.obj -o out.obj\n  npt transfer --pose assets/samples/pose_animation.glb --identity assets/samples/identity.obj -o animated.glb\n  npt batch --identity assets/samples/identity.obj --poses poses/ -o out/ --shard 0/4\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt eval --json\n  npt bench --config paper --vertices 6890 --batch 1 --json"
 )]
 struct Cli {
     #[command(subcommand)]

@@ -5,13 +5,14 @@ use npt_core::{Variant, Weights};
 use std::path::{Path, PathBuf};
 
 /// The shipped model the tools use by default (the best one in `assets/weights/`).
-pub const DEFAULT_WEIGHTS: &str = "npt-tiny-maxpool.safetensors";
+pub const DEFAULT_WEIGHTS: &str = "npt-mid-maxpool.safetensors";
 
 /// Edge-length distortion of a result against its identity mesh above which the apps warn that the
-/// result is implausible. The shipped model scores 0.27-0.28 on the kit benchmark (`npt eval`,
-/// `*_edge_distortion`; the ground truth 0.02-0.04) and a kit identity given the wrong facing 0.51
-/// (`crates/npt-cli/tests/facing.rs`); an earlier session measured 0.28-0.32 on bodies from other
-/// sources and 1.58 on a sideways character. 1.5x the benchmark's worst set lies between.
+/// result is implausible. The shipped model scores 0.30-0.32 on the kit benchmark (`npt eval`,
+/// `*_edge_distortion`, `docs/eval_mid_maxpool.json`; the ground truth 0.02-0.04, the previous tiny
+/// model 0.27-0.28); a kit identity given the wrong facing scores above it (asserted in
+/// `crates/npt-cli/tests/facing.rs`), and an earlier session measured 1.58 on a sideways
+/// character. 1.4x the benchmark's worst set.
 pub const DISTORTION_WARNING: f64 = 0.45;
 
 /// The sentence the apps show when a result's edge distortion is above [`DISTORTION_WARNING`].

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 /// materials and animations (the names `--mesh` and `--animation` take).
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  npt info assets/weights/npt-tiny-maxpool.safetensors\n  npt info assets/samples/pose_animation.glb"
+    after_help = "Examples:\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt info assets/samples/pose_animation.glb"
 )]
 pub struct Args {
     /// Weights file (safetensors), or a mesh file (.obj, .gltf, .glb).
