@@ -13,6 +13,7 @@ use npt_core::mesh::{
     PoseSequence,
 };
 use npt_core::metrics::edge_distortion;
+use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::transfer::{output_mesh, transfer_with, TransferOptions, UpAxis};
 use npt_core::Backend;
 use std::path::{Path, PathBuf};
@@ -29,6 +30,17 @@ pub struct JobArgs {
     /// file), none for single meshes and --split frames.
     #[arg(long, value_enum)]
     pub compress: Option<CompressArg>,
+    /// Write the network's raw result, without the refinement that gives it the identity's surface
+    /// back (as rigid as possible onto the identity's edges; `npt_core::refine`). The raw result
+    /// is ragged edge by edge: edge-length distortion about 0.3 on the kit benchmark against the
+    /// refined 0.05 and the ground truth's 0.02-0.04.
+    #[arg(long)]
+    pub no_refine: bool,
+    /// The refinement's length, as a fraction of the square root of the identity's surface area
+    /// (the default is 0.19 m on a 1.7 m body): shape detail shorter than this comes from the
+    /// identity mesh, longer from the network.
+    #[arg(long, default_value_t = DEFAULT_SMOOTHING, value_name = "FRACTION")]
+    pub smoothing: f64,
     #[command(flatten)]
     pub model: ModelArgs,
     #[command(flatten)]
@@ -60,7 +72,8 @@ pub struct Transferred {
     pub identity_facing: Facing,
     pub pose_facing: Facing,
     /// Edge-length distortion of the first result against the identity mesh (a plausibility
-    /// figure that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`).
+    /// figure that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), taken before
+    /// the refinement, which would hide a wrong facing or a mesh that is not a body.
     pub edge_distortion: Option<f64>,
 }
 
@@ -96,6 +109,8 @@ pub struct Converter {
     pub batch: usize,
     /// `--compress`, when given (else [`Converter::compression`]'s defaults).
     pub compress: Option<Compression>,
+    /// The refinement onto the identity's surface, unless `--no-refine`.
+    refiner: Option<Refiner>,
 }
 
 /// Where a sequence's results go.
@@ -188,6 +203,10 @@ impl Converter {
         let (weights, path) = job.model.load()?;
         let backend = crate::backend::open(&job.backend, &weights.network)?;
         let model = format!("{} ({})", path.display(), weights.config().variant);
+        let refiner = (!job.no_refine)
+            .then(|| Refiner::new(&identity.positions, &identity.triangles, job.smoothing))
+            .transpose()
+            .with_context(|| format!("cannot refine onto {}", identity_path.display()))?;
         let conv = Converter {
             backend,
             identity,
@@ -197,6 +216,7 @@ impl Converter {
             frame: job.frame.clone(),
             batch: job.batch_size,
             compress: job.compress.map(Compression::from),
+            refiner,
         };
         Ok((conv, model))
     }
@@ -254,22 +274,29 @@ impl Converter {
             self.resolve_facing(&mut opts, first)?;
         }
         let mut out = Vec::with_capacity(frames.len());
+        let mut edge_distortion = None;
         for chunk in frames.chunks(self.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
-            out.extend(
-                transfer_with(
-                    self.backend.as_mut(),
-                    &self.identity.positions,
-                    &refs,
-                    &opts,
-                )
-                .with_context(|| {
-                    format!("transfer onto {} failed", self.identity_path.display())
-                })?,
-            );
+            let raw = transfer_with(
+                self.backend.as_mut(),
+                &self.identity.positions,
+                &refs,
+                &opts,
+            )
+            .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
+            if out.is_empty() {
+                edge_distortion = raw.first().and_then(|r| self.edge_distortion(r));
+            }
+            for r in raw {
+                out.push(match &self.refiner {
+                    Some(refiner) => refiner.refine(&r).with_context(|| {
+                        format!("refinement onto {} failed", self.identity_path.display())
+                    })?,
+                    None => r,
+                });
+            }
             done(chunk.len());
         }
-        let edge_distortion = out.first().and_then(|r| self.edge_distortion(r));
         Ok(Transferred {
             frames: out,
             identity_facing: opts.identity_facing,

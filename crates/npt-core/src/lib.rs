@@ -19,6 +19,7 @@ pub mod network;
 pub mod normalize;
 pub mod perturb;
 pub mod reference;
+pub mod refine;
 pub mod resample;
 pub mod tensors;
 #[cfg(any(test, feature = "testing"))]

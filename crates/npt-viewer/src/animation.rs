@@ -1,6 +1,7 @@
 //! Animated pose sources: a sequence of pose meshes played back in the pose viewport, with every
 //! frame transferred in the background.
 
+use crate::worker::Posed;
 use glam::Vec3;
 use npt_body::{Kit, PoseRef};
 use npt_core::mesh::{load_pose_sequence, SequenceOptions};
@@ -96,7 +97,7 @@ pub struct Animation {
     /// Time into the current frame.
     clock: Duration,
     /// Transferred result per frame; filled in by the background batch.
-    pub results: Vec<Option<Vec<Vec3>>>,
+    pub results: Vec<Option<Posed>>,
     /// Id of the batch job whose frames are accepted.
     pub batch: Option<u64>,
 }
@@ -184,7 +185,10 @@ mod tests {
     #[test]
     fn results_track_progress() {
         let mut a = Animation::new(seq(4));
-        a.results[1] = Some(vec![]);
+        a.results[1] = Some(Posed {
+            positions: vec![],
+            raw_edge_distortion: None,
+        });
         assert_eq!(a.done(), 1);
         a.clear_results();
         assert_eq!(a.done(), 0);

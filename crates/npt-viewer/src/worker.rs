@@ -6,6 +6,8 @@
 
 use glam::Vec3;
 use npt_core::facing::{detect_facing, Facing, FacingChoice};
+use npt_core::metrics::edge_distortion;
+use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_core::Backend;
 use npt_runtime::{load_weights, open_backend, BackendKind};
@@ -25,13 +27,25 @@ pub struct WorkerConfig {
     pub weights: Option<PathBuf>,
 }
 
-/// The facings a job asks for; `auto` ones are found on the worker (as `npt transfer` does:
-/// [`detect_facing`] on the first pose), which needs the identity's triangles.
+/// The facings a job asks for, and whether its results are refined onto the identity's surface
+/// (`npt_core::refine`, as `npt transfer` does unless `--no-refine`); `auto` facings are found on
+/// the worker (as `npt transfer` does: [`detect_facing`] on the first pose). Both need the
+/// identity's triangles.
 #[derive(Debug, Clone)]
 pub struct FacingRequest {
     pub identity: FacingChoice,
     pub pose: FacingChoice,
     pub triangles: Arc<Vec<[u32; 3]>>,
+    pub refine: bool,
+}
+
+/// One result: the positions to show (refined when asked), and the edge distortion of the
+/// network's own result against the identity, the plausibility figure (taken before the
+/// refinement, which would hide a wrong facing or a mesh that is not a body).
+#[derive(Debug, Clone)]
+pub struct Posed {
+    pub positions: Vec<Vec3>,
+    pub raw_edge_distortion: Option<f64>,
 }
 
 pub enum Job {
@@ -69,7 +83,7 @@ pub enum Reply {
     BackendChanged(String),
     Single {
         id: u64,
-        positions: Vec<Vec3>,
+        result: Posed,
         elapsed: Duration,
         /// How the meshes were placed: identity, pose.
         facing: (Facing, Facing),
@@ -77,7 +91,7 @@ pub enum Reply {
     Frames {
         id: u64,
         first: usize,
-        positions: Vec<Vec<Vec3>>,
+        results: Vec<Posed>,
         elapsed: Duration,
     },
     Failed {
@@ -132,6 +146,10 @@ struct BatchState {
     options: TransferOptions,
     /// Taken (and resolved into `options`) before the first chunk.
     facing: Option<FacingRequest>,
+    /// Made with the first chunk when the batch refines, used for every chunk.
+    refiner: Option<Refiner>,
+    /// The identity's triangles, kept from the request for the raw edge distortion.
+    triangles: Option<Arc<Vec<[u32; 3]>>>,
     next: usize,
 }
 
@@ -206,6 +224,8 @@ impl Pending {
                     frames,
                     options,
                     facing: Some(facing),
+                    refiner: None,
+                    triangles: None,
                     next: 0,
                 })
             }
@@ -230,16 +250,49 @@ fn collect(jobs: &Receiver<Job>, block: bool) -> Option<Vec<Job>> {
     }
 }
 
+/// The refinement a request asks for, onto `identity`.
+fn refiner_for(identity: &[Vec3], req: &FacingRequest) -> Result<Option<Refiner>, String> {
+    req.refine
+        .then(|| Refiner::new(identity, &req.triangles, DEFAULT_SMOOTHING))
+        .transpose()
+        .map_err(|e| e.to_string())
+}
+
+/// The network's results as shown: refined when asked, each with its raw edge distortion.
+fn posed(
+    raw: Vec<Vec<Vec3>>,
+    identity: &[Vec3],
+    triangles: &[[u32; 3]],
+    refiner: Option<&Refiner>,
+) -> Result<Vec<Posed>, String> {
+    raw.into_iter()
+        .map(|r| {
+            let raw_edge_distortion = edge_distortion(triangles, &r, identity);
+            let positions = match refiner {
+                Some(f) => f.refine(&r).map_err(|e| e.to_string())?,
+                None => r,
+            };
+            Ok(Posed {
+                positions,
+                raw_edge_distortion,
+            })
+        })
+        .collect()
+}
+
 fn run_single(backend: &mut dyn Backend, job: SingleJob) -> Reply {
     let (id, identity, pose, mut options, facing) = job;
     let t = Instant::now();
     let result = place(backend, &identity, &pose, &mut options, &facing).and_then(|()| {
-        transfer_with(backend, &identity, &[pose.as_slice()], &options).map_err(|e| e.to_string())
+        let raw = transfer_with(backend, &identity, &[pose.as_slice()], &options)
+            .map_err(|e| e.to_string())?;
+        let refiner = refiner_for(&identity, &facing)?;
+        posed(raw, &identity, &facing.triangles, refiner.as_ref())
     });
     match result {
         Ok(mut out) if !out.is_empty() => Reply::Single {
             id,
-            positions: out.swap_remove(0),
+            result: out.swap_remove(0),
             elapsed: t.elapsed(),
             facing: (options.identity_facing, options.pose_facing),
         },
@@ -257,17 +310,25 @@ fn run_chunk(backend: &mut dyn Backend, b: &mut BatchState) -> (Reply, bool) {
     let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
     let t = Instant::now();
     let placed = match (b.facing.take(), chunk.first()) {
-        (Some(req), Some(first)) => place(backend, &b.identity, first, &mut b.options, &req),
+        (Some(req), Some(first)) => place(backend, &b.identity, first, &mut b.options, &req)
+            .and_then(|()| {
+                b.refiner = refiner_for(&b.identity, &req)?;
+                b.triangles = Some(req.triangles);
+                Ok(())
+            }),
         _ => Ok(()),
     };
     let result = placed.and_then(|()| {
-        transfer_with(backend, &b.identity, &chunk, &b.options).map_err(|e| e.to_string())
+        let raw =
+            transfer_with(backend, &b.identity, &chunk, &b.options).map_err(|e| e.to_string())?;
+        let triangles = b.triangles.as_deref().map_or(&[][..], Vec::as_slice);
+        posed(raw, &b.identity, triangles, b.refiner.as_ref())
     });
     let reply = match result {
         Ok(out) => Reply::Frames {
             id: b.id,
             first: b.next,
-            positions: out,
+            results: out,
             elapsed: t.elapsed(),
         },
         Err(message) => Reply::Failed { id: b.id, message },

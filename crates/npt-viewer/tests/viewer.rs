@@ -236,7 +236,7 @@ fn animation_frames_transfer_in_the_background_and_scrub() {
     let shown = &app.result().expect("result").mesh.positions;
     assert_eq!(
         Some(shown),
-        a.results[5].as_ref(),
+        a.results[5].as_ref().map(|p| &p.positions),
         "frame 5 shows its batch result"
     );
     assert!(shown != &first, "a later frame gives another result");

@@ -8,6 +8,7 @@ use npt_body::{BenchmarkPair, BenchmarkSet, Kit, PairMeshes, Score, SetScores};
 use npt_core::mesh::density::{plane_subset, subdivide};
 use npt_core::mesh::save_mesh;
 use npt_core::perturb::{add_noise, normal_field, permute_points, unpermute_points};
+use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
 use serde_json::json;
@@ -46,13 +47,17 @@ pub struct Args {
     /// the other, by 4:1; pose mesh subdivided), which triple the run's network passes.
     #[arg(long)]
     pub no_density: bool,
+    /// Skip the refined row (the network's result refined onto the identity's surface, what
+    /// `npt transfer` writes by default; `npt_core::refine`).
+    #[arg(long)]
+    pub no_refine: bool,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
     #[arg(long)]
     pub oracle: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Write pose / identity / result / ground-truth OBJs of the first `--dump-count` pairs of each
+    /// Write pose / identity / result (refined unless `--no-refine`) / ground-truth OBJs of the first `--dump-count` pairs of each
     /// set into this folder (for pictures).
     #[arg(long)]
     pub dump: Option<PathBuf>,
@@ -66,6 +71,8 @@ pub struct Args {
 #[derive(Default)]
 struct Rows {
     model: SetScores,
+    /// The model's result refined onto the identity's surface (the tools' default output).
+    refined: SetScores,
     noop: SetScores,
     copy: SetScores,
     /// Only the edge distortion of the ground truth: what a perfect result scores on that figure.
@@ -119,7 +126,8 @@ impl Scorer<'_> {
         }
     }
 
-    /// The model's row, the references and (unless `--no-density`) the density rows for one pair.
+    /// The model's row, the references and (unless `--no-density`) the density rows for one pair;
+    /// returns the tools' output for it (refined unless `--no-refine`).
     fn score(
         &mut self,
         rows: &mut Rows,
@@ -139,6 +147,15 @@ impl Scorer<'_> {
         let model = rows.model.at(set);
         model.add(&pred, gt)?;
         model.add_edge(self.triangles, &pred, &m.identity.positions);
+        let mut output = pred.clone();
+        if !self.args.no_refine {
+            output = Refiner::new(&m.identity.positions, self.triangles, DEFAULT_SMOOTHING)
+                .and_then(|r| r.refine(&pred))
+                .context("refinement")?;
+            let refined = rows.refined.at(set);
+            refined.add(&output, gt)?;
+            refined.add_edge(self.triangles, &output, &m.identity.positions);
+        }
         if !self.args.no_density {
             self.score_density(rows, index, set, m, &pose_pts, &mut rng)?;
         }
@@ -147,7 +164,7 @@ impl Scorer<'_> {
             .add_edge(self.triangles, gt, &m.identity.positions);
         rows.noop.at(set).add(&m.identity.positions, gt)?;
         rows.copy.at(set).add(&m.pose.positions, gt)?;
-        Ok(pred)
+        Ok(output)
     }
 
     /// Meshes from other tools: the identity denser on one side of a random plane than on the
@@ -375,6 +392,9 @@ impl Report<'_> {
         v["noop"] = Self::row(&r.noop);
         v["pose_copy"] = Self::row(&r.copy);
         v["ground_truth"] = Self::row(&r.truth);
+        if !a.no_refine {
+            v["refined"] = Self::row(&r.refined);
+        }
         if !a.no_density {
             v["density_identity"] = Self::row(&r.density_identity);
             v["density_pose"] = Self::row(&r.density_pose);
@@ -433,11 +453,11 @@ impl Report<'_> {
         ];
         println!("PMD x 1e-4 (mean vertex distance, mm)");
         header();
-        let mut rows = vec![
-            (self.label(), &r.model),
-            ("no-op (identity mesh)", &r.noop),
-            ("pose copy", &r.copy),
-        ];
+        let mut rows = vec![(self.label(), &r.model)];
+        if !a.no_refine {
+            rows.push(("npt, refined", &r.refined));
+        }
+        rows.extend([("no-op (identity mesh)", &r.noop), ("pose copy", &r.copy)]);
         if a.baseline.is_some() {
             rows.push(("deformation transfer", &r.dt));
         }
@@ -448,7 +468,11 @@ impl Report<'_> {
             Some(format!("{:.3} ({:.1} mm)", s.pmd_e4()?, s.mm()?))
         });
         println!("edge-length distortion against the identity mesh (needs no ground truth)");
-        let mut rows = vec![(self.label(), &r.model), ("ground truth", &r.truth)];
+        let mut rows = vec![(self.label(), &r.model)];
+        if !a.no_refine {
+            rows.push(("npt, refined", &r.refined));
+        }
+        rows.push(("ground truth", &r.truth));
         if !a.no_density {
             rows.extend(density);
         }

@@ -4,7 +4,7 @@
 use super::{UpChoice, ViewerApp, IDENTITY, POSE};
 use crate::camera::UpAxis;
 use crate::samples::KitSelection;
-use crate::worker::FacingRequest;
+use crate::worker::{FacingRequest, Posed};
 use glam::Vec3;
 use npt_core::facing::{Facing, FacingChoice};
 use npt_core::perturb::{add_noise, normal_field, permute_mesh, permute_points, unpermute_points};
@@ -66,6 +66,7 @@ impl ViewerApp {
             identity: pick(self.settings.identity_facing, self.placed.map(|p| p.0)),
             pose: pick(self.settings.pose_facing, self.placed.map(|p| p.1)),
             triangles: Arc::new(identity.triangles.clone()),
+            refine: self.settings.refine,
         }
     }
 
@@ -226,7 +227,14 @@ impl ViewerApp {
                     Some(p) => permute_points(&original, p),
                     None => original,
                 };
-                self.show_result(positions, r.elapsed);
+                let raw_edge_distortion = r.edge_distortion;
+                self.show_result(
+                    Posed {
+                        positions,
+                        raw_edge_distortion,
+                    },
+                    r.elapsed,
+                );
             }
         }
         if refit {

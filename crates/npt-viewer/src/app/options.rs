@@ -73,6 +73,8 @@ impl UpChoice {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     pub auto_transfer: bool,
+    /// Refine results onto the identity's surface (`npt_core::refine`, as `npt transfer` does).
+    pub refine: bool,
     pub color_by_index: bool,
     pub shuffle_identity: bool,
     pub shuffle_pose: bool,
@@ -93,6 +95,7 @@ impl Default for Settings {
     fn default() -> Self {
         Self {
             auto_transfer: true,
+            refine: true,
             color_by_index: false,
             shuffle_identity: false,
             shuffle_pose: false,

@@ -180,9 +180,9 @@ impl ViewerApp {
         }
         self.refresh_pose_only();
         match cached {
-            Some(positions) => {
+            Some(posed) => {
                 let elapsed = self.result.as_ref().map_or(Duration::ZERO, |r| r.elapsed);
-                self.show_result(positions, elapsed);
+                self.show_result(posed, elapsed);
             }
             None => self.submit_single(),
         }

@@ -32,9 +32,11 @@ pub struct TransferResult {
     pub mean_distance: Option<f64>,
     /// Colour scale of the heat map (world units).
     pub error_scale: f32,
-    /// Edge-length distortion against the identity mesh (needs no ground truth; above
-    /// `npt_runtime::DISTORTION_WARNING` the viewer warns).
+    /// Edge-length distortion of the network's result against the identity mesh, before any
+    /// refinement (needs no ground truth; above `npt_runtime::DISTORTION_WARNING` the viewer warns).
     pub edge_distortion: Option<f64>,
+    /// The same figure for the mesh shown (the refined one when refinement is on).
+    pub shown_edge_distortion: Option<f64>,
 }
 
 /// Screen rects of the last frame, for tests and the drop target.

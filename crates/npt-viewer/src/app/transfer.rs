@@ -3,7 +3,7 @@
 
 use super::{BackendStatus, Level, TransferResult, ViewerApp, RESULT};
 use crate::insight;
-use crate::worker::{Job, Reply};
+use crate::worker::{Job, Posed, Reply};
 use glam::Vec3;
 use npt_core::Mesh;
 use std::sync::Arc;
@@ -25,6 +25,14 @@ impl ViewerApp {
     /// "Transfer automatically": takes effect at the next change of an input or setting.
     pub fn set_auto_transfer(&mut self, on: bool) {
         self.settings.auto_transfer = on;
+    }
+
+    /// "Refine onto the identity's surface": every result is redone with the new setting.
+    pub fn set_refine(&mut self, on: bool) {
+        if self.settings.refine != on {
+            self.settings.refine = on;
+            self.refresh_pose_settings();
+        }
     }
 
     pub(super) fn submit_single(&mut self) {
@@ -74,10 +82,14 @@ impl ViewerApp {
         }
     }
 
-    pub(super) fn show_result(&mut self, positions: Vec<Vec3>, elapsed: Duration) {
+    pub(super) fn show_result(&mut self, posed: Posed, elapsed: Duration) {
         let Some(identity) = &self.derived.identity else {
             return;
         };
+        let Posed {
+            positions,
+            raw_edge_distortion,
+        } = posed;
         if positions.len() != identity.vertex_count() {
             return;
         }
@@ -88,7 +100,7 @@ impl ViewerApp {
         let mean_distance =
             gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
         let error_scale = errors.as_deref().map_or(0.0, insight::error_scale);
-        let edge_distortion = npt_core::metrics::edge_distortion(
+        let shown_edge_distortion = npt_core::metrics::edge_distortion(
             &identity.triangles,
             &mesh.positions,
             &identity.positions,
@@ -100,7 +112,8 @@ impl ViewerApp {
             pmd,
             mean_distance,
             error_scale,
-            edge_distortion,
+            edge_distortion: raw_edge_distortion,
+            shown_edge_distortion,
         });
         self.views[RESULT].dirty = true;
         self.frames_since_result = 0;
@@ -139,7 +152,7 @@ impl ViewerApp {
             }
             Reply::Single {
                 id,
-                positions,
+                result,
                 elapsed,
                 facing,
             } => {
@@ -150,7 +163,7 @@ impl ViewerApp {
                 // newer is on screen (it is still closer to the inputs than what is).
                 if id > self.shown_job {
                     self.shown_job = id;
-                    self.show_result(positions, elapsed);
+                    self.show_result(result, elapsed);
                     let found = self.placed.is_none();
                     self.placed = Some(facing);
                     if found {
@@ -161,10 +174,10 @@ impl ViewerApp {
             Reply::Frames {
                 id,
                 first,
-                positions,
+                results,
                 elapsed,
             } => {
-                let per_frame = elapsed / positions.len().max(1) as u32;
+                let per_frame = elapsed / results.len().max(1) as u32;
                 let Some(a) = self.animation.as_mut() else {
                     return;
                 };
@@ -173,7 +186,7 @@ impl ViewerApp {
                 }
                 let current = a.frame;
                 let mut show = None;
-                for (k, p) in positions.into_iter().enumerate() {
+                for (k, p) in results.into_iter().enumerate() {
                     if let Some(slot) = a.results.get_mut(first + k) {
                         if first + k == current {
                             show = Some(p.clone());

@@ -223,6 +223,17 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
         if ui.checkbox(&mut auto, "automatically").changed() {
             app.set_auto_transfer(auto);
         }
+        let mut refine = app.settings().refine;
+        if ui
+            .checkbox(&mut refine, "refine")
+            .on_hover_text(
+                "Give the result the identity's surface back (as rigid as possible onto the \
+                 identity's edges): the network alone leaves it ragged edge by edge",
+            )
+            .changed()
+        {
+            app.set_refine(refine);
+        }
         if app.pending.is_some() {
             ui.spinner();
         }
@@ -306,7 +317,11 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ));
         }
         if let Some(d) = r.edge_distortion {
-            let text = format!("edge distortion {d:.3} (against the identity)");
+            let shown = match r.shown_edge_distortion {
+                Some(s) if app.settings().refine => format!(", refined {s:.3}"),
+                _ => String::new(),
+            };
+            let text = format!("edge distortion {d:.3}{shown} (against the identity)");
             if d > npt_runtime::DISTORTION_WARNING {
                 ui.colored_label(ui.visuals().error_fg_color, text)
                     .on_hover_text("Implausible: see the message below (facing, up axis?)");
