@@ -79,6 +79,72 @@ fn transfer_writes_identity_topology_and_reports_adapter() {
     }
 }
 
+/// The shipped model on the shipped samples, with and without the refinement: the refined
+/// result keeps the identity's edge lengths (where the raw one is ragged) and stays where the
+/// network put the body; the reported plausibility figure is the raw one either way.
+#[test]
+fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
+    let dir = tmpdir();
+    let identity = load_mesh(&root().join("assets/samples/identity.obj")).unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "transfer",
+            "--backend",
+            "cpu",
+            "--pose",
+            "assets/samples/pose.obj",
+            "--identity",
+            "assets/samples/identity.obj",
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        let o = npt(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let reported = String::from_utf8_lossy(&o.stdout)
+            .split("edge distortion ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next()?.parse::<f64>().ok())
+            .expect("an edge distortion line");
+        (load_mesh(&out).unwrap().positions, reported)
+    };
+    let (refined, reported_refined) = run("refined.obj", &[]);
+    let (raw, reported_raw) = run("raw.obj", &["--no-refine"]);
+    let distortion = |p: &[glam::Vec3]| {
+        npt_core::metrics::edge_distortion(&identity.triangles, p, &identity.positions).unwrap()
+    };
+    let (d_refined, d_raw) = (distortion(&refined), distortion(&raw));
+    assert!(
+        d_refined < 0.1 && d_refined < 0.4 * d_raw,
+        "edge distortion refined {d_refined}, raw {d_raw}"
+    );
+    assert_eq!(reported_refined, reported_raw, "the warning figure is the network's");
+    assert!((reported_raw - d_raw).abs() < 1e-3);
+    let mean_move = refined
+        .iter()
+        .zip(&raw)
+        .map(|(a, b)| a.distance(*b))
+        .sum::<f32>()
+        / raw.len() as f32;
+    assert!(mean_move < 0.05, "the refinement moved vertices by {mean_move} m on average");
+
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "assets/samples/pose.obj",
+        "--identity",
+        "assets/samples/identity.obj",
+        "-o",
+        dir.path().join("x.obj").to_str().unwrap(),
+        "--smoothing",
+        "0",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("smoothing"), "{err}");
+}
+
 #[test]
 fn missing_input_fails_with_its_name() {
     let dir = tmpdir();
