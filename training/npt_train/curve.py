@@ -19,7 +19,7 @@ from pathlib import Path
 
 from PIL import Image, ImageDraw, ImageFont
 
-COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"]
 
 
 def read_run(run: Path):
@@ -38,16 +38,20 @@ def read_run(run: Path):
 
 
 def chained(runs: list[Path]) -> list[tuple[str, list[tuple[int, float, float]]]]:
+    """Every run's rows on one axis: a run continues where its parent's checkpoint ended, and the
+    parent where its own parent's did (parents listed before their children)."""
     by_dir = {r.name: read_run(r) for r in runs}
+    ends: dict[str, tuple[int, float]] = {}
     out = []
     for r in runs:
-        rows, _, parent = by_dir[r.name]
+        rows, (end_step, end_t), parent = by_dir[r.name]
         step0, t0 = 0, 0.0
         if parent is not None:
-            if parent not in by_dir:
-                raise SystemExit(f"{r} starts from {parent}: list that run too")
-            # The parent's last logged step: where its checkpoint, and so this run, starts.
-            step0, t0 = by_dir[parent][1]
+            if parent not in ends:
+                raise SystemExit(f"{r} starts from {parent}: list that run too, before it")
+            # The parent's last logged step, on the shared axis: where this run starts.
+            step0, t0 = ends[parent]
+        ends[r.name] = (end_step + step0, end_t + t0)
         out.append((r.name, [(s + step0, t + t0, v) for s, t, v in rows]))
     return out
 

@@ -21,10 +21,9 @@ import numpy as np
 import torch
 
 from .kit.body import BodyKit
-from .model import NPT
 from .pairs import bbox_center
 from .train import edge_distortion, unique_edges, validation_pairs
-from .weights_io import load_weights
+from .weights_io import load_model
 
 
 class Laplacian:
@@ -86,10 +85,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     kit = BodyKit.load(a.kit)
-    state, config, _ = load_weights(a.weights)
-    model = NPT(config)
-    model.load_state_dict(state)
-    model.eval()
+    model, _ = load_model(a.weights)
     edges = unique_edges(kit.faces)
     lams = [float(x) for x in a.lambdas.split(",")]
     rows = {"raw": ([], [])} | {lam: ([], []) for lam in lams}

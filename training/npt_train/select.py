@@ -18,9 +18,8 @@ from pathlib import Path
 import torch
 
 from .kit.body import BodyKit
-from .model import NPT
 from .train import validate, validation_pairs
-from .weights_io import load_weights
+from .weights_io import load_model
 
 
 def main(argv=None) -> int:
@@ -36,11 +35,7 @@ def main(argv=None) -> int:
     pairs = validation_pairs(kit, a.pairs, seed=a.seed)
     scores = []
     for w in a.weights:
-        state, config, prov = load_weights(w)
-        if config is None:
-            raise SystemExit(f"{w}: no config in the file's metadata")
-        model = NPT(config)
-        model.load_state_dict(state)
+        model, prov = load_model(w)
         pmd, distortion = validate(model, kit, pairs, torch.device("cpu"))
         scores.append((pmd, distortion, w, prov.get("steps")))
     print("PMD x1e-4  edge distortion")

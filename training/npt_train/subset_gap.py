@@ -17,9 +17,8 @@ from pathlib import Path
 import torch
 
 from .kit.body import BodyKit
-from .model import NPT
 from .train import validate, validation_pairs
-from .weights_io import load_weights
+from .weights_io import load_model
 
 
 def main(argv=None) -> int:
@@ -33,11 +32,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     kit = BodyKit.load(a.kit)
-    state, config, _ = load_weights(a.weights)
-    if config is None:
-        raise SystemExit(f"{a.weights}: no config in the file's metadata")
-    model = NPT(config)
-    model.load_state_dict(state)
+    model, _ = load_model(a.weights)
     pairs = validation_pairs(kit, a.pairs, seed=a.seed)
     for size in (int(s) for s in a.sizes.split(",")):
         v, _ = validate(model, kit, pairs, torch.device("cpu"), pose_subset=size or None)

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from safetensors import safe_open
 
-from .model import ModelConfig
+from .model import NPT, ModelConfig
 
 
 def write_safetensors(tensors: Mapping[str, torch.Tensor], metadata: Mapping[str, str], path) -> None:
@@ -72,3 +72,13 @@ def load_weights(path) -> tuple[dict[str, torch.Tensor], ModelConfig | None, dic
     config = ModelConfig.from_json(metadata["config"]) if "config" in metadata else None
     provenance = json.loads(metadata["provenance"]) if "provenance" in metadata else {}
     return state, config, provenance
+
+
+def load_model(path) -> tuple[NPT, dict]:
+    """The network in a weights file, in eval mode, and its provenance; a clear error without config."""
+    state, config, provenance = load_weights(path)
+    if config is None:
+        raise SystemExit(f"{path}: no config in the file's metadata")
+    model = NPT(config)
+    model.load_state_dict(state)
+    return model.eval(), provenance

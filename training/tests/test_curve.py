@@ -25,3 +25,12 @@ def test_restart_continues_parent(tmp_path):
     out = tmp_path / "c.png"
     assert curve.main([str(tmp_path / "a"), str(tmp_path / "b"), "-o", str(out)]) == 0
     assert Image.open(out).size == (900, 500)
+
+
+def test_a_restart_of_a_restart_continues_from_where_its_parent_ended_on_the_shared_axis(tmp_path):
+    write_run(tmp_path / "a", [(100, 20.0, 300.0)])
+    write_run(tmp_path / "b", [(50, 5.0, 120.0)], init="x/a/checkpoint.pt")
+    write_run(tmp_path / "c", [(10, 1.0, 90.0)], init="x/b/checkpoint.pt")
+    series = curve.chained([tmp_path / "a", tmp_path / "b", tmp_path / "c"])
+    # b ends at 100 + 50 = 150 steps, 25 s on the shared axis; c continues from there.
+    assert series[2] == ("c", [(160, 26.0, 90.0)])
