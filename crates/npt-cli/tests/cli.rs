@@ -119,7 +119,10 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
         d_refined < 0.1 && d_refined < 0.4 * d_raw,
         "edge distortion refined {d_refined}, raw {d_raw}"
     );
-    assert_eq!(reported_refined, reported_raw, "the warning figure is the network's");
+    assert_eq!(
+        reported_refined, reported_raw,
+        "the warning figure is the network's"
+    );
     assert!((reported_raw - d_raw).abs() < 1e-3);
     let mean_move = refined
         .iter()
@@ -127,7 +130,10 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
         .map(|(a, b)| a.distance(*b))
         .sum::<f32>()
         / raw.len() as f32;
-    assert!(mean_move < 0.05, "the refinement moved vertices by {mean_move} m on average");
+    assert!(
+        mean_move < 0.05,
+        "the refinement moved vertices by {mean_move} m on average"
+    );
 
     let o = npt(&[
         "transfer",

@@ -177,7 +177,7 @@ pub fn detect_facing(
         identity_choice,
         pose_choice,
     )?;
-    pick_facing(&scored, identity_choice, pose_choice)
+    choose_facing(&scored, identity_choice, pose_choice)
         .ok_or_else(|| BackendError::Input("no facing candidate could be scored".into()))
 }
 
@@ -266,10 +266,10 @@ pub fn self_transfer_error(
     )))
 }
 
-/// The choice among scored candidates: per identity candidate, its best pose candidate by
+/// The choice among scored candidates ([`score_facings`]'s): per identity candidate, its best pose candidate by
 /// [`FacingFound::pose_score`], and its own score, [`FacingFound::identity_score`] averaged over
 /// every pose candidate (steadier than one result's); then the best identity candidate.
-fn pick_facing(
+pub fn choose_facing(
     scored: &[FacingFound],
     identity_choice: FacingChoice,
     pose_choice: FacingChoice,

@@ -3,7 +3,7 @@
 //!
 //!     cargo run --release -p npt-runtime --example facing_scores -- IDENTITY POSE [WEIGHTS]
 
-use npt_core::facing::{detect_facing, score_facings, FacingChoice};
+use npt_core::facing::{choose_facing, score_facings, FacingChoice};
 use npt_core::mesh::load_mesh;
 use npt_core::transfer::{TransferOptions, UpAxis};
 use npt_runtime::{load_weights, open_backend, BackendKind};
@@ -46,15 +46,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             f.pose_self
         );
     }
-    let found = detect_facing(
-        backend.as_mut(),
-        &id.positions,
-        tris,
-        &po.positions,
-        &opts,
-        auto,
-        auto,
-    )?;
-    println!("chosen: identity {}, pose {}", found.identity, found.pose);
+    match choose_facing(&all, auto, auto) {
+        Some(found) => println!("chosen: identity {}, pose {}", found.identity, found.pose),
+        None => println!("no candidate could be scored"),
+    }
     Ok(())
 }

@@ -120,6 +120,38 @@ fn kit_pair_transfer_renders_the_result() {
 }
 
 #[test]
+fn refine_toggle_switches_between_the_refined_and_the_raw_network_result() {
+    let mut h = harness(0);
+    let refined = h.state().result().expect("result").clone();
+    let raw_figure = refined.edge_distortion.expect("edge distortion");
+    let shown = refined
+        .shown_edge_distortion
+        .expect("shown edge distortion");
+    // The warning figure is the network's; the refined mesh keeps the identity's edges.
+    assert!(
+        shown < 0.1 && shown < 0.4 * raw_figure,
+        "shown {shown}, raw {raw_figure}"
+    );
+
+    h.get_by_label("refine").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let raw = h.state().result().expect("result").clone();
+    assert!(!h.state().settings().refine);
+    let raw_shown = raw.shown_edge_distortion.expect("shown edge distortion");
+    assert!(
+        (raw_shown - raw_figure).abs() < 1e-6,
+        "unrefined, the mesh shown is the network's ({raw_shown} vs {raw_figure})"
+    );
+    let (p_refined, p_raw) = (refined.pmd.expect("kit pair"), raw.pmd.expect("kit pair"));
+    assert!(
+        p_refined < p_raw,
+        "refinement lowers this pair's PMD ({p_raw} -> {p_refined})"
+    );
+    assert_ne!(refined.mesh.positions, raw.mesh.positions);
+}
+
+#[test]
 fn colour_by_vertex_index_toggle_changes_the_image() {
     let mut h = harness(1);
     let before = h.render().expect("render");
