@@ -412,15 +412,7 @@ mod tests {
                 ));
             }
         }
-        let mut triangles = Vec::new();
-        for k in 0..RINGS - 1 {
-            for j in 0..AROUND {
-                let (a, b) = (k * AROUND + j, k * AROUND + (j + 1) % AROUND);
-                triangles.push([a, b, b + AROUND]);
-                triangles.push([a, b + AROUND, a + AROUND]);
-            }
-        }
-        (points, triangles)
+        (points, crate::testing::tube_triangles(RINGS, AROUND))
     }
 
     /// Where a test body's nose points from the vertical through its centroid.

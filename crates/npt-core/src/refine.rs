@@ -264,15 +264,7 @@ mod tests {
                 points.push(Vec3::new(r * t.cos(), r * t.sin(), k as f32 * 0.05));
             }
         }
-        let mut triangles = Vec::new();
-        for k in 0..rings - 1 {
-            for j in 0..around {
-                let (a, b) = (k * around + j, k * around + (j + 1) % around);
-                triangles.push([a, b, b + around]);
-                triangles.push([a, b + around, a + around]);
-            }
-        }
-        (points, triangles)
+        (points, crate::testing::tube_triangles(rings, around))
     }
 
     fn noisy(points: &[Vec3], amount: f32, seed: u64) -> Vec<Vec3> {

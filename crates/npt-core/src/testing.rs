@@ -31,6 +31,20 @@ pub fn max_rel_err(a: &[Vec3], reference: &[Vec3]) -> f32 {
 
 pub mod parity;
 
+/// Triangles of a tube grid open at both ends: `rings` rings of `around` vertices each, ring-major
+/// (vertex `k * around + j` is ring `k`, step `j` around), each ring closed on itself.
+pub fn tube_triangles(rings: u32, around: u32) -> Vec<[u32; 3]> {
+    let mut triangles = Vec::new();
+    for k in 0..rings.saturating_sub(1) {
+        for j in 0..around {
+            let (a, b) = (k * around + j, k * around + (j + 1) % around);
+            triangles.push([a, b, b + around]);
+            triangles.push([a, b + around, a + around]);
+        }
+    }
+    triangles
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
