@@ -39,6 +39,21 @@ pub fn mean_vertex_distance(pred: &[Vec3], gt: &[Vec3]) -> Option<f64> {
     Some(d.iter().map(|d| f64::from(d.length())).sum::<f64>() / d.len() as f64)
 }
 
+/// The mesh's edges, each once as `[low, high]`, sorted; edges with a corner outside `0..vertex_count`
+/// and degenerate ones (both corners the same vertex) are left out.
+pub fn unique_edges(triangles: &[[u32; 3]], vertex_count: usize) -> Vec<[u32; 2]> {
+    let n = u32::try_from(vertex_count).unwrap_or(u32::MAX);
+    let mut edges: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
+        .filter(|&(a, b)| a < n && b < n && a != b)
+        .map(|(a, b)| [a.min(b), a.max(b)])
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
+}
+
 /// Mean edge-length distortion of `result` against `identity` (same vertices and triangles): the
 /// mean over the mesh's unique edges of |len_result / len_identity - 1|. It needs no ground truth or
 /// correspondence, so it also scores meshes from outside the kit. Edges of zero length in the
@@ -47,17 +62,8 @@ pub fn edge_distortion(triangles: &[[u32; 3]], result: &[Vec3], identity: &[Vec3
     if result.len() != identity.len() {
         return None;
     }
-    let n = identity.len() as u32;
-    let mut edges: Vec<(u32, u32)> = triangles
-        .iter()
-        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
-        .filter(|&(a, b)| a < n && b < n && a != b)
-        .map(|(a, b)| (a.min(b), a.max(b)))
-        .collect();
-    edges.sort_unstable();
-    edges.dedup();
     let (mut sum, mut count) = (0.0f64, 0usize);
-    for (a, b) in edges {
+    for [a, b] in unique_edges(triangles, identity.len()) {
         let (a, b) = (a as usize, b as usize);
         let before = f64::from(identity[a].distance(identity[b]));
         if before > 0.0 {

@@ -18,8 +18,8 @@
 //! triangles and runs on the CPU after any backend.
 
 use crate::mesh::Welded;
+use crate::metrics::unique_edges;
 use glam::{DMat3, DQuat, DVec3, Vec3};
-use std::collections::HashSet;
 
 /// The default `smoothing`, a fraction of the square root of the identity's surface area (a size
 /// that does not change with its pose): 0.19 m on an average kit body (1.7 m^2). Chosen on kit
@@ -70,17 +70,12 @@ impl Refiner {
         let welded = Welded::new(identity);
         let rest: Vec<DVec3> = welded.points.iter().map(|p| p.as_dvec3()).collect();
         let n = rest.len() as u32;
-        let mut unique = HashSet::new();
-        for t in triangles {
-            let t = t.map(|i| welded.map.get(i as usize).copied().unwrap_or(n));
-            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-                if a != b && a < n && b < n {
-                    unique.insert([a.min(b), a.max(b)]);
-                }
-            }
-        }
-        let mut edges: Vec<[u32; 2]> = unique.into_iter().collect();
-        edges.sort_unstable();
+        // Corners outside the identity map to `n`, which `unique_edges` leaves out.
+        let on_welded: Vec<[u32; 3]> = triangles
+            .iter()
+            .map(|t| t.map(|i| welded.map.get(i as usize).copied().unwrap_or(n)))
+            .collect();
+        let edges = unique_edges(&on_welded, rest.len());
         if edges.is_empty() {
             return Err(RefineError::NoTriangles);
         }
