@@ -164,7 +164,9 @@ class NPT(nn.Module):
         vp, vi = pose.shape[2], identity.shape[2]
         feat = self.encoder(pose)
         if self.config.variant == "maxpool":
-            feat = feat.amax(dim=2, keepdim=True).expand(-1, -1, vi)
+            # In fp32: under bf16 autocast, torch.compile's amax backward otherwise found no element
+            # equal to the max and gave NaN gradients (torch 2.15, CPU). The values are the same.
+            feat = feat.float().amax(dim=2, keepdim=True).expand(-1, -1, vi)
         elif vp != vi:
             # Resample after the encoder so its InstanceNorm statistics come from the whole pose mesh.
             idx = torch.tensor(resample_indices(vp, vi, resample_seed), dtype=torch.long, device=feat.device)

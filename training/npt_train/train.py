@@ -61,6 +61,10 @@ def parse_args(argv=None):
     p.add_argument("--precision", default="fp32", choices=["fp32", "bf16"],
                    help="bf16: autocast the forward pass to bfloat16 (fp32 master weights, loss and optimizer; "
                         "about 2x faster at large widths on CPUs with AMX)")
+    p.add_argument("--compile", action="store_true",
+                   help="compile the network with torch.compile for training steps (forward + backward 1.3x "
+                        "faster for the mid model in bf16 on a 2-core CPU, after about 30 s of compiling); "
+                        "validation stays eager (its meshes have another size)")
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
@@ -240,6 +244,10 @@ def main(argv=None):
         signal.signal(sig, lambda *_: stop_requested.append(True))
     acc = [0.0, 0.0, 0.0, 0]
     model.train()
+    if getattr(args, "compile", False):
+        # In place, so parameter names (checkpoints, exports) are unchanged.
+        model.compile()
+    params = list(model.parameters())
     while step < args.steps:
         for gp in opt.param_groups:
             gp["lr"] = lr_at(step, args)
@@ -252,6 +260,11 @@ def main(argv=None):
         loss = rec + args.edge_weight * edge
         opt.zero_grad(set_to_none=True)
         loss.backward()
+        if not bool(torch.isfinite(torch.stack([p.grad.norm() for p in params if p.grad is not None])).all()):
+            # Stop before the update poisons the weights: the checkpoint keeps the last finite state.
+            save_checkpoint()
+            raise SystemExit(f"step {step}: non-finite gradients (loss {float(loss):.4g}); checkpoint saved "
+                             "before the update, resume or restart without --compile / --precision bf16")
         opt.step()
         step += 1
         samples += args.batch
@@ -262,7 +275,8 @@ def main(argv=None):
         elapsed = time.time() - t_start
         val, val_edge = "", ""
         if step % args.val_every == 0 or step == args.steps:
-            v, ed = validate(model, kit, val_pairs, device)
+            with torch.compiler.set_stance("force_eager"):
+                v, ed = validate(model, kit, val_pairs, device)
             val, val_edge = f"{v:.4f}", f"{ed:.4f}"
             if v < best:
                 best = v

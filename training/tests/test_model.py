@@ -124,3 +124,25 @@ def test_resample_covers_pose_vertices(vp, vi):
 def test_resample_subsamples_without_repeats():
     idx = resample_indices(211, 150)
     assert len(set(idx)) == 150 and max(idx) < 211
+
+
+def test_compiled_bf16_training_gradients_are_finite_and_match_eager():
+    # train.py --compile: under bf16 autocast the compiled max-pool's backward once found no element
+    # equal to the max and gave NaN pose-encoder gradients; the pool now runs in fp32.
+    torch.manual_seed(0)
+    model = NPT(ModelConfig("maxpool", [16, 32, 64], [67, 32, 16])).train()
+    model.compile()
+    pose, identity, target = cloud(2, 3, 256), cloud(2, 3, 256), cloud(2, 3, 256)
+
+    def grads(stance):
+        with torch.compiler.set_stance(stance):
+            model.zero_grad(set_to_none=True)
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                pred = model(pose, identity)
+            ((pred.float() - target) ** 2).mean().backward()
+        return torch.cat([p.grad.flatten() for p in model.parameters()])
+
+    eager, compiled = grads("force_eager"), grads("default")
+    assert torch.isfinite(eager).all() and torch.isfinite(compiled).all()
+    # Both round to bf16 at different points, so they agree to bf16's precision, not exactly.
+    assert (compiled - eager).norm() / eager.norm() < 0.1
