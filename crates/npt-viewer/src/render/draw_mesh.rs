@@ -3,7 +3,7 @@
 use crate::camera::{UpAxis, UpAxisExt};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use npt_core::Mesh;
+use npt_core::{metrics::unique_edges, Mesh};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 #[repr(C)]
@@ -65,9 +65,10 @@ impl DrawMesh {
             .collect();
         let indices = mesh.triangles.iter().flatten().copied().collect();
         let wire = if wireframe {
-            edges(&mesh.triangles)
+            // The same edge list the metrics use (degenerate edges left out).
+            unique_edges(&mesh.triangles, mesh.positions.len())
                 .into_iter()
-                .flat_map(|(a, b)| [a, b])
+                .flatten()
                 .map(|i| LineVertex {
                     position: mesh.positions[i as usize].to_array(),
                     color: WIRE_COLOR,
@@ -91,18 +92,6 @@ impl DrawMesh {
             half_extent,
         }
     }
-}
-
-/// Each undirected edge of the faces once.
-fn edges(triangles: &[[u32; 3]]) -> Vec<(u32, u32)> {
-    let mut e: Vec<(u32, u32)> = triangles
-        .iter()
-        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-        .map(|(a, b)| (a.min(b), a.max(b)))
-        .collect();
-    e.sort_unstable();
-    e.dedup();
-    e
 }
 
 /// A square grid on the floor under the mesh (the plane through its lowest point, normal to up),
@@ -164,9 +153,22 @@ mod tests {
     use super::*;
 
     #[test]
-    fn edges_are_shared_once() {
-        let e = edges(&[[0, 1, 2], [0, 2, 3]]);
-        assert_eq!(e, vec![(0, 1), (0, 2), (0, 3), (1, 2), (2, 3)]);
+    fn wireframe_draws_each_edge_once_and_skips_degenerate_ones() {
+        let m = Mesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y, Vec3::Z],
+            // Two triangles sharing edge 0-2 and a degenerate one (corner 1 twice).
+            triangles: vec![[0, 1, 2], [0, 2, 3], [1, 1, 3]],
+            ..Mesh::default()
+        };
+        let d = DrawMesh::new(&m, None, true, UpAxis::Z);
+        let at = |i: usize| m.positions[i].to_array();
+        let wire: Vec<[f32; 3]> = d.wire.iter().map(|l| l.position).collect();
+        // 0-1, 0-2, 0-3, 1-2, 1-3 (from the degenerate face's valid side), 2-3.
+        let expected: Vec<[f32; 3]> = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+            .into_iter()
+            .flat_map(|(a, b)| [at(a), at(b)])
+            .collect();
+        assert_eq!(wire, expected);
     }
 
     #[test]
