@@ -62,9 +62,9 @@ def parse_args(argv=None):
                    help="bf16: autocast the forward pass to bfloat16 (fp32 master weights, loss and optimizer; "
                         "about 2x faster at large widths on CPUs with AMX)")
     p.add_argument("--compile", action="store_true",
-                   help="compile the network with torch.compile for training steps (forward + backward 1.3x "
-                        "faster for the mid model in bf16 on a 2-core CPU, after about 30 s of compiling); "
-                        "validation stays eager (its meshes have another size)")
+                   help="compile the network with torch.compile for training steps (mid model in bf16 on a "
+                        "2-core CPU: 1.42x faster steps in bench_step, 1.1x in a real run, after about 30 s of "
+                        "compiling); validation stays eager (its meshes have another size)")
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
@@ -244,7 +244,7 @@ def main(argv=None):
         signal.signal(sig, lambda *_: stop_requested.append(True))
     acc = [0.0, 0.0, 0.0, 0]
     model.train()
-    if getattr(args, "compile", False):
+    if args.compile:
         # In place, so parameter names (checkpoints, exports) are unchanged.
         model.compile()
     params = list(model.parameters())
