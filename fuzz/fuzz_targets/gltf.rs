@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use npt_core::mesh::gltf::{parse_gltf, parse_gltf_sequence};
+use npt_core::mesh::gltf::{parse_gltf, parse_gltf_sequence, Compression};
 use npt_core::mesh::SequenceOptions;
 use std::path::Path;
 
@@ -13,9 +13,13 @@ const PATH: &str = "/nonexistent-npt-fuzz/input.glb";
 fuzz_target!(|data: &[u8]| {
     if let Ok(mesh) = parse_gltf(data, Path::new(PATH), None) {
         assert!(mesh.check().is_ok());
-        let glb = npt_core::mesh::gltf::to_gltf_bytes(&mesh, true);
-        let again = parse_gltf(&glb, Path::new(PATH), None).expect("a mesh npt wrote reads back");
-        assert_eq!(again.positions.len(), mesh.positions.len());
+        // Both output encodings: plain floats and KHR_mesh_quantization (what animations default to).
+        for compress in [Compression::None, Compression::Quantize] {
+            let glb = npt_core::mesh::gltf::to_gltf_bytes(&mesh, true, compress);
+            let again =
+                parse_gltf(&glb, Path::new(PATH), None).expect("a mesh npt wrote reads back");
+            assert_eq!(again.positions.len(), mesh.positions.len());
+        }
     }
     // Few frames, so that long animations do not slow the fuzzer down.
     let opts = SequenceOptions { fps: Some(4.0), end: Some(1.0), start: Some(0.0), ..Default::default() };

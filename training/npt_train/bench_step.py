@@ -4,8 +4,8 @@ machine: the samples/s table of docs/MODEL_CARD.md.
 ``python -m npt_train.bench_step [--threads 2] [--batch 8] [--subsets 1024,2048] [--steps 6] [--compile] [--json]``
 
 Synthetic inputs (random point clouds of the subset size; the network's cost does not depend on the
-values), the reconstruction loss only: the real step also samples its batch from the kit (about 20 ms)
-and adds the edge loss. ``bf16`` is ``torch.autocast("cpu", dtype=torch.bfloat16)`` around the forward
+values), the reconstruction loss only: the real step also samples its batch from the kit (about 30 ms,
+model card) and adds the edge loss. ``bf16`` is ``torch.autocast("cpu", dtype=torch.bfloat16)`` around the forward
 pass, fp32 master weights, loss and Adam: exactly what ``train.py --precision bf16`` does. ``--compile``
 adds a bf16 column with the network under ``torch.compile`` (``train.py --compile``); its compiling
 happens in the warm-up steps.

@@ -68,6 +68,9 @@ def parse_args(argv=None):
     p.add_argument("--time-limit", type=float, default=0, help="stop (with a checkpoint) after this many seconds")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--val-seed", type=int, default=None,
+                   help="seed of the validation pairs (default 1000 + --seed); set it to keep a warm "
+                        "restart's validation comparable with its parent's while --seed gives it new samples")
     p.add_argument("--init", default=None,
                    help="start a new run from the weights of another run's checkpoint.pt (warm restart: "
                         "fresh optimizer and schedule; provenance records the parent's steps and time)")
@@ -177,7 +180,8 @@ def main(argv=None):
     model = NPT(config).to(device)
     init_weights(model, torch.Generator().manual_seed(args.seed))
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
-    val_pairs = validation_pairs(kit, args.val_pairs, seed=1000 + args.seed)
+    val_seed = 1000 + args.seed if getattr(args, "val_seed", None) is None else args.val_seed
+    val_pairs = validation_pairs(kit, args.val_pairs, seed=val_seed)
 
     ckpt_path = run / "checkpoint.pt"
     step, elapsed, best = 0, 0.0, float("inf")
@@ -229,6 +233,16 @@ def main(argv=None):
         json.dump(vars(args), f, indent=1)
     log_path = run / "log.csv"
     new_log = not log_path.exists()
+    if not new_log:
+        # A run killed without its SIGINT checkpoint logged steps past the checkpoint it resumes
+        # from; they are trained again, so their rows go (else the log has those steps twice).
+        lines = log_path.read_text().splitlines(keepends=True)
+        kept = lines[:1] + [ln for ln in lines[1:] if ln.strip() and int(ln.split(",", 1)[0]) <= step]
+        if len(kept) < len(lines):
+            tmp = log_path.with_suffix(".tmp")
+            tmp.write_text("".join(kept))
+            os.replace(tmp, log_path)
+            print(f"log: dropped {len(lines) - len(kept)} rows after step {step} (not in the checkpoint)", flush=True)
     log = open(log_path, "a", newline="")
     writer = csv.writer(log)
     if new_log:

@@ -45,11 +45,18 @@ def test_resume_continues_and_export_describes_the_run(tmp_path):
     train_main(common + ["--steps", "4"])  # resumes at step 2
     steps = [int(line.split(",")[0]) for line in (run / "log.csv").read_text().splitlines()[1:]]
     assert steps == [1, 2, 3, 4]
+    # A run killed after logging step 5 but before checkpointing it: resuming trains step 5 again
+    # and logs it once.
+    with open(run / "log.csv", "a") as f:
+        f.write("5,1.0,1.0,0.1,0.1,1.0,0.0001,,\n")
+    train_main(common + ["--steps", "6"])
+    steps = [int(line.split(",")[0]) for line in (run / "log.csv").read_text().splitlines()[1:]]
+    assert steps == [1, 2, 3, 4, 5, 6]
     args_before = (run / "args.json").read_text()
     train_main(["--run", str(run), "--export", str(tmp_path / "last.safetensors")])
     assert (run / "args.json").read_text() == args_before, "export must not rewrite the run's args"
     state, config, prov = load_weights(tmp_path / "last.safetensors")
-    assert prov["steps"] == 4 and prov["subset_vertices"] == 64 and config.encoder_widths == [8, 8, 8]
+    assert prov["steps"] == 6 and prov["subset_vertices"] == 64 and config.encoder_widths == [8, 8, 8]
     assert prov["val_pmd_e4"] > 0
     # Validation rows carry the edge distortion of the results, a figure between 0 and a few.
     rows = [line.split(",") for line in (run / "log.csv").read_text().splitlines()]

@@ -71,27 +71,33 @@ pub struct Transferred {
     pub frames: Vec<Vec<Vec3>>,
     pub identity_facing: Facing,
     pub pose_facing: Facing,
-    /// Edge-length distortion of the first result against the identity mesh (a plausibility
-    /// figure that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), taken before
-    /// the refinement, which would hide a wrong facing or a mesh that is not a body.
-    pub edge_distortion: Option<f64>,
+    /// Edge-length distortion of each result against the identity mesh (a plausibility figure
+    /// that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), one per frame, taken
+    /// before the refinement, which would hide a wrong facing or a mesh that is not a body.
+    /// Batch conversion runs several pose files as the frames of one call and reports each.
+    pub edge_distortions: Vec<Option<f64>>,
 }
 
 impl Transferred {
+    /// The first result's plausibility figure (what reports and warnings show).
+    pub fn edge_distortion(&self) -> Option<f64> {
+        self.edge_distortions.first().copied().flatten()
+    }
+
     /// One line for reports: facings and the plausibility figure.
     pub fn describe(&self) -> String {
         format!(
             "facing identity {} pose {}, edge distortion {}",
             self.identity_facing,
             self.pose_facing,
-            self.edge_distortion
+            self.edge_distortion()
                 .map_or_else(|| "-".into(), |d| format!("{d:.3}"))
         )
     }
 
     /// The apps' warning when the result looks implausible.
     pub fn warning(&self) -> Option<String> {
-        self.edge_distortion
+        self.edge_distortion()
             .and_then(npt_runtime::distortion_warning)
     }
 }
@@ -274,7 +280,7 @@ impl Converter {
             self.resolve_facing(&mut opts, first)?;
         }
         let mut out = Vec::with_capacity(frames.len());
-        let mut edge_distortion = None;
+        let mut edge_distortions = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
             let raw = transfer_with(
@@ -284,10 +290,8 @@ impl Converter {
                 &opts,
             )
             .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
-            if out.is_empty() {
-                edge_distortion = raw.first().and_then(|r| self.edge_distortion(r));
-            }
             for r in raw {
+                edge_distortions.push(self.edge_distortion(&r));
                 out.push(match &self.refiner {
                     Some(refiner) => refiner.refine(&r).with_context(|| {
                         format!("refinement onto {} failed", self.identity_path.display())
@@ -301,7 +305,7 @@ impl Converter {
             frames: out,
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
-            edge_distortion,
+            edge_distortions,
         })
     }
 
@@ -424,8 +428,10 @@ impl Converter {
     }
 }
 
-/// Renames folder `new` to `dir`, replacing what `dir` holds (moved aside first, removed after):
-/// `dir` is never missing a finished output while the new one is being put in place.
+/// Renames folder `new` to `dir`, replacing what `dir` holds (moved aside first, removed after).
+/// Folders cannot be swapped in one rename: between the two renames `dir` is absent for an
+/// instant, and a process killed just then leaves the previous output whole in `.NAME.old-PID`
+/// beside it (never a half-written `dir`: the new one only arrives complete).
 fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
     let old = dir.with_file_name(format!(
         ".{}.old-{}",

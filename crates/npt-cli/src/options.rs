@@ -40,9 +40,11 @@ pub struct FrameArgs {
     #[arg(long, value_enum)]
     pub identity_up: Option<Up>,
     /// Which way both bodies face in their files: "auto" tries the quarter turns about the up axis
-    /// and keeps the most plausible result (the pose's facing by the result's distance to the pose
-    /// mesh, the identity's by edge-length distortion against it); or +z (glTF's front; also the front of Z-up files such as Anny's, once mapped to
-    /// Y up), -z, +x, -x. `--pose-facing` / `--identity-facing` override it for one side.
+    /// and keeps the most plausible one, each side scored by how far its mesh moves when given as
+    /// both pose and identity (self-transfer) times how wrong its transfer looks (the pose's: the
+    /// result's distance to the pose mesh; the identity's: edge-length distortion against it); or
+    /// +z (glTF's front; also the front of Z-up files such as Anny's, once mapped to Y up), -z, +x,
+    /// -x. `--pose-facing` / `--identity-facing` override it for one side.
     #[arg(long, default_value = "auto", value_parser = parse_facing, allow_hyphen_values = true)]
     pub facing: FacingChoice,
     /// Facing of the pose source only.

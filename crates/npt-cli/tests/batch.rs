@@ -296,6 +296,8 @@ fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
             .unwrap();
     assert_eq!(summary["ok"], 2, "{summary:#}");
     assert_eq!(summary["failed"], 1);
+    assert_eq!(summary["pending"], 0, "every item ran: {summary:#}");
+    assert_eq!(summary["complete"], true);
     let items = summary["items"].as_array().unwrap();
     let bad = items.iter().find(|i| i["status"] == "failed").unwrap();
     assert!(bad["input"].as_str().unwrap().ends_with("broken.glb"));
@@ -337,6 +339,24 @@ fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
             .unwrap(),
         before
     );
+    // A pattern takes mesh files only, as the folder does: notes.txt is not an item.
+    let all = format!("{}/*", poses.display());
+    let o = npt(&[
+        "batch",
+        "--identity",
+        "assets/samples/identity.obj",
+        "--poses",
+        &all,
+        "-o",
+        out.to_str().unwrap(),
+        "--format",
+        "obj",
+    ]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("0 ok, 2 skipped, 1 failed"),
+        "{}",
+        text(&o)
+    );
     let o = run(&["--overwrite"]);
     assert!(
         String::from_utf8_lossy(&o.stdout).contains("2 ok, 0 skipped, 1 failed"),
@@ -367,6 +387,7 @@ fn shards_split_a_job_without_overlap() {
     }
     let out = dir.join("out");
     let mut seen = Vec::new();
+    let mut figure_of_p3 = None;
     for shard in ["0/2", "1/2"] {
         let o = npt(&[
             "batch",
@@ -396,6 +417,9 @@ fn shards_split_a_job_without_overlap() {
                 .len();
             assert_eq!(i["bytes"], written, "the summary reports each item's size");
             bytes += written;
+            if i["input"].as_str().unwrap().ends_with("p3.obj") {
+                figure_of_p3 = i["edge_distortion"].as_f64();
+            }
         }
         assert_eq!(s["output_bytes"], bytes);
     }
@@ -424,6 +448,20 @@ fn shards_split_a_job_without_overlap() {
     );
     let d = mean_vertex_distance(&a.positions, &b.positions).unwrap();
     assert!(d < 1e-5, "batched and single transfers differ by {d}");
+    // The plausibility figure is the raw network's for batched items too (the refined result
+    // would score several times lower and hide an implausible one): the same as alone.
+    let report = text(&o);
+    let alone_figure: f64 = report
+        .split("edge distortion ")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !(c.is_ascii_digit() || c == '.')).next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no edge distortion in: {report}"));
+    let batched = figure_of_p3.expect("p3's summary entry has an edge distortion");
+    assert!(
+        (batched - alone_figure).abs() < 2e-3,
+        "batched item's figure {batched}, the same transfer alone {alone_figure}"
+    );
 }
 
 #[test]

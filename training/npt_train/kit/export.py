@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -243,7 +244,10 @@ def save(t: dict[str, np.ndarray], meta: dict[str, str], path: Path) -> None:
     from safetensors.numpy import save_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_file({k: np.ascontiguousarray(v) for k, v in t.items()}, str(path), metadata=meta)
+    # Written beside, then renamed: an interrupted export never leaves a truncated kit in place.
+    tmp = path.with_name(path.name + ".tmp")
+    save_file({k: np.ascontiguousarray(v) for k, v in t.items()}, str(tmp), metadata=meta)
+    os.replace(tmp, path)
 
 
 def verify(t: dict[str, np.ndarray], meta: dict[str, str], path: Path) -> bool:

@@ -16,7 +16,9 @@ use std::time::Instant;
 /// posed mesh, or an animated .glb for an animation (or a folder of frames with `--split`).
 /// Outputs are written atomically (temporary file, then rename), so a killed run never leaves a
 /// broken file; existing outputs are skipped unless `--overwrite`. A bad input is reported and the
-/// run goes on; a JSON summary lists every item with its status, time and error. Exit status: 0
+/// run goes on; a JSON summary lists every item with its status, time and error, rewritten as the
+/// job goes (`"complete": false` and `pending` items until it ends), so a job killed by a time
+/// limit still says what it finished. Exit status: 0
 /// when every item succeeded or was skipped, 1 when any failed (or the job could not start).
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:
@@ -30,7 +32,8 @@ pub struct Args {
     /// Identity mesh (.obj, .gltf, .glb).
     #[arg(long)]
     pub identity: PathBuf,
-    /// Pose sources: files, folders (their mesh files) or glob patterns ('poses/*.obj').
+    /// Pose sources: files, folders (their mesh files: .obj, .gltf, .glb) or glob patterns
+    /// ('poses/walk_*'; like folders, they take mesh files only).
     #[arg(long, num_args = 1.., required = true)]
     pub poses: Vec<PathBuf>,
     /// Output folder (created).
@@ -207,7 +210,10 @@ fn glob_into(pattern: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     for e in entries.flatten() {
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
-        if p.is_file() && wildcard(pat.as_bytes(), name.as_bytes()) {
+        // Only mesh files, as a folder argument takes; hidden files (such as npt's own
+        // `.NAME.tmp-PID` outputs in progress) only when the pattern asks for them.
+        let hidden = name.starts_with('.') && !pat.starts_with('.');
+        if p.is_file() && is_mesh(&p) && !hidden && wildcard(pat.as_bytes(), name.as_bytes()) {
             out.push(p);
         }
     }
@@ -251,6 +257,9 @@ enum Outcome {
     Failed(anyhow::Error),
 }
 
+/// Seconds between rewrites of the summary while a job runs.
+const SUMMARY_EVERY_S: f64 = 5.0;
+
 /// `npt-batch-summary*.json`: the job, then one entry per item of this shard.
 #[derive(serde::Serialize)]
 struct Summary<'a> {
@@ -261,6 +270,10 @@ struct Summary<'a> {
     ok: usize,
     skipped: usize,
     failed: usize,
+    /// Items not run yet: the summary is rewritten while the job runs.
+    pending: usize,
+    /// False until every item of this shard has run.
+    complete: bool,
     /// Bytes written by this shard's finished items.
     output_bytes: u64,
     model: &'a str,
@@ -296,10 +309,12 @@ enum ItemReport {
         seconds: Option<f64>,
         error: String,
     },
+    /// Not run yet (a summary written while the job runs, or by a job that was stopped).
+    Pending { input: PathBuf },
 }
 
 impl ItemReport {
-    fn new(item: &Item, outcome: Option<(Outcome, f64)>) -> Self {
+    fn new(item: &Item, outcome: Option<&(Outcome, f64)>) -> Self {
         let input = item.input.clone();
         match outcome {
             Some((
@@ -311,10 +326,10 @@ impl ItemReport {
                 seconds,
             )) => ItemReport::Ok {
                 input,
-                frames,
-                seconds,
-                bytes: crate::convert::bytes_of(&written),
-                outputs: written,
+                frames: *frames,
+                seconds: *seconds,
+                bytes: crate::convert::bytes_of(written),
+                outputs: written.clone(),
                 identity_facing: placed.identity_facing.name(),
                 pose_facing: placed.pose_facing.name(),
                 edge_distortion: placed.edge_distortion,
@@ -324,20 +339,16 @@ impl ItemReport {
             },
             Some((Outcome::Skipped, seconds)) => ItemReport::Skipped {
                 input,
-                seconds,
+                seconds: *seconds,
                 outputs: vec![item.layout.key()],
                 reason: "output exists (use --overwrite)",
             },
             Some((Outcome::Failed(e), seconds)) => ItemReport::Failed {
                 input,
-                seconds: Some(seconds),
+                seconds: Some(*seconds),
                 error: format!("{e:#}"),
             },
-            None => ItemReport::Failed {
-                input,
-                seconds: None,
-                error: "not processed".into(),
-            },
+            None => ItemReport::Pending { input },
         }
     }
 }
@@ -355,7 +366,7 @@ fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
         let placed = Placed {
             identity_facing: t.identity_facing,
             pose_facing: t.pose_facing,
-            edge_distortion: t.edge_distortion,
+            edge_distortion: t.edge_distortion(),
         };
         let frames = t.frames.len();
         Ok((frames, conv.write(t.frames, seq, &item.layout)?, placed))
@@ -414,6 +425,11 @@ struct Job<'a> {
     outcomes: Vec<Option<(Outcome, f64)>>,
     /// Single-pose items with the same vertex count and up axis: (item, source, load seconds).
     group: Vec<(usize, PoseSequence, f64)>,
+    /// The model's description and the whole job's item count, for the summary.
+    model: String,
+    total: usize,
+    /// When the summary was last rewritten while the job runs.
+    summary_written: Instant,
 }
 
 impl Job<'_> {
@@ -437,6 +453,14 @@ impl Job<'_> {
         }
         self.outcomes[k] = Some((outcome, secs));
         self.bar.inc(1);
+        // A few seconds apart: rewriting the whole summary after every item of a long job would
+        // cost more than the items.
+        if self.summary_written.elapsed().as_secs_f64() >= SUMMARY_EVERY_S {
+            if let Err(e) = self.write_summary() {
+                self.bar.suspend(|| eprintln!("warning: {e:#}"));
+            }
+            self.summary_written = Instant::now();
+        }
     }
 
     /// Why item `k` must not run: its output clashes with another input's, is finished already
@@ -534,14 +558,16 @@ impl Job<'_> {
             let t = Instant::now();
             let from_batch = batch.as_ref().and_then(|b| {
                 let r = b.frames.get(pos).cloned()?;
-                Some((r, b.identity_facing, b.pose_facing))
+                // The raw network's figure, as for items run alone: `frames` are refined already.
+                let d = b.edge_distortions.get(pos).copied().flatten();
+                Some((r, b.identity_facing, b.pose_facing, d))
             });
             let outcome = match from_batch {
-                Some((r, identity_facing, pose_facing)) => {
+                Some((r, identity_facing, pose_facing, edge_distortion)) => {
                     let placed = Placed {
                         identity_facing,
                         pose_facing,
-                        edge_distortion: self.conv.edge_distortion(&r),
+                        edge_distortion,
                     };
                     match self.conv.write(vec![r], &seq, &item.layout) {
                         Ok(written) => Outcome::Ok {
@@ -558,19 +584,31 @@ impl Job<'_> {
         }
     }
 
-    /// Writes the summary; returns how many items failed.
-    fn summarize(self, model: &str, total: usize) -> Result<usize> {
+    fn summary_path(&self) -> PathBuf {
+        let a = self.args;
+        a.summary.clone().unwrap_or_else(|| {
+            a.output.join(match a.shard {
+                Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
+                None => "npt-batch-summary.json".into(),
+            })
+        })
+    }
+
+    /// Writes the summary as it stands (atomically: a reader never sees half a file); returns
+    /// the counts of ok, skipped and failed items and the bytes written.
+    fn write_summary(&self) -> Result<(usize, usize, usize, u64)> {
         let a = self.args;
         let report: Vec<ItemReport> = self
             .mine
             .iter()
-            .zip(self.outcomes)
-            .map(|((j, _), o)| ItemReport::new(&self.all[*j], o))
+            .zip(&self.outcomes)
+            .map(|((j, _), o)| ItemReport::new(&self.all[*j], o.as_ref()))
             .collect();
         let count = |f: fn(&ItemReport) -> bool| report.iter().filter(|r| f(r)).count();
         let ok = count(|r| matches!(r, ItemReport::Ok { .. }));
         let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
         let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
+        let pending = count(|r| matches!(r, ItemReport::Pending { .. }));
         let output_bytes: u64 = report
             .iter()
             .map(|r| match r {
@@ -578,32 +616,35 @@ impl Job<'_> {
                 _ => 0,
             })
             .sum();
-        self.bar.finish_and_clear();
-        let summary_path = a.summary.clone().unwrap_or_else(|| {
-            a.output.join(match a.shard {
-                Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
-                None => "npt-batch-summary.json".into(),
-            })
-        });
         let summary = Summary {
             identity: &a.identity,
             shard: a.shard.map(|(i, n)| format!("{i}/{n}")),
-            items_total: total,
+            items_total: self.total,
             ok,
             skipped,
             failed,
+            pending,
+            complete: pending == 0,
             output_bytes,
-            model,
+            model: &self.model,
             backend: self.conv.backend.describe(),
             items: report,
         };
+        let path = self.summary_path();
         let text = serde_json::to_string_pretty(&summary).context("cannot encode the summary")?;
-        write_atomic(&summary_path, text.as_bytes())
-            .with_context(|| format!("cannot write {}", summary_path.display()))?;
+        write_atomic(&path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok((ok, skipped, failed, output_bytes))
+    }
+
+    /// Writes the final summary and prints the totals; returns how many items failed.
+    fn summarize(self) -> Result<usize> {
+        self.bar.finish_and_clear();
+        let (ok, skipped, failed, output_bytes) = self.write_summary()?;
         println!(
             "{ok} ok, {skipped} skipped, {failed} failed, {} written; summary {}",
             crate::convert::human_bytes(output_bytes),
-            summary_path.display()
+            self.summary_path().display()
         );
         Ok(failed)
     }
@@ -641,13 +682,16 @@ pub fn run(a: Args) -> Result<()> {
         bar,
         outcomes: (0..n).map(|_| None).collect(),
         group: Vec::new(),
+        model,
+        total,
+        summary_written: Instant::now(),
     };
     let opts = a.job.source.sequence_options();
     for k in 0..n {
         job.process(k, &opts);
     }
     job.flush();
-    let failed = job.summarize(&model, total)?;
+    let failed = job.summarize()?;
     if failed > 0 {
         bail!("{failed} of {n} item(s) failed");
     }

@@ -111,7 +111,7 @@ struct ObjReader {
     corner_v: Vec<u32>,
     corner_t: Vec<u32>,
     corner_n: Vec<u32>,
-    /// Every corner so far had a UV / a normal index.
+    /// Some corner so far lacked a UV / a normal index.
     missing_t: bool,
     missing_n: bool,
     surface: Surface,
