@@ -200,6 +200,9 @@ def main(argv=None):
         torch.set_rng_state(ck["torch_rng"])
         step, elapsed, best = ck["step"], ck["elapsed"], ck["best"]
         parent = ck.get("parent", {})
+        if args.init is None and "init_from" in parent:
+            # A resumed warm restart keeps its --init in args.json (the curve draws it after its parent).
+            args.init = parent["init_from"]
         print(f"resumed {run} at step {step} ({elapsed / 3600:.2f} h trained, best val PMD {best:.3f})", flush=True)
     hardware = f"{platform.processor() or platform.machine()}, {args.threads} threads" if device.type == "cpu" else torch.cuda.get_device_name()
 

@@ -78,3 +78,17 @@ def test_edge_distortion_is_zero_for_the_identity_and_the_stretch_of_a_scaled_co
     moved[3] = torch.tensor([0.0, 2, 0])
     expected = ((2**0.5 - 1) + (2 - 1)) / 5
     assert abs(edge_distortion(moved, quad, edges) - expected) < 1e-6
+
+
+def test_a_resumed_warm_restart_keeps_its_parent_in_args(tmp_path):
+    import json
+
+    from npt_train.train import main as train_main
+
+    common = ["--kit", str(KIT), "--config", "[8,8,8],[11,8,8]", "--variant", "maxpool", "--data", "protocol",
+              "--batch", "1", "--subset", "64", "--val-every", "2", "--val-pairs", "1", "--threads", "1"]
+    parent, child = tmp_path / "parent", tmp_path / "child"
+    train_main(common + ["--run", str(parent), "--steps", "2"])
+    train_main(common + ["--run", str(child), "--steps", "2", "--init", str(parent / "checkpoint.pt")])
+    train_main(common + ["--run", str(child), "--steps", "4"])  # resumed without --init
+    assert json.loads((child / "args.json").read_text())["init"] == str(parent / "checkpoint.pt")
