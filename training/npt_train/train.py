@@ -176,11 +176,11 @@ def main(argv=None):
     config = make_config(args)
     ids, poses = DATA[args.data]
     sampler = PairSampler(kit, ids, poses, args.subset or None, seed=args.seed,
-                          nonuniform=getattr(args, "nonuniform", 0.0))
+                          nonuniform=args.nonuniform)
     model = NPT(config).to(device)
     init_weights(model, torch.Generator().manual_seed(args.seed))
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
-    val_seed = 1000 + args.seed if getattr(args, "val_seed", None) is None else args.val_seed
+    val_seed = 1000 + args.seed if args.val_seed is None else args.val_seed
     val_pairs = validation_pairs(kit, args.val_pairs, seed=val_seed)
 
     ckpt_path = run / "checkpoint.pt"
