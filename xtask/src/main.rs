@@ -9,11 +9,24 @@ use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// The workspace root. `cargo run` sets `CARGO_MANIFEST_DIR` at run time too; reading it then,
+/// not only at compile time, keeps a binary shared between two checkouts (one `CARGO_TARGET_DIR`)
+/// from working on the checkout that happened to build it.
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    let manifest_dir = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")));
+    manifest_dir
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// Where cargo put the binaries: `CARGO_TARGET_DIR` when set (e.g. shared between checkouts).
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"))
 }
 
 fn run(cmd: &mut Command) -> Result<()> {
@@ -83,7 +96,7 @@ fn ci() -> Result<()> {
 /// One row: our backend and PyTorch on the same sizes, in the same run.
 fn bench() -> Result<()> {
     run(cargo().args(["build", "--release", "-p", "npt-cli"]))?;
-    let npt = root().join("target/release/npt");
+    let npt = target_dir().join("release/npt");
     let backends: Vec<String> = std::env::args().skip(2).collect();
     let backends = if backends.is_empty() {
         vec!["gpu".to_string()]
@@ -169,10 +182,7 @@ fn screenshot() -> Result<()> {
         bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");
     }
     run(cargo().args(["build", "--release", "-p", "npt-viewer"]))?;
-    let target = std::env::var_os("CARGO_TARGET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root().join("target"));
-    let viewer = target.join("release/npt-viewer");
+    let viewer = target_dir().join("release/npt-viewer");
     let out = root().join(&path);
     run(Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1600x1000x24"])

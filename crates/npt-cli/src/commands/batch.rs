@@ -42,7 +42,8 @@ pub struct Args {
     /// Output file type.
     #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
     pub format: String,
-    /// Look into sub-folders of folder arguments too.
+    /// Look into sub-folders of folder arguments too (a linked folder once; one that cannot be
+    /// listed is reported in the summary and fails the job, the rest still runs).
     #[arg(long)]
     pub recursive: bool,
     /// Replace outputs that exist (default: skip them).
@@ -92,10 +93,27 @@ pub struct Source {
     pub name: PathBuf,
 }
 
+/// A sub-folder that `--recursive` could not list: reported in the summary, and the job fails,
+/// but the rest of the job runs.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Unlisted {
+    pub folder: PathBuf,
+    pub error: String,
+}
+
+/// The pose sources a job found, and the sub-folders it could not look into.
+#[derive(Debug)]
+pub struct Collected {
+    pub sources: Vec<Source>,
+    pub unlisted: Vec<Unlisted>,
+}
+
 /// Expands files, folders and globs into a sorted, de-duplicated list of pose sources. A folder
-/// or pattern that yields no mesh file is an error (a job that would do nothing).
-pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<Source>> {
+/// or pattern that yields no mesh file, or a folder argument that cannot be listed, is an error
+/// (a job that would do nothing); a sub-folder that cannot be listed is only reported.
+pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Collected> {
     let mut out = Vec::new();
+    let mut unlisted = Vec::new();
     for a in args {
         let s = a.to_string_lossy();
         let before = out.len();
@@ -111,21 +129,22 @@ pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<Source>>
             }
         } else if a.is_dir() {
             let mut found = Vec::new();
-            walk(a, recursive, &mut found)?;
+            let unlisted_before = unlisted.len();
+            walk(a, recursive, &list_dir, &mut found, &mut unlisted)?;
             out.extend(found.into_iter().map(|p| {
                 let rel = p.strip_prefix(a).unwrap_or(&p);
                 let name = rel.parent().unwrap_or(Path::new("")).join(stem(&p));
                 Source { path: p, name }
             }));
             if out.len() == before {
+                let hint = match unlisted[unlisted_before..].first() {
+                    Some(u) => format!("; cannot list {}: {}", u.folder.display(), u.error),
+                    None if recursive => String::new(),
+                    None => "; --recursive looks into sub-folders".into(),
+                };
                 bail!(
-                    "{} holds no mesh file (.obj, .gltf, .glb){}",
-                    a.display(),
-                    if recursive {
-                        ""
-                    } else {
-                        "; --recursive looks into sub-folders"
-                    }
+                    "{} holds no mesh file (.obj, .gltf, .glb){hint}",
+                    a.display()
                 );
             }
         } else {
@@ -138,7 +157,10 @@ pub fn collect_sources(args: &[PathBuf], recursive: bool) -> Result<Vec<Source>>
     }
     out.sort();
     out.dedup_by(|a, b| a.path == b.path);
-    Ok(out)
+    Ok(Collected {
+        sources: out,
+        unlisted,
+    })
 }
 
 fn stem(p: &Path) -> PathBuf {
@@ -170,19 +192,50 @@ fn output_clashes(items: &[Item]) -> Vec<Vec<usize>> {
         .collect()
 }
 
-fn walk(dir: &Path, recursive: bool, out: &mut Vec<PathBuf>) -> Result<()> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-    for e in entries {
-        let p = e
-            .with_context(|| format!("cannot list {}", dir.display()))?
-            .path();
-        if p.is_dir() {
-            if recursive {
-                walk(&p, recursive, out)?;
+/// A folder's entries, each with whether it is a folder (following links).
+type Lister = dyn Fn(&Path) -> std::io::Result<Vec<(PathBuf, bool)>>;
+
+fn list_dir(dir: &Path) -> std::io::Result<Vec<(PathBuf, bool)>> {
+    std::fs::read_dir(dir)?
+        .map(|e| e.map(|e| e.path()).map(|p| (p.clone(), p.is_dir())))
+        .collect()
+}
+
+/// The mesh files in `top` (and below it with `recursive`). Linked folders are followed once:
+/// a link back up the tree would otherwise recurse until the path is too long. `top` itself must
+/// be listable; a sub-folder that is not goes to `unlisted` and the walk goes on.
+fn walk(
+    top: &Path,
+    recursive: bool,
+    list: &Lister,
+    out: &mut Vec<PathBuf>,
+    unlisted: &mut Vec<Unlisted>,
+) -> Result<()> {
+    let canonical = |d: &Path| std::fs::canonicalize(d).unwrap_or_else(|_| d.to_path_buf());
+    let mut seen = std::collections::HashSet::from([canonical(top)]);
+    let mut todo = vec![top.to_path_buf()];
+    while let Some(dir) = todo.pop() {
+        let entries = match list(&dir) {
+            Ok(entries) => entries,
+            Err(e) if dir == top => {
+                return Err(e).with_context(|| format!("cannot list {}", dir.display()))
             }
-        } else if is_mesh(&p) {
-            out.push(p);
+            Err(e) => {
+                unlisted.push(Unlisted {
+                    folder: dir,
+                    error: e.to_string(),
+                });
+                continue;
+            }
+        };
+        for (p, is_dir) in entries {
+            if is_dir {
+                if recursive && seen.insert(canonical(&p)) {
+                    todo.push(p);
+                }
+            } else if is_mesh(&p) {
+                out.push(p);
+            }
         }
     }
     Ok(())
@@ -278,6 +331,8 @@ struct Summary<'a> {
     output_bytes: u64,
     model: &'a str,
     backend: String,
+    /// Sub-folders `--recursive` could not list: what they hold was not run (the job fails).
+    unlisted_folders: &'a [Unlisted],
     items: Vec<ItemReport>,
 }
 
@@ -419,6 +474,8 @@ struct Job<'a> {
     conv: Converter,
     /// Every item of the whole job (clash messages name other shards' inputs too).
     all: &'a [Item],
+    /// Sub-folders that could not be listed, for the summary.
+    unlisted: &'a [Unlisted],
     /// This shard's items: index into `all`, and the indices their output clashes with.
     mine: Vec<(usize, Vec<usize>)>,
     bar: ProgressBar,
@@ -628,6 +685,7 @@ impl Job<'_> {
             output_bytes,
             model: &self.model,
             backend: self.conv.backend.describe(),
+            unlisted_folders: self.unlisted,
             items: report,
         };
         let path = self.summary_path();
@@ -651,9 +709,16 @@ impl Job<'_> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let sources = collect_sources(&a.poses, a.recursive)?;
+    let Collected { sources, unlisted } = collect_sources(&a.poses, a.recursive)?;
     if sources.is_empty() {
         bail!("no pose sources given");
+    }
+    for u in &unlisted {
+        eprintln!(
+            "warning: cannot list {}: {} (what it holds is not run)",
+            u.folder.display(),
+            u.error
+        );
     }
     let total = sources.len();
     let (all, mine) = plan_items(&a, sources);
@@ -678,6 +743,7 @@ pub fn run(a: Args) -> Result<()> {
         args: &a,
         conv,
         all: &all,
+        unlisted: &unlisted,
         mine,
         bar,
         outcomes: (0..n).map(|_| None).collect(),
@@ -692,10 +758,11 @@ pub fn run(a: Args) -> Result<()> {
     }
     job.flush();
     let failed = job.summarize()?;
-    if failed > 0 {
-        bail!("{failed} of {n} item(s) failed");
+    match (failed, unlisted.len()) {
+        (0, 0) => Ok(()),
+        (f, 0) => bail!("{f} of {n} item(s) failed"),
+        (f, u) => bail!("{f} of {n} item(s) failed; {u} sub-folder(s) could not be listed"),
     }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -710,6 +777,60 @@ mod tests {
         assert!(wildcard(b"pose_[0-4].obj", b"pose_3.obj"));
         assert!(!wildcard(b"pose_[0-4].obj", b"pose_7.obj"));
         assert!(wildcard(b"*", b""));
+    }
+
+    #[test]
+    fn walk_reports_an_unlistable_sub_folder_and_goes_on() {
+        // A fake tree: root holds a.obj, notes.txt and folders good/ and locked/ (which fails to
+        // list, as a folder without read permission does for a user who is not root).
+        let list = |d: &Path| -> std::io::Result<Vec<(PathBuf, bool)>> {
+            match d.to_str() {
+                Some("root") => Ok(vec![
+                    ("root/a.obj".into(), false),
+                    ("root/notes.txt".into(), false),
+                    ("root/good".into(), true),
+                    ("root/locked".into(), true),
+                ]),
+                Some("root/good") => Ok(vec![("root/good/b.glb".into(), false)]),
+                _ => Err(std::io::Error::from(std::io::ErrorKind::PermissionDenied)),
+            }
+        };
+        let (mut found, mut unlisted) = (Vec::new(), Vec::new());
+        walk(Path::new("root"), true, &list, &mut found, &mut unlisted).unwrap();
+        found.sort();
+        assert_eq!(
+            found,
+            [
+                PathBuf::from("root/a.obj"),
+                PathBuf::from("root/good/b.glb")
+            ]
+        );
+        assert_eq!(unlisted.len(), 1);
+        assert_eq!(unlisted[0].folder, Path::new("root/locked"));
+        // Without --recursive no sub-folder is listed, so none fails.
+        let (mut found, mut unlisted) = (Vec::new(), Vec::new());
+        walk(Path::new("root"), false, &list, &mut found, &mut unlisted).unwrap();
+        assert_eq!(found, [PathBuf::from("root/a.obj")]);
+        assert!(unlisted.is_empty());
+        // The folder argument itself failing is an error: the job would do nothing.
+        let err = walk(Path::new("locked"), true, &list, &mut found, &mut unlisted).unwrap_err();
+        assert!(format!("{err:#}").contains("cannot list locked"), "{err:#}");
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn walk_follows_a_link_back_up_the_tree_once() {
+        let dir = std::env::temp_dir().join(format!("npt-walk-loop-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("sub")).unwrap();
+        std::fs::write(dir.join("sub/pose.obj"), "v 0 0 0\n").unwrap();
+        std::os::unix::fs::symlink(&dir, dir.join("sub/loop")).unwrap();
+        let c = collect_sources(std::slice::from_ref(&dir), true);
+        let _ = std::fs::remove_dir_all(&dir);
+        let c = c.unwrap();
+        assert_eq!(c.sources.len(), 1, "{:?}", c.sources);
+        assert_eq!(c.sources[0].name, Path::new("sub/pose"));
+        assert!(c.unlisted.is_empty(), "{:?}", c.unlisted);
     }
 
     #[test]
