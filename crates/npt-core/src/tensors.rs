@@ -200,10 +200,13 @@ pub struct Tensor {
     pub data: Vec<f32>,
 }
 
-/// A whole all-float file, owned: every tensor as f32, and the metadata strings.
+/// A whole file, owned: every float tensor as f32, and the metadata strings.
 #[derive(Debug, Clone, Default)]
 pub struct TensorFile {
     pub tensors: HashMap<String, Tensor>,
+    /// Tensors that are not floats (name -> dtype), kept apart: a saved PyTorch state dict may
+    /// carry integer counters beside the weights. Asking for one by name is a dtype error.
+    pub non_float: BTreeMap<String, String>,
     pub metadata: BTreeMap<String, String>,
 }
 
@@ -218,13 +221,22 @@ impl TensorFile {
 
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, TensorError> {
         let file = Safetensors::parse(bytes)?;
-        let tensors = file
-            .names()
-            .into_iter()
-            .map(|name| file.floats(&name).map(|t| (name, t)))
-            .collect::<Result<_, _>>()?;
+        let mut tensors = HashMap::new();
+        let mut non_float = BTreeMap::new();
+        for name in file.names() {
+            match file.floats(&name) {
+                Ok(t) => {
+                    tensors.insert(name, t);
+                }
+                Err(TensorError::Dtype { dtype, .. }) => {
+                    non_float.insert(name, dtype);
+                }
+                Err(e) => return Err(e),
+            }
+        }
         Ok(Self {
             tensors,
+            non_float,
             metadata: file.metadata,
         })
     }
@@ -234,7 +246,13 @@ impl TensorFile {
         let t = self
             .tensors
             .get(name)
-            .ok_or_else(|| TensorError::Missing(name.into()))?;
+            .ok_or_else(|| match self.non_float.get(name) {
+                Some(dtype) => TensorError::Dtype {
+                    name: name.into(),
+                    dtype: dtype.clone(),
+                },
+                None => TensorError::Missing(name.into()),
+            })?;
         if t.shape != shape {
             return Err(TensorError::Mismatch {
                 name: name.into(),

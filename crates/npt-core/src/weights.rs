@@ -73,6 +73,7 @@ impl WeightsFile for TensorFile {
         let mut v: Vec<String> = self
             .tensors
             .keys()
+            .chain(self.non_float.keys())
             .filter(|k| !known.contains(*k))
             .cloned()
             .collect();

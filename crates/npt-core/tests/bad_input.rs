@@ -257,3 +257,44 @@ fn fuzz_regressions_give_errors_not_panics() {
     }
     assert!(n > 0);
 }
+
+/// `to_safetensors`'s output with `extra` integer tensors added (as a saved PyTorch state dict
+/// can carry), by re-serializing through the safetensors crate.
+fn with_int_tensors(extra: &[&str], replace: bool) -> Vec<u8> {
+    use safetensors::tensor::TensorView;
+    use safetensors::{Dtype, SafeTensors};
+    let bytes = to_safetensors(&small(), &serde_json::json!({}), &[]).unwrap();
+    let (_, meta) = SafeTensors::read_metadata(&bytes).unwrap();
+    let file = SafeTensors::deserialize(&bytes).unwrap();
+    let counter = 7i64.to_le_bytes();
+    let mut views: Vec<(String, TensorView)> = file
+        .tensors()
+        .into_iter()
+        .filter(|(n, _)| !(replace && extra.contains(&n.as_str())))
+        .collect();
+    for name in extra {
+        views.push((
+            name.to_string(),
+            TensorView::new(Dtype::I64, vec![1], &counter).unwrap(),
+        ));
+    }
+    safetensors::serialize(views, meta.metadata().clone()).unwrap()
+}
+
+#[test]
+fn integer_tensors_beside_the_weights_are_listed_not_fatal() {
+    let bytes = with_int_tensors(&["decoder.num_batches_tracked"], false);
+    let w = Weights::from_bytes(&bytes, None).expect("an extra integer tensor is not an error");
+    assert_eq!(w.unexpected, ["decoder.num_batches_tracked"]);
+    assert_eq!(*w.config(), small().config);
+}
+
+#[test]
+fn an_integer_weight_is_a_dtype_error_naming_it() {
+    let name = "decoder.conv2.bias";
+    let e = Weights::from_bytes(&with_int_tensors(&[name], true), None).unwrap_err();
+    assert!(
+        matches!(&e, WeightsError::File(TensorError::Dtype { name: n, dtype }) if n == name && dtype == "I64"),
+        "{e:?}"
+    );
+}
