@@ -151,6 +151,32 @@ impl SourceArgs {
         }
     }
 
+    /// For one pose source: glTF-only options given with another file type are a mistake to
+    /// report, not to ignore (`npt batch` mixes file types, so there they apply where they fit).
+    pub fn check_pose_source(&self, path: &Path) -> Result<()> {
+        if matches!(extension_of(path).as_str(), "gltf" | "glb") {
+            return Ok(());
+        }
+        let given: Vec<&str> = [
+            ("--mesh", self.mesh.is_some()),
+            ("--animation", self.animation.is_some()),
+            ("--start", self.start.is_some()),
+            ("--end", self.end.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(flag, set)| set.then_some(flag))
+        .collect();
+        if !given.is_empty() {
+            bail!(
+                "{} only appl{} to glTF pose sources; {} is not one",
+                given.join(", "),
+                if given.len() == 1 { "ies" } else { "y" },
+                path.display()
+            );
+        }
+        Ok(())
+    }
+
     pub fn load_identity(&self, path: &Path) -> Result<Mesh> {
         let m = match (&self.identity_mesh, extension_of(path).as_str()) {
             (Some(sel), "gltf" | "glb") => load_gltf(path, Some(sel)),

@@ -173,6 +173,33 @@ fn missing_input_fails_with_its_name() {
 }
 
 #[test]
+fn gltf_only_options_on_an_obj_pose_are_refused() {
+    let dir = tmpdir();
+    let out = dir.path().join("x.obj");
+    let o = npt(&[
+        "transfer",
+        "--pose",
+        "assets/samples/pose.obj",
+        "--identity",
+        "assets/samples/identity.obj",
+        "-o",
+        out.to_str().unwrap(),
+        "--animation",
+        "Walk",
+        "--end",
+        "2",
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--animation, --end only apply to glTF pose sources")
+            && err.contains("pose.obj"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing is written");
+}
+
+#[test]
 fn bad_weights_fail_clearly() {
     let dir = tmpdir();
     let p = dir.path().join("truncated.safetensors");

@@ -41,6 +41,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    a.job.source.check_pose_source(&a.pose)?;
     let seq = load_pose_sequence(&a.pose, &a.job.source.sequence_options())
         .context("cannot read the pose source")?;
     let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
