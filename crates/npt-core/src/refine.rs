@@ -1,7 +1,7 @@
 //! Gives the network's result the identity's surface back: as-rigid-as-possible refinement.
 //!
 //! The network places every vertex on its own, so its result is right at the scale of limbs but
-//! ragged edge by edge: edge-length distortion against the identity 0.28-0.30 on the kit benchmark,
+//! ragged edge by edge: edge-length distortion against the identity 0.27-0.30 on the kit benchmark,
 //! where the ground truth has 0.02-0.04 (`docs/MODEL_CARD.md`). The refinement keeps what the network
 //! knows (where the body's parts go) and takes the detail from the identity: it finds the mesh `x`
 //! whose edges are the identity's edges, each turned by a local rotation (ARAP, Sorkine and Alexa

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_WEIGHTS: &str = "npt-mid-maxpool.safetensors";
 
 /// Edge-length distortion of a result against its identity mesh above which the apps warn that the
-/// result is implausible. The shipped model scores 0.28-0.30 on the kit benchmark (`npt eval`,
+/// result is implausible. The shipped model scores 0.27-0.30 on the kit benchmark (`npt eval`,
 /// `*_edge_distortion`, `docs/eval_mid_maxpool.json`; the ground truth 0.02-0.04, the previous tiny
 /// model 0.27-0.28); a kit identity given the wrong facing scores above it (asserted in
 /// `crates/npt-cli/tests/facing.rs`), and an earlier session measured 1.58 on a sideways
