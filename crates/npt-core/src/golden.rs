@@ -30,10 +30,7 @@ pub fn data_dir() -> PathBuf {
 }
 
 fn points(file: &TensorFile, name: &str) -> Result<Vec<Vec<Vec3>>, WeightsError> {
-    let t = file
-        .tensors
-        .get(name)
-        .ok_or_else(|| TensorError::Missing(name.into()))?;
+    let t = file.get(name)?;
     let (b, v) = match t.shape[..] {
         [v, 3] => (1, v),
         [b, v, 3] => (b, v),

@@ -241,10 +241,9 @@ impl TensorFile {
         })
     }
 
-    /// A tensor by name, checking its shape and that every value is finite.
-    pub fn expect(&self, name: &str, shape: &[usize]) -> Result<&Tensor, TensorError> {
-        let t = self
-            .tensors
+    /// A float tensor by name: a dtype error for a non-float one, missing when absent.
+    pub fn get(&self, name: &str) -> Result<&Tensor, TensorError> {
+        self.tensors
             .get(name)
             .ok_or_else(|| match self.non_float.get(name) {
                 Some(dtype) => TensorError::Dtype {
@@ -252,7 +251,12 @@ impl TensorFile {
                     dtype: dtype.clone(),
                 },
                 None => TensorError::Missing(name.into()),
-            })?;
+            })
+    }
+
+    /// A tensor by name, checking its shape and that every value is finite.
+    pub fn expect(&self, name: &str, shape: &[usize]) -> Result<&Tensor, TensorError> {
+        let t = self.get(name)?;
         if t.shape != shape {
             return Err(TensorError::Mismatch {
                 name: name.into(),

@@ -40,10 +40,7 @@ impl WeightsFile for TensorFile {
             return Ok((c, true));
         }
         let out = |name: &str| -> Result<usize, WeightsError> {
-            let t = self
-                .tensors
-                .get(name)
-                .ok_or_else(|| TensorError::Missing(name.into()))?;
+            let t = self.get(name)?;
             t.shape
                 .first()
                 .copied()
