@@ -129,8 +129,10 @@ class BodyKit:
     def pose_set_len(self, pose_set: str) -> int:
         return self.pose_sets[pose_set][0].shape[0]
 
-    def bone_transforms(self, identities, rotations, translation=None) -> torch.Tensor:
-        """Skinning transforms T_c [B, J, 3, 4] (f64). rotations: rotvecs [B, J, 3] or matrices [B, J, 3, 3]."""
+    def bone_transforms(self, identities, rotations, translation=None, heads=None) -> torch.Tensor:
+        """Skinning transforms T_c [B, J, 3, 4] (f64). rotations: rotvecs [B, J, 3] or matrices [B, J, 3, 3].
+
+        `heads` [B, J, 3] replaces the identities' rest bone heads (a stylized body, kit/stylize.py)."""
         ids = torch.as_tensor(identities, device=self.device).long().reshape(-1)
         rot = rotations.to(self.device, torch.float64)
         d = rotvec_to_matrix(rot) if rot.shape[-1] == 3 and rot.dim() == 3 else rot
@@ -147,19 +149,30 @@ class BodyKit:
             w[:, 0] = 0.0
         else:
             w[:, 0] = torch.as_tensor(translation, device=self.device).double().reshape(b, 3) @ u0t.T
-        q = self._q[ids]
+        if heads is None:
+            q, h = self._q[ids], self._heads[ids]
+        else:
+            h = heads.to(self.device, torch.float64)
+            parent = torch.tensor([max(p, 0) for p in self.parents], device=self.device)
+            q = (self._a[ids][:, parent] @ (h - h[:, parent])[..., None])[..., 0]
+            q[:, 0] = 0.0
         for bones, parents in self._levels:
             gp = g[:, parents]
             g[:, bones] = gp @ d[:, bones]
             w[:, bones] = w[:, parents] + (gp @ q[:, bones, :, None])[..., 0]
         rot_t = g @ self._a[ids]
-        trans_t = w - (rot_t @ self._heads[ids][..., None])[..., 0]
+        trans_t = w - (rot_t @ h[..., None])[..., 0]
         return torch.cat([rot_t, trans_t[..., None]], -1)
 
-    def pose(self, identities, rotations, translation=None) -> torch.Tensor:
-        """Posed vertices [B, V, 3] (f32) of identities [B] (or one) in poses `rotations` (+ root translation)."""
+    def pose(self, identities, rotations, translation=None, rest=None, heads=None) -> torch.Tensor:
+        """Posed vertices [B, V, 3] (f32) of identities [B] (or one) in poses `rotations` (+ root translation).
+
+        `rest` [B, V, 3] and `heads` [B, J, 3] replace the identities' rest mesh and bone heads (both or
+        neither: a stylized body from kit/stylize.py)."""
         ids = torch.as_tensor(identities, device=self.device).long().reshape(-1)
-        t = self.bone_transforms(ids, rotations, translation).float()
+        if (rest is None) != (heads is None):
+            raise ValueError("rest and heads replace the rest body together")
+        t = self.bone_transforms(ids, rotations, translation, heads).float()
         b, j = t.shape[0], self.bone_count
         ids = ids.expand(b) if ids.numel() == 1 else ids
         nnz = self._skin_bones.numel()
@@ -169,7 +182,10 @@ class BodyKit:
         blended = torch.nn.functional.embedding_bag(
             bones, t.reshape(b * j, 12), offsets, mode="sum", per_sample_weights=self._skin_weights.repeat(b)
         )  # [B * V, 12]
-        rest = self._rest_h[ids].reshape(-1, 4, 1)
+        if rest is None:
+            rest = self._rest_h[ids].reshape(-1, 4, 1)
+        else:
+            rest = torch.cat([rest.float(), rest.new_ones(rest.shape[:2] + (1,)).float()], -1).reshape(-1, 4, 1)
         return torch.bmm(blended.reshape(-1, 3, 4), rest).reshape(b, -1, 3)
 
     def posed(self, identities, pose_set: str, pose_indices) -> torch.Tensor:
