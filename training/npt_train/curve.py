@@ -22,25 +22,25 @@ from PIL import Image, ImageDraw, ImageFont
 COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b"]
 
 
-def read_run(run: Path):
-    """(step, elapsed_s, val_pmd) rows with a validation value, the last logged (step, elapsed_s), and
-    the name of the run this one started from."""
+def read_run(run: Path, column: str = "val_pmd_e4"):
+    """(step, elapsed_s, value of `column`) rows with a validation value, the last logged (step,
+    elapsed_s), and the name of the run this one started from."""
     rows, end = [], (0, 0.0)
     with open(run / "log.csv", newline="") as f:
         for r in csv.DictReader(f):
             end = max(end, (int(r["step"]), float(r["elapsed_s"])))
-            if r.get("val_pmd_e4"):
-                rows.append((int(r["step"]), float(r["elapsed_s"]), float(r["val_pmd_e4"])))
+            if r.get(column):
+                rows.append((int(r["step"]), float(r["elapsed_s"]), float(r[column])))
     args = json.loads((run / "args.json").read_text())
     init = args.get("init")
     # Matched by directory name: `--init` paths are relative to wherever training was started.
     return rows, end, Path(init).parent.name if init else None
 
 
-def chained(runs: list[Path]) -> list[tuple[str, list[tuple[int, float, float]]]]:
+def chained(runs: list[Path], column: str = "val_pmd_e4") -> list[tuple[str, list[tuple[int, float, float]]]]:
     """Every run's rows on one axis: a run continues where its parent's checkpoint ended, and the
     parent where its own parent's did (parents listed before their children)."""
-    by_dir = {r.name: read_run(r) for r in runs}
+    by_dir = {r.name: read_run(r, column) for r in runs}
     ends: dict[str, tuple[int, float]] = {}
     out = []
     for r in runs:
@@ -56,8 +56,11 @@ def chained(runs: list[Path]) -> list[tuple[str, list[tuple[int, float, float]]]
     return out
 
 
-def chart(series, title: str) -> Image.Image:
+def chart(series, title: str, ylabel: str = "val PMD x 1e-4 (log scale)", hours: bool = False) -> Image.Image:
+    """Log-scale values against steps of batch 8, or against training hours with `hours`."""
     w, h, ml, mr, mt, mb = 900, 500, 70, 210, 60, 50
+    if hours:
+        series = [(name, [(t / 3600, t, v) for _, t, v in rows]) for name, rows in series]
     pts = [p for _, rows in series for p in rows]
     if not pts:
         raise SystemExit("no validation rows in these runs")
@@ -87,8 +90,9 @@ def chart(series, title: str) -> Image.Image:
         d.line([(x(s), mt), (x(s), h - mb)], fill="#eeeeee")
         d.text((x(s), h - mb + 6), f"{s:g}", fill="black", font=small, anchor="mt")
         s += tick
-    d.text(((ml + w - mr) / 2, h - 20), "training step (batch 8)", fill="black", font=small, anchor="mt")
-    d.text((8, mt - 22), "val PMD x 1e-4 (log scale)", fill="black", font=small)
+    xlabel = "training hours (CPU)" if hours else "training step (batch 8)"
+    d.text(((ml + w - mr) / 2, h - 20), xlabel, fill="black", font=small, anchor="mt")
+    d.text((8, mt - 22), ylabel, fill="black", font=small)
     for i, (name, rows) in enumerate(series):
         c = COLOURS[i % len(COLOURS)]
         if len(rows) > 1:
@@ -98,7 +102,7 @@ def chart(series, title: str) -> Image.Image:
             d.ellipse([x(s) - 3, y(v) - 3, x(s) + 3, y(v) + 3], fill=c)
             best = min(r[2] for r in rows)
             d.text((w - mr + 12, mt + 10 + 40 * i), name, fill=c, font=f)
-            d.text((w - mr + 12, mt + 28 + 40 * i), f"best {best:.1f}, {t / 3600:.1f} h of CPU", fill=c, font=small)
+            d.text((w - mr + 12, mt + 28 + 40 * i), f"best {best:.2f}, {t / 3600:.1f} h of CPU", fill=c, font=small)
     return img
 
 
@@ -114,8 +118,11 @@ def main(argv=None) -> int:
     p.add_argument("runs", nargs="+", type=Path, help="run directories (parents before runs started from them)")
     p.add_argument("-o", "--out", type=Path, required=True, help="PNG to write")
     p.add_argument("--title", default="Validation PMD of the CPU training runs (8 validation identities, 16 pairs)")
+    p.add_argument("--column", default="val_pmd_e4", help="log.csv column to draw (corr runs: val_rms_cm)")
+    p.add_argument("--ylabel", default="val PMD x 1e-4 (log scale)")
+    p.add_argument("--hours", action="store_true", help="training hours on the x axis instead of steps")
     a = p.parse_args(argv)
-    chart(chained(a.runs), a.title).save(a.out)
+    chart(chained(a.runs, a.column), a.title, a.ylabel, a.hours).save(a.out)
     print(f"wrote {a.out}")
     return 0
 
