@@ -29,7 +29,7 @@ pub fn data_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data")
 }
 
-fn points(file: &TensorFile, name: &str) -> Result<Vec<Vec<Vec3>>, WeightsError> {
+pub(crate) fn points(file: &TensorFile, name: &str) -> Result<Vec<Vec<Vec3>>, WeightsError> {
     let t = file.get(name)?;
     let (b, v) = match t.shape[..] {
         [v, 3] => (1, v),

@@ -7,9 +7,11 @@
 //! - [`normalize`], [`metrics`]: the reference's centring and PMD;
 //! - [`reference`]: the plain CPU forward pass, the oracle for the fast backends;
 //! - [`backend`], [`transfer`]: the interface every backend implements, and its use on meshes.
+//! - [`corr`]: the correspondence network (corr-v1): config, weights, f64 reference, engine trait.
 
 pub mod backend;
 pub mod config;
+pub mod corr;
 pub mod facing;
 #[cfg(any(test, feature = "testing"))]
 pub mod golden;
@@ -29,6 +31,7 @@ pub mod weights;
 
 pub use backend::{Backend, BackendError};
 pub use config::{ModelConfig, Variant};
+pub use corr::{CorrBackend, CorrConfig, CorrNetwork, CorrWeights};
 pub use mesh::{Mesh, MeshError};
 pub use network::Network;
 pub use weights::{Weights, WeightsError};

@@ -12,6 +12,39 @@ pub struct Conv {
     pub bias: Vec<f32>,
 }
 
+impl Conv {
+    /// Seeded random weights, N(0, 1/fan_in), and small biases, N(0, 0.1): every layer's signal stays
+    /// alive, so a broken backend cannot match by outputting ~0.
+    pub(crate) fn random(rng: &mut crate::resample::SplitMix64, inp: usize, out: usize) -> Self {
+        let scale = 1.0 / (inp as f64).sqrt();
+        let weight = (0..inp * out)
+            .map(|_| (rng.normal() * scale) as f32)
+            .collect();
+        let bias = (0..out).map(|_| (rng.normal() * 0.1) as f32).collect();
+        Self {
+            inp,
+            out,
+            weight,
+            bias,
+        }
+    }
+
+    /// Checks the parameter counts against `inp -> out`; the error names the convolution.
+    pub fn check(&self, name: &str, inp: usize, out: usize) -> Result<(), String> {
+        let c = self;
+        if c.inp != inp || c.out != out || c.weight.len() != inp * out || c.bias.len() != out {
+            return Err(format!(
+                "{name}: expected {out}x{inp} with {out} biases, found {}x{} with {} weights and {} biases",
+                c.out,
+                c.inp,
+                c.weight.len(),
+                c.bias.len()
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// SPAdaIN's two 3->C convolutions giving per-vertex gamma and beta from identity xyz.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Spadain {
@@ -45,19 +78,8 @@ impl Network {
     /// benchmarks and the clearly-labelled untrained sample model.
     pub fn random(config: ModelConfig, seed: u64) -> Self {
         let mut rng = crate::resample::SplitMix64::new(seed);
-        let result: Result<Self, std::convert::Infallible> = Self::build(config, |_, inp, out| {
-            let scale = 1.0 / (inp as f64).sqrt();
-            let weight = (0..inp * out)
-                .map(|_| (rng.normal() * scale) as f32)
-                .collect();
-            let bias = (0..out).map(|_| (rng.normal() * 0.1) as f32).collect();
-            Ok(Conv {
-                inp,
-                out,
-                weight,
-                bias,
-            })
-        });
+        let result: Result<Self, std::convert::Infallible> =
+            Self::build(config, |_, inp, out| Ok(Conv::random(&mut rng, inp, out)));
         match result {
             Ok(n) => n,
             Err(never) => match never {},

@@ -7,16 +7,16 @@ use crate::network::{Conv, Network, ResBlock, Spadain};
 use crate::resample::{resample_map, DEFAULT_SEED};
 use glam::Vec3;
 
-/// Channel-major activation: `data[c * n + v]`.
+/// Channel-major activation: `data[c * n + v]` (shared with the correspondence network's reference).
 #[derive(Debug, Clone)]
-struct Act {
-    channels: usize,
-    n: usize,
-    data: Vec<f64>,
+pub(crate) struct Act {
+    pub(crate) channels: usize,
+    pub(crate) n: usize,
+    pub(crate) data: Vec<f64>,
 }
 
 impl Act {
-    fn from_points(p: &[Vec3]) -> Self {
+    pub(crate) fn from_points(p: &[Vec3]) -> Self {
         let n = p.len();
         let mut data = vec![0.0; 3 * n];
         for (v, q) in p.iter().enumerate() {
@@ -30,12 +30,12 @@ impl Act {
             data,
         }
     }
-    fn row(&self, c: usize) -> &[f64] {
+    pub(crate) fn row(&self, c: usize) -> &[f64] {
         &self.data[c * self.n..(c + 1) * self.n]
     }
 }
 
-fn conv(c: &Conv, x: &Act) -> Act {
+pub(crate) fn conv(c: &Conv, x: &Act) -> Act {
     assert_eq!(c.inp, x.channels, "conv input width");
     let n = x.n;
     let mut data = vec![0.0; c.out * n];
@@ -57,7 +57,7 @@ fn conv(c: &Conv, x: &Act) -> Act {
 }
 
 /// InstanceNorm1d without affine parameters: per channel over vertices, biased variance, eps 1e-5.
-fn instance_norm(x: &mut Act) {
+pub(crate) fn instance_norm(x: &mut Act) {
     let n = x.n as f64;
     for c in 0..x.channels {
         let row = &mut x.data[c * x.n..(c + 1) * x.n];
@@ -68,7 +68,7 @@ fn instance_norm(x: &mut Act) {
     }
 }
 
-fn relu(x: &mut Act) {
+pub(crate) fn relu(x: &mut Act) {
     x.data.iter_mut().for_each(|v| *v = v.max(0.0));
 }
 

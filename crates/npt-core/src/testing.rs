@@ -29,6 +29,7 @@ pub fn max_rel_err(a: &[Vec3], reference: &[Vec3]) -> f32 {
     max_abs_err(a, reference) / scale
 }
 
+pub mod corr_parity;
 pub mod parity;
 
 /// Triangles of a tube grid open at both ends: `rings` rings of `around` vertices each, ring-major

@@ -2,6 +2,7 @@
 //! PyTorch parameter names, the architecture from metadata or inferred from shapes.
 
 use crate::config::{ModelConfig, Variant};
+use crate::corr::kind::{network_kind, NetworkKind};
 use crate::network::{Conv, Network};
 use crate::tensors::{Tensor, TensorError, TensorFile};
 use std::collections::{BTreeMap, HashMap};
@@ -21,6 +22,12 @@ pub enum WeightsError {
     Metadata(String),
     #[error("cannot infer the architecture: {0}")]
     Infer(String),
+    /// The file holds another kind of network than the one asked for (see [`NetworkKind`]).
+    #[error("the weights file holds {found}, not {expected}")]
+    WrongNetwork {
+        expected: NetworkKind,
+        found: NetworkKind,
+    },
 }
 
 /// What the weights file holds beyond its tensors: the architecture and provenance.
@@ -65,18 +72,33 @@ impl WeightsFile for TensorFile {
 
     /// Names present in the file that the architecture does not use.
     fn unexpected(&self, config: &ModelConfig) -> Vec<String> {
-        let known: std::collections::HashSet<String> =
-            config.tensor_shapes().into_iter().map(|(n, _)| n).collect();
-        let mut v: Vec<String> = self
-            .tensors
-            .keys()
-            .chain(self.non_float.keys())
-            .filter(|k| !known.contains(*k))
-            .cloned()
-            .collect();
-        v.sort();
-        v
+        unexpected_tensors(self, config.tensor_shapes())
     }
+}
+
+/// Names present in `file` that are not among `known` (name, shape) pairs, sorted.
+pub(crate) fn unexpected_tensors(
+    file: &TensorFile,
+    known: Vec<(String, Vec<usize>)>,
+) -> Vec<String> {
+    let known: std::collections::HashSet<String> = known.into_iter().map(|(n, _)| n).collect();
+    let mut v: Vec<String> = file
+        .tensors
+        .keys()
+        .chain(file.non_float.keys())
+        .filter(|k| !known.contains(*k))
+        .cloned()
+        .collect();
+    v.sort();
+    v
+}
+
+/// The [`PROVENANCE_KEY`] metadata as JSON (an empty object when absent or not JSON).
+pub(crate) fn provenance_of(metadata: &BTreeMap<String, String>) -> serde_json::Value {
+    metadata
+        .get(PROVENANCE_KEY)
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or_else(|| serde_json::json!({}))
 }
 
 /// A loaded model: the network and what the file says about itself.
@@ -93,15 +115,23 @@ pub struct Weights {
 /// The network from a tensor file, checking every name and shape.
 fn network_from(config: ModelConfig, file: &TensorFile) -> Result<Network, WeightsError> {
     config.check().map_err(WeightsError::Metadata)?;
-    Network::build(config, |name, inp, out| {
-        let w = file.expect(&format!("{name}.weight"), &[out, inp, 1])?;
-        let b = file.expect(&format!("{name}.bias"), &[out])?;
-        Ok(Conv {
-            inp,
-            out,
-            weight: w.data.clone(),
-            bias: b.data.clone(),
-        })
+    Network::build(config, |name, inp, out| conv_from(file, name, inp, out))
+}
+
+/// The convolution `name` (`name.weight` `[out, inp, 1]`, `name.bias` `[out]`), shapes and values checked.
+pub(crate) fn conv_from(
+    file: &TensorFile,
+    name: &str,
+    inp: usize,
+    out: usize,
+) -> Result<Conv, WeightsError> {
+    let w = file.expect(&format!("{name}.weight"), &[out, inp, 1])?;
+    let b = file.expect(&format!("{name}.bias"), &[out])?;
+    Ok(Conv {
+        inp,
+        out,
+        weight: w.data.clone(),
+        bias: b.data.clone(),
     })
 }
 
@@ -117,6 +147,13 @@ impl Weights {
     }
 
     pub fn from_file(file: TensorFile, variant: Option<Variant>) -> Result<Self, WeightsError> {
+        let found = network_kind(&file)?;
+        if found != NetworkKind::Npt {
+            return Err(WeightsError::WrongNetwork {
+                expected: NetworkKind::Npt,
+                found,
+            });
+        }
         let (mut config, from_meta) = file.config(variant.unwrap_or(Variant::MaxPool))?;
         if let Some(v) = variant {
             config.variant = v;
@@ -135,10 +172,7 @@ impl Weights {
     }
 
     pub fn provenance(&self) -> serde_json::Value {
-        self.metadata
-            .get(PROVENANCE_KEY)
-            .and_then(|s| serde_json::from_str(s).ok())
-            .unwrap_or_else(|| serde_json::json!({}))
+        provenance_of(&self.metadata)
     }
 }
 
@@ -148,8 +182,24 @@ pub fn to_safetensors(
     provenance: &serde_json::Value,
     extra: &[(String, Tensor)],
 ) -> Result<Vec<u8>, WeightsError> {
+    serialize_convs(
+        network.named_convs(),
+        network.config.to_json(),
+        provenance,
+        extra,
+    )
+}
+
+/// Named convolutions as `name.weight` `[out, in, 1]` and `name.bias` `[out]`, plus `extra`, with the
+/// config and provenance metadata.
+pub(crate) fn serialize_convs(
+    convs: Vec<(String, &Conv)>,
+    config_json: String,
+    provenance: &serde_json::Value,
+    extra: &[(String, Tensor)],
+) -> Result<Vec<u8>, WeightsError> {
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
-    for (name, conv) in network.named_convs() {
+    for (name, conv) in convs {
         tensors.push((
             format!("{name}.weight"),
             Tensor {
@@ -167,7 +217,7 @@ pub fn to_safetensors(
     }
     tensors.extend(extra.iter().cloned());
     let mut meta = HashMap::new();
-    meta.insert(CONFIG_KEY.to_string(), network.config.to_json());
+    meta.insert(CONFIG_KEY.to_string(), config_json);
     meta.insert(PROVENANCE_KEY.to_string(), provenance.to_string());
     Ok(TensorFile::serialize(&tensors, meta)?)
 }

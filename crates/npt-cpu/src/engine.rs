@@ -64,14 +64,14 @@ impl Default for CpuOptions {
 
 /// How one mesh's vertices are split: `count` chunks of `size` rows, the last possibly shorter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Chunks {
+pub(crate) struct Chunks {
     rows: usize,
-    size: usize,
-    count: usize,
+    pub(crate) size: usize,
+    pub(crate) count: usize,
 }
 
 impl Chunks {
-    fn new(rows: usize, max_size: usize, threads: usize) -> Self {
+    pub(crate) fn new(rows: usize, max_size: usize, threads: usize) -> Self {
         let max_size = max_size.max(1);
         // A multiple of the thread count keeps every thread busy until the end of a stage.
         let count = (rows.div_ceil(max_size).div_ceil(threads) * threads).clamp(1, rows.max(1));
@@ -88,20 +88,20 @@ impl Chunks {
         }
     }
 
-    fn range(&self, k: usize) -> (usize, usize) {
+    pub(crate) fn range(&self, k: usize) -> (usize, usize) {
         let start = k * self.size;
         (start, self.size.min(self.rows - start))
     }
 }
 
-struct Scratch {
-    s1: Vec<f32>,
-    s2: Vec<f32>,
+pub(crate) struct Scratch {
+    pub(crate) s1: Vec<f32>,
+    pub(crate) s2: Vec<f32>,
 }
 
 /// Buffers kept between calls so repeated forwards do not fault in fresh pages.
 #[derive(Default)]
-struct Workspace {
+pub(crate) struct Workspace {
     a: Vec<f32>,
     b: Vec<f32>,
     /// One per pool thread, indexed by rayon's thread index; the lock is never contended.
@@ -109,7 +109,7 @@ struct Workspace {
 }
 
 impl Workspace {
-    fn reserve(&mut self, stored: usize, scratch: usize, threads: usize) {
+    pub(crate) fn reserve(&mut self, stored: usize, scratch: usize, threads: usize) {
         for v in [&mut self.a, &mut self.b] {
             if v.len() < stored {
                 v.resize(stored, 0.0);
@@ -142,21 +142,32 @@ pub struct CpuEngine {
     ws: Workspace,
 }
 
+/// The engine's thread pool and its size, after checking the options.
+pub(crate) fn thread_pool(opts: &CpuOptions) -> Result<(rayon::ThreadPool, usize), CpuError> {
+    let threads = match opts.threads {
+        Some(0) => return Err(CpuError::Options("threads must be at least 1".into())),
+        Some(n) => n,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    if opts.chunk_rows == 0 {
+        return Err(CpuError::Options("chunk_rows must be at least 1".into()));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("npt-cpu-{i}"))
+        .build()?;
+    Ok((pool, threads))
+}
+
+/// "N thread(s)", as the engines describe themselves.
+pub(crate) fn threads_label(threads: usize) -> String {
+    format!("{threads} thread{}", if threads == 1 { "" } else { "s" })
+}
+
 impl CpuEngine {
     pub fn new(network: &Network, opts: CpuOptions) -> Result<Self, CpuError> {
         let packed = Packed::new(network)?;
-        let threads = match opts.threads {
-            Some(0) => return Err(CpuError::Options("threads must be at least 1".into())),
-            Some(n) => n,
-            None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-        };
-        if opts.chunk_rows == 0 {
-            return Err(CpuError::Options("chunk_rows must be at least 1".into()));
-        }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|i| format!("npt-cpu-{i}"))
-            .build()?;
+        let (pool, threads) = thread_pool(&opts)?;
         Ok(Self {
             packed,
             pool,
@@ -208,10 +219,9 @@ impl CpuEngine {
 impl Backend for CpuEngine {
     fn describe(&self) -> String {
         format!(
-            "cpu: native f32 GEMM ({}), {} thread{}",
+            "cpu: native f32 GEMM ({}), {}",
             crate::isa_name(),
-            self.threads,
-            if self.threads == 1 { "" } else { "s" }
+            threads_label(self.threads)
         )
     }
 
@@ -226,7 +236,7 @@ impl Backend for CpuEngine {
 
 /// `y[out, rows] (+)= W * x[inp, rows]` (accumulating when `acc`), both chunks channel-major with
 /// contiguous channel rows.
-fn matmul(y: &mut [f32], x: &[f32], rows: usize, w: &Dense, acc: bool) {
+pub(crate) fn matmul(y: &mut [f32], x: &[f32], rows: usize, w: &Dense, acc: bool) {
     if rows == 0 || w.out == 0 || w.inp == 0 {
         return;
     }
@@ -284,7 +294,7 @@ fn scratch(ws: &[Mutex<Scratch>]) -> std::sync::MutexGuard<'_, Scratch> {
 
 /// Runs `f(chunk index, region of a, region of b, scratch)` over the chunks of one vertex space;
 /// results come back in chunk order.
-fn chunks2<R: Send>(
+pub(crate) fn chunks2<R: Send>(
     ws: &mut Workspace,
     ch: Chunks,
     region: usize,
@@ -300,7 +310,7 @@ fn chunks2<R: Send>(
 }
 
 /// Merges per-chunk moments into the normalization they imply.
-fn merged(parts: &[Moments], width: usize) -> Moments {
+pub(crate) fn merged(parts: &[Moments], width: usize) -> Moments {
     Moments::merge(parts).unwrap_or(Moments {
         n: 0,
         mean: vec![0.0; width],
@@ -419,52 +429,9 @@ impl Pass<'_> {
         out
     }
 
-    /// Centred pose xyz and `encoder.conv1` folded with its InstanceNorm. Over the pose, conv1 is
-    /// affine in xyz, so its per-channel mean is `w . mu + b` and its variance `w^T Sigma w`; the
-    /// normalized output is `rstd * w . (p - mu)`, evaluated on the fly.
+    /// Centred pose xyz and `encoder.conv1` folded with its InstanceNorm (see [`fold_conv1_norm`]).
     fn encoder_conv1(&self, pose: &[Vec3]) -> (XyzBuf, Lin3) {
-        let n = pose.len() as f64;
-        let mut mu = [0.0f64; 3];
-        for q in pose {
-            for (m, v) in mu.iter_mut().zip(q.to_array()) {
-                *m += f64::from(v);
-            }
-        }
-        mu.iter_mut().for_each(|m| *m /= n);
-        let mut cov = [[0.0f64; 3]; 3];
-        let centred = XyzBuf::from_points(pose.iter().map(|q| {
-            let d = [
-                f64::from(q.x) - mu[0],
-                f64::from(q.y) - mu[1],
-                f64::from(q.z) - mu[2],
-            ];
-            for i in 0..3 {
-                for j in 0..3 {
-                    cov[i][j] += d[i] * d[j];
-                }
-            }
-            [d[0] as f32, d[1] as f32, d[2] as f32]
-        }));
-        let mut lin = self.p.enc1.clone();
-        for c in 0..lin.width() {
-            let w = [
-                f64::from(lin.x[c]),
-                f64::from(lin.y[c]),
-                f64::from(lin.z[c]),
-            ];
-            let mut var = 0.0;
-            for i in 0..3 {
-                for j in 0..3 {
-                    var += w[i] * cov[i][j] * w[j];
-                }
-            }
-            let rstd = 1.0 / (var / n + EPS).sqrt();
-            lin.x[c] = (w[0] * rstd) as f32;
-            lin.y[c] = (w[1] * rstd) as f32;
-            lin.z[c] = (w[2] * rstd) as f32;
-            lin.b[c] = 0.0;
-        }
-        (centred, lin)
+        fold_conv1_norm(&self.p.enc1, pose)
     }
 
     /// ResBlock `k` on the input in `a` (normalized by `xn`), followed by decoder conv `k + 2`.
@@ -540,4 +507,53 @@ impl Pass<'_> {
             (merged(&m, next.out).norm(), Vec::new())
         }
     }
+}
+
+/// Centred xyz of a mesh and a 3-input convolution folded with the InstanceNorm after it. Over the
+/// mesh, the convolution is affine in xyz, so its per-channel mean is `w . mu + b` and its variance
+/// `w^T Sigma w`; the normalized output is `rstd * w . (p - mu)`, evaluated on the fly (the bias
+/// cancels).
+pub(crate) fn fold_conv1_norm(conv1: &Lin3, pose: &[Vec3]) -> (XyzBuf, Lin3) {
+    let n = pose.len() as f64;
+    let mut mu = [0.0f64; 3];
+    for q in pose {
+        for (m, v) in mu.iter_mut().zip(q.to_array()) {
+            *m += f64::from(v);
+        }
+    }
+    mu.iter_mut().for_each(|m| *m /= n);
+    let mut cov = [[0.0f64; 3]; 3];
+    let centred = XyzBuf::from_points(pose.iter().map(|q| {
+        let d = [
+            f64::from(q.x) - mu[0],
+            f64::from(q.y) - mu[1],
+            f64::from(q.z) - mu[2],
+        ];
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[i][j] += d[i] * d[j];
+            }
+        }
+        [d[0] as f32, d[1] as f32, d[2] as f32]
+    }));
+    let mut lin = conv1.clone();
+    for c in 0..lin.width() {
+        let w = [
+            f64::from(lin.x[c]),
+            f64::from(lin.y[c]),
+            f64::from(lin.z[c]),
+        ];
+        let mut var = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                var += w[i] * cov[i][j] * w[j];
+            }
+        }
+        let rstd = 1.0 / (var / n + EPS).sqrt();
+        lin.x[c] = (w[0] * rstd) as f32;
+        lin.y[c] = (w[1] * rstd) as f32;
+        lin.z[c] = (w[2] * rstd) as f32;
+        lin.b[c] = 0.0;
+    }
+    (centred, lin)
 }

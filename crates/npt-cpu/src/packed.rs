@@ -25,7 +25,7 @@ pub struct Dense {
 }
 
 impl Dense {
-    fn new(c: &Conv) -> Self {
+    pub(crate) fn new(c: &Conv) -> Self {
         Self {
             inp: c.inp,
             out: c.out,
@@ -94,16 +94,7 @@ pub struct Widths {
 }
 
 fn check_conv(name: &str, c: &Conv, inp: usize, out: usize) -> Result<(), CpuError> {
-    if c.inp != inp || c.out != out || c.weight.len() != inp * out || c.bias.len() != out {
-        return Err(CpuError::Shape(format!(
-            "{name}: expected {out}x{inp} with {out} biases, found {}x{} with {} weights and {} biases",
-            c.out,
-            c.inp,
-            c.weight.len(),
-            c.bias.len()
-        )));
-    }
-    Ok(())
+    c.check(name, inp, out).map_err(CpuError::Shape)
 }
 
 impl Packed {

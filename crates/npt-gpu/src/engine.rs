@@ -3,7 +3,7 @@
 use crate::context::GpuContext;
 use crate::error::GpuError;
 use crate::kernels::Kernels;
-use crate::plan::{self, Plan, Shape};
+use crate::plan::{self, Chunking, Dispatch, Plan, Shape};
 use crate::upload::GpuNetwork;
 use glam::Vec3;
 use npt_core::backend::{check_inputs, Backend, BackendError};
@@ -36,6 +36,18 @@ impl Default for EngineOptions {
     }
 }
 
+/// What bounds a chunk: the adapter's binding and workgroup limits, or the options' lower ones.
+pub(crate) fn limits(ctx: &GpuContext, opts: &EngineOptions) -> plan::Limits {
+    let groups = ctx.limits.max_compute_workgroups_per_dimension;
+    let binding = ctx.max_binding_bytes();
+    plan::Limits {
+        max_binding_bytes: opts.max_binding_bytes.map_or(binding, |m| m.min(binding)),
+        max_groups: opts
+            .max_workgroups_per_dimension
+            .map_or(groups, |m| m.min(groups)),
+    }
+}
+
 pub struct GpuEngine {
     ctx: GpuContext,
     kernels: Kernels,
@@ -61,19 +73,6 @@ impl GpuEngine {
 
     pub fn context(&self) -> &GpuContext {
         &self.ctx
-    }
-
-    /// Workgroups one dispatch dimension may have (the adapter's limit, or the options' lower one).
-    fn max_groups(&self) -> u32 {
-        let hw = self.ctx.limits.max_compute_workgroups_per_dimension;
-        self.opts
-            .max_workgroups_per_dimension
-            .map_or(hw, |m| m.min(hw))
-    }
-
-    fn max_binding(&self) -> u64 {
-        let hw = self.ctx.max_binding_bytes();
-        self.opts.max_binding_bytes.map_or(hw, |m| m.min(hw))
     }
 
     /// Number of vertex chunks the last plan used (encoder, decoder).
@@ -109,7 +108,7 @@ impl GpuEngine {
             ),
             npt_core::Variant::MaxPool => None,
         };
-        let (max_binding, max_groups) = (self.max_binding(), self.max_groups());
+        let limits = limits(&self.ctx, &self.opts);
         let plan = self.ctx.checked(|| {
             plan::build(
                 &self.ctx,
@@ -117,10 +116,7 @@ impl GpuEngine {
                 &self.net,
                 &self.config,
                 shape,
-                plan::Limits {
-                    max_binding_bytes: max_binding,
-                    max_groups,
-                },
+                limits,
                 resample,
             )
         })?;
@@ -168,43 +164,59 @@ impl GpuEngine {
 
 /// Records and submits one forward pass of `plan` (its inputs already uploaded).
 fn submit(ctx: &GpuContext, plan: &Plan) {
+    submit_dispatches(
+        ctx,
+        &plan.clears,
+        &plan.dispatches,
+        &plan.out,
+        &plan.staging,
+    );
+}
+
+/// Zeroes `clears`, runs `dispatches` in one compute pass and copies the `out` buffers one after
+/// another into `staging`.
+pub(crate) fn submit_dispatches(
+    ctx: &GpuContext,
+    clears: &[wgpu::Buffer],
+    dispatches: &[Dispatch],
+    out: &[wgpu::Buffer],
+    staging: &wgpu::Buffer,
+) {
     let mut enc = ctx.device.create_command_encoder(&Default::default());
-    for b in &plan.clears {
+    for b in clears {
         enc.clear_buffer(b, 0, None);
     }
     {
         let mut pass = enc.begin_compute_pass(&Default::default());
-        for d in &plan.dispatches {
+        for d in dispatches {
             pass.set_pipeline(&d.pipeline);
             pass.set_bind_group(0, &d.bind_group, &[d.offset]);
             pass.dispatch_workgroups(d.groups[0], d.groups[1], d.groups[2]);
         }
     }
     let mut offset = 0u64;
-    for out in &plan.out {
-        enc.copy_buffer_to_buffer(
-            out,
-            0,
-            &plan.staging,
-            offset,
-            out.size().min(plan.staging.size() - offset),
-        );
-        offset += out.size();
+    for o in out {
+        enc.copy_buffer_to_buffer(o, 0, staging, offset, o.size().min(staging.size() - offset));
+        offset += o.size();
     }
     ctx.queue.submit([enc.finish()]);
 }
 
 /// Decoder chunks' `[3, cols]` outputs back into one vertex list per mesh.
 fn unpack_output(plan: &Plan, raw: &[f32]) -> Vec<Vec<Vec3>> {
-    let shape = plan.shape;
-    let vi = shape.identity_verts;
-    let mut result = vec![vec![Vec3::ZERO; vi]; shape.batch];
+    unpack_columns(&plan.dec, plan.shape.batch, raw)
+}
+
+/// A space's `[3, cols]` chunks, read back one after another, as one vertex list per mesh.
+pub(crate) fn unpack_columns(space: &Chunking, batch: usize, raw: &[f32]) -> Vec<Vec<Vec3>> {
+    let v = space.verts;
+    let mut result = vec![vec![Vec3::ZERO; v]; batch];
     let mut base = 0;
-    for c in 0..plan.dec.count {
-        let (s, n) = plan.dec.range(c);
+    for c in 0..space.count {
+        let (s, n) = space.range(c);
         for j in 0..n {
             let g = s + j;
-            result[g / vi][g % vi] =
+            result[g / v][g % v] =
                 Vec3::new(raw[base + j], raw[base + n + j], raw[base + 2 * n + j]);
         }
         base += 3 * n;
@@ -214,21 +226,31 @@ fn unpack_output(plan: &Plan, raw: &[f32]) -> Vec<Vec<Vec3>> {
 
 /// Pose xyz channel-major per encoder chunk, identity xyz vertex-major.
 fn upload_inputs(queue: &wgpu::Queue, plan: &Plan, identity: &[Vec3], poses: &[&[Vec3]]) {
-    let vp = plan.shape.pose_verts;
-    for (c, buf) in plan.pose_in.iter().enumerate() {
-        let (s, n) = plan.enc.range(c);
+    upload_columns(queue, &plan.enc, &plan.pose_in, poses);
+    let id: Vec<f32> = identity.iter().flat_map(|p| p.to_array()).collect();
+    queue.write_buffer(&plan.ident, 0, bytemuck::cast_slice(&id));
+}
+
+/// The xyz of `meshes` (one after another, `space.verts` each) channel-major per chunk of `space`.
+pub(crate) fn upload_columns(
+    queue: &wgpu::Queue,
+    space: &Chunking,
+    buffers: &[wgpu::Buffer],
+    meshes: &[&[Vec3]],
+) {
+    let v = space.verts;
+    for (c, buf) in buffers.iter().enumerate() {
+        let (s, n) = space.range(c);
         let mut data = vec![0f32; 3 * n];
         for j in 0..n {
             let g = s + j;
-            let p = poses[g / vp][g % vp];
+            let p = meshes[g / v][g % v];
             data[j] = p.x;
             data[n + j] = p.y;
             data[2 * n + j] = p.z;
         }
         queue.write_buffer(buf, 0, bytemuck::cast_slice(&data));
     }
-    let id: Vec<f32> = identity.iter().flat_map(|p| p.to_array()).collect();
-    queue.write_buffer(&plan.ident, 0, bytemuck::cast_slice(&id));
 }
 
 impl GpuEngine {
@@ -300,7 +322,7 @@ impl GpuEngine {
 }
 
 /// Maps a MAP_READ buffer after the queue finishes and copies it out.
-fn read_buffer<T: bytemuck::Pod>(
+pub(crate) fn read_buffer<T: bytemuck::Pod>(
     device: &wgpu::Device,
     buf: &wgpu::Buffer,
 ) -> Result<Vec<T>, GpuError> {

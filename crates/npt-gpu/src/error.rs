@@ -13,6 +13,9 @@ pub enum GpuError {
     Readback(String),
     #[error("{0}")]
     TooLarge(String),
+    /// A network whose parameters do not match its config.
+    #[error("network parameters do not match its config: {0}")]
+    Network(String),
     /// Out of memory, a validation error or a lost device, caught by an error scope.
     #[error("GPU error on {adapter}: {message}")]
     Failed { adapter: String, message: String },

@@ -2,9 +2,11 @@
 //!
 //! [`GpuContext`] picks an adapter (the best one, or `NPT_ADAPTER`), [`GpuEngine`] uploads a network
 //! once and runs batches of pose meshes against one identity, implementing
-//! [`npt_core::Backend`]. The kernels live in the workspace's `shaders/` folder.
+//! [`npt_core::Backend`]; [`GpuCorrEngine`] runs the correspondence network (`corr-v1`) with the same
+//! kernels, implementing [`npt_core::CorrBackend`]. The kernels live in the workspace's `shaders/` folder.
 
 mod context;
+mod corr;
 mod engine;
 mod error;
 mod kernels;
@@ -14,5 +16,6 @@ pub mod shaders;
 mod upload;
 
 pub use context::{describe, is_software, list_adapters, GpuContext, ADAPTER_ENV};
+pub use corr::GpuCorrEngine;
 pub use engine::{EngineOptions, GpuEngine};
 pub use error::GpuError;

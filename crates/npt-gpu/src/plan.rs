@@ -11,6 +11,7 @@
 
 mod builder;
 mod chunking;
+pub mod corr;
 mod ops;
 
 use crate::context::GpuContext;

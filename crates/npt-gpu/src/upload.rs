@@ -34,7 +34,7 @@ fn storage(device: &wgpu::Device, label: &str, data: &[f32]) -> wgpu::Buffer {
     })
 }
 
-fn conv(device: &wgpu::Device, c: &Conv) -> GpuConv {
+pub(crate) fn conv(device: &wgpu::Device, c: &Conv) -> GpuConv {
     let mut data = c.weight.clone();
     data.extend_from_slice(&c.bias);
     GpuConv {

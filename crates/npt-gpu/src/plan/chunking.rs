@@ -47,14 +47,17 @@ pub fn spaces(config: &ModelConfig, shape: Shape, limits: Limits) -> (Chunking, 
     let [d1, d2, d3] = config.decoder_widths;
     let enc_width = e1.max(e2).max(e3);
     let dec_width = config.bottleneck().max(d1).max(d2).max(d3);
-    let space = |verts: usize, width: usize| {
-        let max_chunk = max_chunk_cols(limits, width);
-        Chunking::new(shape.batch * verts, max_chunk, verts, width)
-    };
     (
-        space(shape.pose_verts, enc_width),
-        space(shape.identity_verts, dec_width),
+        space(shape.batch, shape.pose_verts, enc_width, limits),
+        space(shape.batch, shape.identity_verts, dec_width, limits),
     )
+}
+
+/// The column space of `batch` meshes of `verts` vertices each, whose widest activation has `width`
+/// channels.
+pub fn space(batch: usize, verts: usize, width: usize, limits: Limits) -> Chunking {
+    let max_chunk = max_chunk_cols(limits, width);
+    Chunking::new(batch * verts, max_chunk, verts, width)
 }
 
 /// What bounds a chunk's column count on this adapter.

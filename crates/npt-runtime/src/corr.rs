@@ -1,0 +1,194 @@
+//! The correspondence network (`corr-v1`) behind the same backend choice as NPT: `auto` prefers a
+//! real GPU (falling back to the native CPU engine when it fails mid-job) and takes the CPU engine on
+//! machines whose only adapter is a software one; `gpu`, `cpu` and `reference` name one engine.
+
+use crate::backend::{BackendKind, RuntimeError};
+use crate::fallback::Notice;
+use glam::Vec3;
+use npt_core::corr::{CorrBackend, CorrNetwork, CorrReference, CorrWeights};
+use npt_core::BackendError;
+use npt_cpu::{CpuCorrEngine, CpuOptions};
+use npt_gpu::{EngineOptions, GpuContext, GpuCorrEngine};
+use std::path::Path;
+
+/// Loads a correspondence network's weights file; an NPT file is an error that says so
+/// ([`npt_core::WeightsError::WrongNetwork`]), with the path.
+pub fn load_corr_weights(path: &Path) -> Result<CorrWeights, RuntimeError> {
+    CorrWeights::load(path).map_err(|source| RuntimeError::Weights {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn cpu(network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {
+    Ok(Box::new(
+        CpuCorrEngine::new(network, CpuOptions::default()).map_err(RuntimeError::Cpu)?,
+    ))
+}
+
+/// Opens the engine `kind` for a correspondence network, as [`crate::open_backend`] does for NPT:
+/// `adapter` forces a GPU adapter by a substring of its name (honoured by `auto` even when it is a
+/// software one); with `auto`, a GPU that fails during a job hands it to the native CPU engine and
+/// `on_fallback` hears about it once; `gpu` reports the failure as an error.
+pub fn open_corr_backend(
+    kind: BackendKind,
+    adapter: Option<&str>,
+    network: &CorrNetwork,
+    on_fallback: Option<Notice>,
+) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {
+    let gpu = |ctx| GpuCorrEngine::new(ctx, network, EngineOptions::default());
+    match kind {
+        BackendKind::Reference => Ok(Box::new(CorrReference::new(network.clone()))),
+        BackendKind::Cpu => cpu(network),
+        BackendKind::Gpu => {
+            let ctx = GpuContext::new(adapter).map_err(RuntimeError::Gpu)?;
+            Ok(Box::new(gpu(ctx).map_err(RuntimeError::Gpu)?))
+        }
+        BackendKind::Auto => match GpuContext::new(adapter) {
+            Ok(ctx) if !ctx.is_software() || adapter.is_some() => {
+                let engine = gpu(ctx).map_err(RuntimeError::Gpu)?;
+                Ok(Box::new(CorrFallbackToCpu::new(
+                    Box::new(engine),
+                    network,
+                    on_fallback,
+                )))
+            }
+            _ => cpu(network),
+        },
+    }
+}
+
+/// `auto` on a real GPU: a device failure mid-job moves the job (and every later one) to the
+/// native CPU engine; input errors are returned as they are.
+struct CorrFallbackToCpu {
+    gpu: Option<Box<dyn CorrBackend + Send>>,
+    cpu: Option<Box<dyn CorrBackend + Send>>,
+    network: CorrNetwork,
+    notice: Option<Notice>,
+    reason: Option<String>,
+}
+
+impl CorrFallbackToCpu {
+    fn new(
+        gpu: Box<dyn CorrBackend + Send>,
+        network: &CorrNetwork,
+        notice: Option<Notice>,
+    ) -> Self {
+        Self {
+            gpu: Some(gpu),
+            cpu: None,
+            network: network.clone(),
+            notice,
+            reason: None,
+        }
+    }
+
+    fn leave_gpu(&mut self, error: String) -> Result<(), BackendError> {
+        let gpu = self.gpu.take().map(|g| g.describe()).unwrap_or_default();
+        let cpu = cpu(&self.network).map_err(|e| {
+            BackendError::Device(format!("{error}; the CPU fallback failed too: {e}"))
+        })?;
+        let message = format!("{gpu} failed ({error}); continuing on {}", cpu.describe());
+        if let Some(n) = &self.notice {
+            n(&message);
+        }
+        self.reason = Some(error);
+        self.cpu = Some(cpu);
+        Ok(())
+    }
+}
+
+impl CorrBackend for CorrFallbackToCpu {
+    fn describe(&self) -> String {
+        match (&self.gpu, &self.cpu, &self.reason) {
+            (Some(g), _, _) => g.describe(),
+            (None, Some(c), Some(r)) => format!("{} (after a GPU failure: {r})", c.describe()),
+            (None, Some(c), None) => c.describe(),
+            (None, None, _) => "no backend".into(),
+        }
+    }
+
+    fn canonical(&mut self, meshes: &[&[Vec3]]) -> Result<Vec<Vec<Vec3>>, BackendError> {
+        if let Some(gpu) = &mut self.gpu {
+            match gpu.canonical(meshes) {
+                Err(BackendError::Device(e)) => self.leave_gpu(e)?,
+                other => return other,
+            }
+        }
+        match &mut self.cpu {
+            Some(cpu) => cpu.canonical(meshes),
+            None => Err(BackendError::Device("no backend is open".into())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use npt_core::resample::body_cloud as cloud;
+    use npt_core::testing::corr_parity::awkward;
+    use std::sync::{Arc, Mutex};
+
+    /// A device that fails on its second job, as a GPU that runs out of memory would.
+    struct FailingGpu(usize);
+
+    impl CorrBackend for FailingGpu {
+        fn describe(&self) -> String {
+            "gpu: test device".into()
+        }
+        fn canonical(&mut self, meshes: &[&[Vec3]]) -> Result<Vec<Vec<Vec3>>, BackendError> {
+            npt_core::corr::check_meshes(meshes)?;
+            self.0 += 1;
+            if self.0 >= 2 {
+                return Err(BackendError::Device("out of memory".into()));
+            }
+            Ok(meshes.iter().map(|m| m.to_vec()).collect())
+        }
+    }
+
+    #[test]
+    fn a_device_failure_moves_the_job_to_the_cpu_once() {
+        let net = CorrNetwork::random(awkward(), 3);
+        let said = Arc::new(Mutex::new(Vec::<String>::new()));
+        let log = said.clone();
+        let mut be = CorrFallbackToCpu::new(
+            Box::new(FailingGpu(0)),
+            &net,
+            Some(Box::new(move |m: &str| log.lock().unwrap().push(m.into()))),
+        );
+        let mesh = cloud(40, 1);
+        assert_eq!(
+            be.canonical(&[&mesh]).unwrap()[0],
+            mesh,
+            "first job on the GPU"
+        );
+        let want = npt_core::corr::canonical_one(&net, &mesh);
+        let got = be.canonical(&[&mesh]).expect("second job falls back");
+        assert!(npt_core::testing::max_rel_err(&got[0], &want) < 1e-4);
+        assert!(
+            be.describe().contains("after a GPU failure: out of memory"),
+            "{}",
+            be.describe()
+        );
+        be.canonical(&[&mesh]).unwrap();
+        let said = said.lock().unwrap();
+        assert_eq!(said.len(), 1, "one notice: {said:?}");
+        assert!(
+            said[0].contains("gpu: test device failed (out of memory)"),
+            "{}",
+            said[0]
+        );
+    }
+
+    #[test]
+    fn input_errors_do_not_fall_back() {
+        let net = CorrNetwork::random(awkward(), 3);
+        let mut be = CorrFallbackToCpu::new(Box::new(FailingGpu(0)), &net, None);
+        let tiny = cloud(3, 1);
+        assert!(matches!(
+            be.canonical(&[&tiny]),
+            Err(BackendError::Input(_))
+        ));
+        assert!(be.describe().starts_with("gpu"), "still on the GPU");
+    }
+}
