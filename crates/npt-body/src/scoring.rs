@@ -1,5 +1,5 @@
 //! Scoring the benchmark: the meshes of a pair, and running means of PMD, mean vertex distance and
-//! edge-length distortion per set. One accumulator for `npt eval` and npt-dt's kit example.
+//! edge-length distortion per set. One accumulator for `npt eval` and npt-deform's `dt_kit` example.
 
 use crate::benchmark::{BenchmarkPair, BenchmarkSet};
 use crate::error::KitError;

@@ -6,6 +6,9 @@ use crate::options::{FrameArgs, SourceArgs};
 use crate::weights::ModelArgs;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
+use npt_core::correspondence::{
+    pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
+};
 use npt_core::facing::{detect_facing, Facing, FacingChoice};
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{
@@ -13,9 +16,10 @@ use npt_core::mesh::{
     PoseSequence,
 };
 use npt_core::metrics::edge_distortion;
-use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::transfer::{output_mesh, transfer_with, TransferOptions, UpAxis};
 use npt_core::Backend;
+use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
+use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use std::path::{Path, PathBuf};
 
 /// What every conversion command takes besides its inputs and outputs.
@@ -31,7 +35,7 @@ pub struct JobArgs {
     #[arg(long, value_enum)]
     pub compress: Option<CompressArg>,
     /// Write the network's raw result, without the refinement that gives it the identity's surface
-    /// back (as rigid as possible onto the identity's edges; `npt_core::refine`). The raw result
+    /// back (as rigid as possible onto the identity's edges; `npt_deform::refine`). The raw result
     /// is ragged edge by edge: edge-length distortion about 0.3 on the kit benchmark against the
     /// refined 0.05 and the ground truth's 0.02-0.04.
     #[arg(long)]
@@ -41,6 +45,15 @@ pub struct JobArgs {
     /// identity mesh, longer from the network.
     #[arg(long, default_value_t = DEFAULT_SMOOTHING, value_name = "FRACTION")]
     pub smoothing: f64,
+    /// Where the identity's vertices are on the pose mesh. `auto`: by vertex order when both
+    /// meshes share a topology (same vertex count and triangle list: two bodies of one template,
+    /// such as two kit bodies or a character and its own animation), else the network; `index`:
+    /// by vertex order, an error if the topologies differ; `none`: the network (with refinement)
+    /// whatever the meshes. With a correspondence the identity's own surface is turned patch by
+    /// patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its shape is
+    /// kept exactly and the kit benchmark's error falls several-fold (docs/CORRESPONDENCE.md).
+    #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
+    pub correspondence: Correspondence,
     #[command(flatten)]
     pub model: ModelArgs,
     #[command(flatten)]
@@ -49,6 +62,13 @@ pub struct JobArgs {
     pub frame: FrameArgs,
     #[command(flatten)]
     pub backend: BackendArgs,
+}
+
+fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
+    match Correspondence::parse(s) {
+        Some(c @ (Correspondence::Auto | Correspondence::Index | Correspondence::None)) => Ok(c),
+        _ => Err(format!("{s:?} is not auto, index or none")),
+    }
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -66,14 +86,35 @@ impl From<CompressArg> for Compression {
     }
 }
 
+/// Which way a transfer went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// The network, refined onto the identity's surface unless `--no-refine`.
+    Network,
+    /// Rotation transfer with vertex order as the correspondence (shared topology).
+    VertexOrder,
+}
+
+impl Route {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Route::Network => "network (no correspondence)",
+            Route::VertexOrder => "vertex order (shared topology), rotation transfer",
+        }
+    }
+}
+
 /// The results of one pose source and how its meshes were placed.
 pub struct Transferred {
     pub frames: Vec<Vec<Vec3>>,
+    /// How the frames were made.
+    pub route: Route,
     pub identity_facing: Facing,
     pub pose_facing: Facing,
     /// Edge-length distortion of each result against the identity mesh (a plausibility figure
-    /// that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), one per frame, taken
-    /// before the refinement, which would hide a wrong facing or a mesh that is not a body.
+    /// that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), one per frame; on the
+    /// network route taken before the refinement, which would hide a wrong facing or a mesh that
+    /// is not a body.
     /// Batch conversion runs several pose files as the frames of one call and reports each.
     pub edge_distortions: Vec<Option<f64>>,
 }
@@ -84,10 +125,11 @@ impl Transferred {
         self.edge_distortions.first().copied().flatten()
     }
 
-    /// One line for reports: facings and the plausibility figure.
+    /// One line for reports: the route, facings and the plausibility figure.
     pub fn describe(&self) -> String {
         format!(
-            "facing identity {} pose {}, edge distortion {}",
+            "correspondence: {}; facing identity {} pose {}, edge distortion {}",
+            self.route.describe(),
             self.identity_facing,
             self.pose_facing,
             self.edge_distortion()
@@ -117,6 +159,11 @@ pub struct Converter {
     pub compress: Option<Compression>,
     /// The refinement onto the identity's surface, unless `--no-refine`.
     refiner: Option<Refiner>,
+    /// `--correspondence`.
+    pub correspondence: Correspondence,
+    /// Rotation transfer onto the identity, factored on first use (only the vertex-order route
+    /// needs it) and kept for every later source.
+    rotation: Option<RotationTransfer>,
 }
 
 /// Where a sequence's results go.
@@ -223,6 +270,8 @@ impl Converter {
             batch: job.batch_size,
             compress: job.compress.map(Compression::from),
             refiner,
+            correspondence: job.correspondence,
+            rotation: None,
         };
         Ok((conv, model))
     }
@@ -266,10 +315,119 @@ impl Converter {
         Ok(())
     }
 
+    /// The route for frames with `pose_triangles` (all frames of a source share its triangles):
+    /// vertex order where `--correspondence` allows it and the topologies match.
+    pub fn route(&self, vertices: usize, pose_triangles: &[[u32; 3]]) -> Result<Route> {
+        let mismatch = || {
+            topology_mismatch(
+                self.identity.vertex_count(),
+                &self.identity.triangles,
+                vertices,
+                pose_triangles,
+            )
+        };
+        Ok(match self.correspondence {
+            Correspondence::None | Correspondence::Learned => Route::Network,
+            Correspondence::Auto => match mismatch() {
+                None => Route::VertexOrder,
+                Some(_) => Route::Network,
+            },
+            Correspondence::Index => match mismatch() {
+                None => Route::VertexOrder,
+                Some(why) => bail!(
+                    "--correspondence index needs meshes that share a topology, but {why}                      (use --correspondence auto or none)"
+                ),
+            },
+        })
+    }
+
     /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
     /// `pose_up` is the frames' own file convention ([`PoseSequence::up`]); `--up`/`--pose-up`
-    /// override it. `auto` facings are found on the first frame.
+    /// override it. `pose_triangles` are the frames' triangles (they decide the route, see
+    /// [`Converter::route`]). `auto` facings are found on the first frame (on the network route;
+    /// with vertex order both bodies come from one template and face the same way unless the
+    /// facings are given).
     pub fn transfer(
+        &mut self,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        pose_triangles: &[[u32; 3]],
+        done: impl FnMut(usize),
+    ) -> Result<Transferred> {
+        let route = match frames.first() {
+            Some(first) => self.route(first.len(), pose_triangles)?,
+            None => Route::Network,
+        };
+        match route {
+            Route::VertexOrder => self.transfer_by_order(pose_up, frames, done),
+            Route::Network => self.transfer_by_network(pose_up, frames, done),
+        }
+    }
+
+    /// The vertex-order route: each frame's points, placed in the identity's frame, are the
+    /// targets of a rotation transfer of the identity's surface. An `auto` pose facing is the
+    /// quarter turn that best lines the first frame up with the identity, vertex by vertex
+    /// (exact for bodies of one template whatever their poses); an `auto` identity facing is the
+    /// one found earlier in the job, else the convention (+z): the result faces the identity's way.
+    fn transfer_by_order(
+        &mut self,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred> {
+        let mut opts = self.frame.options(pose_up, self.identity_up);
+        if let Some(f) = self.identity_facing {
+            opts.identity_facing = f;
+        }
+        if let (None, Some(first)) = (self.frame.pose_facing().known(), frames.first()) {
+            opts.pose_facing = pose_facing_by_order(&self.identity.positions, first, &opts);
+        }
+        if self.rotation.is_none() {
+            let rt = RotationTransfer::new(
+                &self.identity.positions,
+                &self.identity.triangles,
+                RotationOptions::default(),
+            )
+            .with_context(|| {
+                format!(
+                    "cannot set up rotation transfer onto {}",
+                    self.identity_path.display()
+                )
+            })?;
+            self.rotation = Some(rt);
+        }
+        let Some(rt) = self.rotation.as_ref() else {
+            bail!("rotation transfer is not set up");
+        };
+        let mut out = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.batch.max(1)) {
+            let targets: Vec<Vec<Vec3>> = chunk
+                .iter()
+                .map(|f| pose_in_identity_frame(&self.identity.positions, f, &opts))
+                .collect::<Result<_, _>>()
+                .with_context(|| {
+                    format!("transfer onto {} failed", self.identity_path.display())
+                })?;
+            let refs: Vec<&[Vec3]> = targets.iter().map(Vec::as_slice).collect();
+            out.extend(rt.transfer_many(&refs).with_context(|| {
+                format!(
+                    "rotation transfer onto {} failed",
+                    self.identity_path.display()
+                )
+            })?);
+            done(chunk.len());
+        }
+        let edge_distortions = out.iter().map(|r| self.edge_distortion(r)).collect();
+        Ok(Transferred {
+            frames: out,
+            route: Route::VertexOrder,
+            identity_facing: opts.identity_facing,
+            pose_facing: opts.pose_facing,
+            edge_distortions,
+        })
+    }
+
+    fn transfer_by_network(
         &mut self,
         pose_up: UpAxis,
         frames: &[Vec<Vec3>],
@@ -290,19 +448,22 @@ impl Converter {
                 &opts,
             )
             .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
-            for r in raw {
-                edge_distortions.push(self.edge_distortion(&r));
-                out.push(match &self.refiner {
-                    Some(refiner) => refiner.refine(&r).with_context(|| {
+            edge_distortions.extend(raw.iter().map(|r| self.edge_distortion(r)));
+            match &self.refiner {
+                // The chunk's frames in parallel, on the one factored system.
+                Some(refiner) => {
+                    let raw: Vec<&[Vec3]> = raw.iter().map(Vec::as_slice).collect();
+                    out.extend(refiner.refine_many(&raw).with_context(|| {
                         format!("refinement onto {} failed", self.identity_path.display())
-                    })?,
-                    None => r,
-                });
+                    })?);
+                }
+                None => out.extend(raw),
             }
             done(chunk.len());
         }
         Ok(Transferred {
             frames: out,
+            route: Route::Network,
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
             edge_distortions,

@@ -90,6 +90,9 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
         let out = dir.path().join(name);
         let mut args = vec![
             "transfer",
+            // The samples share the kit's topology: the network's route is the one refined.
+            "--correspondence",
+            "none",
             "--backend",
             "cpu",
             "--pose",

@@ -35,9 +35,13 @@ fn exact(p: Vec3) -> Vec3 {
     (p * 1e6).round() / 1e6
 }
 
+/// A transfer through the network: these bodies share the kit's topology, which would otherwise
+/// take the vertex-order route (tested in `vertex_order_route_*`).
 fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> String {
     let mut args = vec![
         "transfer",
+        "--correspondence",
+        "none",
         "--pose",
         pose.to_str().unwrap(),
         "--identity",

@@ -8,7 +8,9 @@
 //! `docs/ROTATION_TRANSFER.md`); a correspondence off by 5 cm RMS loses that (16-29), so the matcher
 //! reports a confidence per vertex and the solver treats doubtful vertices apart.
 
-use crate::transfer::{Placement, TransferOptions};
+use crate::backend::BackendError;
+use crate::facing::Facing;
+use crate::transfer::{finite_in_network, Placement, TransferOptions};
 use glam::Vec3;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
@@ -89,15 +91,71 @@ pub fn topology_mismatch(
 /// The pose mesh's points in the identity's frame: placed into the network's frame as the pose
 /// (its up axis, scale and facing), then back out as the identity. What a correspondence-based
 /// transfer aims the identity's vertices at; the result then lands where the network's would.
+/// Meshes that overflow when placed (coordinates near the floating-point limit) are an input
+/// error, as on the network's route.
 pub fn pose_in_identity_frame(
     identity: &[Vec3],
     pose: &[Vec3],
     opts: &TransferOptions,
-) -> Vec<Vec3> {
+) -> Result<Vec<Vec3>, BackendError> {
+    measurable(identity, "identity")?;
+    measurable(pose, "pose")?;
     let id_place =
         Placement::new(identity, opts.identity_up, opts.scale).facing(opts.identity_facing);
+    finite_in_network(id_place.to_network(identity), "identity")?;
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale).facing(opts.pose_facing);
-    id_place.from_network(&pose_place.to_network(pose))
+    let placed = id_place.from_network(&finite_in_network(pose_place.to_network(pose), "pose")?);
+    if placed.iter().any(|p| !p.is_finite()) {
+        return Err(BackendError::Input(
+            "the pose mesh has non-finite coordinates in the identity's frame (are its \
+             coordinates near the floating-point limit?)"
+                .into(),
+        ));
+    }
+    Ok(placed)
+}
+
+/// Squared lengths on the mesh (what rotation transfer and edge distortion measure) must not
+/// overflow: a mesh whose bounding-box diagonal squared is beyond f32 is an input error.
+fn measurable(points: &[Vec3], what: &str) -> Result<(), BackendError> {
+    let lo = points
+        .iter()
+        .fold(Vec3::splat(f32::INFINITY), |a, p| a.min(*p));
+    let hi = points
+        .iter()
+        .fold(Vec3::splat(f32::NEG_INFINITY), |a, p| a.max(*p));
+    if (hi - lo).length_squared().is_finite() {
+        Ok(())
+    } else {
+        Err(BackendError::Input(format!(
+            "the {what} mesh is too large to measure (coordinates near the floating-point limit?)"
+        )))
+    }
+}
+
+/// The pose facing that, with vertex order as the correspondence, turns the pose mesh closest
+/// to the identity as `opts` places it (least squares over corresponding vertices, both centred):
+/// bodies of one template need no network to find how one is turned against the other, whatever
+/// their poses. `opts.pose_facing` is ignored.
+pub fn pose_facing_by_order(identity: &[Vec3], pose: &[Vec3], opts: &TransferOptions) -> Facing {
+    let id_net = Placement::new(identity, opts.identity_up, opts.scale)
+        .facing(opts.identity_facing)
+        .to_network(identity);
+    let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
+    let cost = |f: Facing| -> f64 {
+        pose_place
+            .facing(f)
+            .to_network(pose)
+            .iter()
+            .zip(&id_net)
+            .map(|(a, b)| f64::from(a.distance_squared(*b)))
+            .sum()
+    };
+    Facing::ALL
+        .into_iter()
+        .map(|f| (cost(f), f))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map_or(opts.identity_facing, |(_, f)| f)
 }
 
 /// Neighbours whose points are blended into one target: a vertex of a denser identity falls
@@ -179,15 +237,25 @@ mod tests {
     fn topology_is_shared_only_with_the_same_counts_and_triangles() {
         let t = [[0, 1, 2], [0, 2, 3]];
         assert_eq!(topology_mismatch(4, &t, 4, &t), None);
-        assert!(topology_mismatch(4, &t, 5, &t).unwrap().contains("4 vertices"));
-        assert!(topology_mismatch(4, &t, 4, &t[..1]).unwrap().contains("2 triangles"));
+        assert!(topology_mismatch(4, &t, 5, &t)
+            .unwrap()
+            .contains("4 vertices"));
+        assert!(topology_mismatch(4, &t, 4, &t[..1])
+            .unwrap()
+            .contains("2 triangles"));
         let other = [[0, 1, 2], [0, 3, 2]];
-        assert!(topology_mismatch(4, &t, 4, &other).unwrap().contains("triangle 1"));
+        assert!(topology_mismatch(4, &t, 4, &other)
+            .unwrap()
+            .contains("triangle 1"));
     }
 
     #[test]
     fn pose_lands_in_the_identity_frame() {
-        let identity = vec![Vec3::ZERO, Vec3::new(0.0, 0.0, 1.7), Vec3::new(0.3, 0.0, 0.8)];
+        let identity = vec![
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, 1.7),
+            Vec3::new(0.3, 0.0, 0.8),
+        ];
         // The same body, Y up, in centimetres, moved: placed back it is the identity.
         let pose: Vec<Vec3> = identity
             .iter()
@@ -201,9 +269,32 @@ mod tests {
             scale: ScaleMode::Auto,
             weld: true,
         };
-        let back = pose_in_identity_frame(&identity, &pose, &opts);
+        let back = pose_in_identity_frame(&identity, &pose, &opts).unwrap();
+        let mut huge = identity.clone();
+        huge[0] = Vec3::splat(3.0e38);
+        let err = pose_in_identity_frame(&huge, &pose, &opts).unwrap_err();
+        assert!(err.to_string().contains("floating-point limit"), "{err}");
         for (a, b) in back.iter().zip(&identity) {
             assert!(a.distance(*b) < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn the_pose_facing_by_order_undoes_a_quarter_turn() {
+        let identity: Vec<Vec3> = (0..40)
+            .map(|i| {
+                let t = i as f32 * 0.3;
+                Vec3::new(0.2 * t.cos(), 0.1 * t.sin() + 0.05, i as f32 * 0.04)
+            })
+            .collect();
+        let opts = TransferOptions::reference();
+        for f in Facing::ALL {
+            // The body turned so that it faces `f`: the facing found is `f`.
+            let pose: Vec<Vec3> = identity
+                .iter()
+                .map(|&p| crate::facing::quarter_turns(p, 4 - f.turns()))
+                .collect();
+            assert_eq!(pose_facing_by_order(&identity, &pose, &opts), f);
         }
     }
 

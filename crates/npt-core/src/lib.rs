@@ -12,6 +12,7 @@
 pub mod backend;
 pub mod config;
 pub mod corr;
+pub mod correspondence;
 pub mod facing;
 #[cfg(any(test, feature = "testing"))]
 pub mod golden;
@@ -21,7 +22,6 @@ pub mod network;
 pub mod normalize;
 pub mod perturb;
 pub mod reference;
-pub mod refine;
 pub mod resample;
 pub mod tensors;
 #[cfg(any(test, feature = "testing"))]

@@ -2,7 +2,7 @@
 //! PMD × 1e-4 (`npt_core::metrics::pmd`: both meshes centred on their bounding-box centres) and
 //! timings.
 //!
-//! `cargo run --release -p npt-dt --example dt_kit [kit] [pairs per set]`
+//! `cargo run --release -p npt-deform --example dt_kit [kit] [pairs per set]`
 //!
 //! DT roles for a pair: S0 = the third mesh (pose identity in the identity pose), S1 = the pose
 //! mesh, T0 = the identity mesh; the result is compared with the identity in the pose. Two
@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use npt_body::{BenchmarkSet, Kit, Score};
-use npt_dt::{DeformationTransfer, DtError, Options, SLIVER_TOLERANCE};
+use npt_deform::dt::{DeformationTransfer, DtError, Options, SLIVER_TOLERANCE};
 
 /// Scores one result into `into` (a failed transfer counts as a failure and prints why); returns
 /// this pair's PMD × 1e-4 for the per-pair line.

@@ -1,5 +1,6 @@
-//! npt-dt: Deformation Transfer (Sumner & Popović, SIGGRAPH 2004) for meshes that share
-//! connectivity, the classical baseline of the pose-transfer benchmark.
+//! Deformation Transfer (Sumner & Popović, "Deformation Transfer for Triangle Meshes", SIGGRAPH
+//! 2004) for meshes that share connectivity, the classical baseline of the pose-transfer
+//! benchmark.
 //!
 //! Given a source mesh in a reference pose (S0) and deformed (S1), and a target mesh in the
 //! reference pose (T0) with the same triangles, it finds the target deformed (T1) whose
@@ -7,9 +8,9 @@
 //!
 //! ```no_run
 //! # fn demo(tris: &[[u32; 3]], s0: &[glam::Vec3], s1: &[glam::Vec3], t0: &[glam::Vec3])
-//! # -> Result<(), npt_dt::DtError> {
+//! # -> Result<(), npt_deform::DtError> {
 //! // Factor once per target reference mesh ...
-//! let dt = npt_dt::DeformationTransfer::new(tris, t0)?;
+//! let dt = npt_deform::DeformationTransfer::new(tris, t0)?;
 //! // ... and reuse the factorization for any number of source pairs.
 //! let t1: Vec<glam::Vec3> = dt.transfer(s0, s1)?;
 //! # Ok(()) }
@@ -29,7 +30,8 @@
 //! piecewise-linear hat functions on the T0 triangle, so the three coordinates decouple and share
 //! one matrix. This is *exactly* Sumner's minimiser, with only the vertex positions as unknowns.
 //! The normal equations `Gᵀ G X = Gᵀ Q` (`GᵀG` is a cotangent-style Laplacian of T0) are solved
-//! with faer's sparse Cholesky, with X's three columns as three right-hand sides. `GᵀG` depends
+//! with the crate's shared sparse Cholesky ([`SpdSystem`]), with X's three columns as three
+//! right-hand sides. `GᵀG` depends
 //! only on T0 and the triangles, so [`DeformationTransfer::new`] factors it once and
 //! [`DeformationTransfer::transfer`] costs one right-hand-side assembly and two triangular solves.
 //!
@@ -77,14 +79,10 @@
 //! inflates yields a huge `Q_j` that distorts the whole target. Posed skinned meshes have such
 //! slivers; `Options::skip(SLIVER_TOLERANCE)` drops them (see [`SLIVER_TOLERANCE`]).
 
-mod error;
+pub use crate::error::{DtError, MeshRole};
 
-pub use error::{DtError, MeshRole};
-
-use faer::prelude::*;
-use faer::sparse::linalg::solvers::Llt;
-use faer::sparse::{SparseColMat, Triplet};
-use faer::Side;
+use crate::factor::{Method, SpdSystem};
+use faer::sparse::Triplet;
 use glam::{DMat3, DVec3, Vec3};
 
 /// The quality threshold under which a triangle counts as degenerate, by default. A sliver of this
@@ -92,7 +90,7 @@ use glam::{DMat3, DVec3, Vec3};
 /// reliably.
 pub const DEFAULT_TOLERANCE: f64 = 1e-6;
 
-/// What to do with degenerate triangles (see the crate docs).
+/// What to do with degenerate triangles (see the module docs).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum Degenerate {
     /// Fail with [`DtError::Degenerate`] naming the triangle.
@@ -164,7 +162,8 @@ struct System {
     /// Connected component of each vertex (over the used triangles).
     component: Vec<u32>,
     components: usize,
-    llt: Llt<usize, f64>,
+    /// `GᵀG` plus the pins, factored.
+    system: SpdSystem,
 }
 
 impl DeformationTransfer {
@@ -290,14 +289,15 @@ impl DeformationTransfer {
         }
 
         let positions = if skipped_source.is_empty() {
-            self.system.solve(&gradients, &s0, &s1, &self.t0)
+            self.system.solve(&gradients, &s0, &s1, &self.t0)?
         } else {
             // Dropping triangles changes the matrix, so this call needs its own factorisation.
             let mut skip = vec![false; self.triangles.len()];
             for &j in self.skipped_target.iter().chain(&skipped_source) {
                 skip[j] = true;
             }
-            System::factor(&self.triangles, &self.t0, &skip)?.solve(&gradients, &s0, &s1, &self.t0)
+            System::factor(&self.triangles, &self.t0, &skip)?
+                .solve(&gradients, &s0, &s1, &self.t0)?
         };
         Ok(Transferred {
             positions,
@@ -358,21 +358,26 @@ impl System {
         }
         entries.extend(diag.iter().enumerate().map(|(v, &d)| Triplet::new(v, v, d)));
 
-        let matrix = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &entries)?;
-        let llt = matrix.sp_cholesky(Side::Lower)?;
+        let system = SpdSystem::from_lower_triplets(n, &entries, Method::default())?;
         Ok(Self {
             tris: used.iter().map(|&j| triangles[j]).collect(),
             used,
             grads,
             component,
             components: count as usize,
-            llt,
+            system,
         })
     }
 
     /// Solves for T1 given one deformation gradient per used triangle, placing each component
-    /// as the crate docs describe.
-    fn solve(&self, gradients: &[DMat3], s0: &[DVec3], s1: &[DVec3], t0: &[DVec3]) -> Vec<Vec3> {
+    /// as the module docs describe.
+    fn solve(
+        &self,
+        gradients: &[DMat3],
+        s0: &[DVec3],
+        s1: &[DVec3],
+        t0: &[DVec3],
+    ) -> Result<Vec<Vec3>, DtError> {
         let n = self.component.len();
         // Row v of Gᵀ Q: Σ over the triangles at v of Q_j · ∇φ_v, all three coordinates at once.
         // The same pass sums the gradients at each vertex for the placement.
@@ -385,12 +390,7 @@ impl System {
                 q_sum[v as usize].1 += 1;
             }
         }
-        let mut x = Mat::<f64>::from_fn(n, 3, |i, c| rhs[i][c]);
-        self.llt.solve_in_place(x.as_mut());
-
-        let mut out: Vec<DVec3> = (0..n)
-            .map(|i| DVec3::new(x[(i, 0)], x[(i, 1)], x[(i, 2)]))
-            .collect();
+        let mut out = self.system.solve3(&rhs)?;
         // The least-squares translation of a component is its mean residual to the prediction.
         let mut sums = vec![(DVec3::ZERO, 0usize); self.components];
         for v in 0..n {
@@ -409,7 +409,7 @@ impl System {
             let (s, k) = sums[c as usize];
             *p += s / k as f64;
         }
-        out.iter().map(|p| p.as_vec3()).collect()
+        Ok(out.iter().map(|p| p.as_vec3()).collect())
     }
 }
 

@@ -5,7 +5,7 @@ use common::{
     similarity, twist,
 };
 use glam::{DVec3, Vec3};
-use npt_dt::{DeformationTransfer, Degenerate, DtError, MeshRole, Options};
+use npt_deform::dt::{DeformationTransfer, Degenerate, DtError, MeshRole, Options};
 
 const TOL: f64 = 1e-6;
 

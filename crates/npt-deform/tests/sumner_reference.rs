@@ -7,7 +7,7 @@ use common::{icosphere, max_diff_up_to_translation, twist};
 use faer::prelude::*;
 use faer::Side;
 use glam::{DMat3, DVec3, Vec3};
-use npt_dt::DeformationTransfer;
+use npt_deform::DeformationTransfer;
 
 fn frame(p: &[Vec3], [a, b, c]: [u32; 3]) -> DMat3 {
     let [a, b, c] = [a, b, c].map(|i| p[i as usize].as_dvec3());

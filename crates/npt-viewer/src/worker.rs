@@ -7,9 +7,9 @@
 use glam::Vec3;
 use npt_core::facing::{detect_facing, Facing, FacingChoice};
 use npt_core::metrics::edge_distortion;
-use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_core::Backend;
+use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_runtime::{load_weights, open_backend, BackendKind};
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
@@ -28,7 +28,7 @@ pub struct WorkerConfig {
 }
 
 /// The facings a job asks for, and whether its results are refined onto the identity's surface
-/// (`npt_core::refine`, as `npt transfer` does unless `--no-refine`); `auto` facings are found on
+/// (`npt_deform::refine`, as `npt transfer` does unless `--no-refine`); `auto` facings are found on
 /// the worker (as `npt transfer` does: [`detect_facing`] on the first pose). Both need the
 /// identity's triangles.
 #[derive(Debug, Clone)]

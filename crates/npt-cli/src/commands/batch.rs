@@ -1,6 +1,6 @@
 //! `npt batch`: one identity onto many pose sources (files, folders, globs, animations).
 
-use crate::convert::{Converter, JobArgs, Layout};
+use crate::convert::{Converter, JobArgs, Layout, Route};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::facing::Facing;
@@ -346,6 +346,8 @@ enum ItemReport {
         outputs: Vec<PathBuf>,
         /// Bytes written for this item (all of its files).
         bytes: u64,
+        /// How the identity's vertices were found on the pose mesh (`Route::describe`).
+        correspondence: &'static str,
         identity_facing: &'static str,
         pose_facing: &'static str,
         /// Of the first result against the identity mesh; `implausible` above the warning level.
@@ -385,6 +387,7 @@ impl ItemReport {
                 seconds: *seconds,
                 bytes: crate::convert::bytes_of(written),
                 outputs: written.clone(),
+                correspondence: placed.route.describe(),
                 identity_facing: placed.identity_facing.name(),
                 pose_facing: placed.pose_facing.name(),
                 edge_distortion: placed.edge_distortion,
@@ -411,21 +414,25 @@ impl ItemReport {
 /// How one item's meshes were placed, and how plausible its first result is.
 #[derive(Debug, Clone, Copy)]
 struct Placed {
+    route: Route,
     identity_facing: Facing,
     pose_facing: Facing,
     edge_distortion: Option<f64>,
 }
 
 fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
-    let r = conv.transfer(seq.up, &seq.frames, |_| {}).and_then(|t| {
-        let placed = Placed {
-            identity_facing: t.identity_facing,
-            pose_facing: t.pose_facing,
-            edge_distortion: t.edge_distortion(),
-        };
-        let frames = t.frames.len();
-        Ok((frames, conv.write(t.frames, seq, &item.layout)?, placed))
-    });
+    let r = conv
+        .transfer(seq.up, &seq.frames, &seq.triangles, |_| {})
+        .and_then(|t| {
+            let placed = Placed {
+                route: t.route,
+                identity_facing: t.identity_facing,
+                pose_facing: t.pose_facing,
+                edge_distortion: t.edge_distortion(),
+            };
+            let frames = t.frames.len();
+            Ok((frames, conv.write(t.frames, seq, &item.layout)?, placed))
+        });
     match r {
         Ok((frames, written, placed)) => Outcome::Ok {
             frames,
@@ -572,10 +579,11 @@ impl Job<'_> {
         // Sources of one network batch share a placement: with `auto` pose facing each source
         // needs its own, so they run one by one.
         let batchable = seq.len() == 1 && !self.args.split && self.conv.pose_facing_is_fixed();
-        let fits = self
-            .group
-            .first()
-            .is_none_or(|g| g.1.frames[0].len() == seq.frames[0].len() && g.1.up == seq.up);
+        let fits = self.group.first().is_none_or(|g| {
+            g.1.frames[0].len() == seq.frames[0].len()
+                && g.1.up == seq.up
+                && g.1.triangles == seq.triangles
+        });
         if !batchable || !fits {
             self.flush();
         }
@@ -600,11 +608,12 @@ impl Job<'_> {
         let t = Instant::now();
         let frames: Vec<Vec<glam::Vec3>> =
             self.group.iter().map(|g| g.1.frames[0].clone()).collect();
-        // A group only ever holds sources of one up axis (see `process`): each frame is placed
-        // by its own file's convention.
+        // A group only ever holds sources of one up axis and one triangle list (see `process`):
+        // each frame is placed by its own file's convention and takes its own route.
         let up = self.group[0].1.up;
+        let triangles = self.group[0].1.triangles.clone();
         let batch = if self.group.len() > 1 {
-            self.conv.transfer(up, &frames, |_| {}).ok()
+            self.conv.transfer(up, &frames, &triangles, |_| {}).ok()
         } else {
             None
         };
@@ -617,11 +626,12 @@ impl Job<'_> {
                 let r = b.frames.get(pos).cloned()?;
                 // The raw network's figure, as for items run alone: `frames` are refined already.
                 let d = b.edge_distortions.get(pos).copied().flatten();
-                Some((r, b.identity_facing, b.pose_facing, d))
+                Some((r, b.route, b.identity_facing, b.pose_facing, d))
             });
             let outcome = match from_batch {
-                Some((r, identity_facing, pose_facing, edge_distortion)) => {
+                Some((r, route, identity_facing, pose_facing, edge_distortion)) => {
                     let placed = Placed {
+                        route,
                         identity_facing,
                         pose_facing,
                         edge_distortion,

@@ -5,12 +5,14 @@ use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkPair, BenchmarkSet, Kit, PairMeshes, Score, SetScores};
+use npt_core::correspondence::pose_in_identity_frame;
 use npt_core::mesh::density::{plane_subset, subdivide};
 use npt_core::mesh::save_mesh;
 use npt_core::perturb::{add_noise, normal_field, permute_points, unpermute_points};
-use npt_core::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
+use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
+use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,7 +24,10 @@ use std::path::{Path, PathBuf};
 /// ground truth: PMD = mean((pred - gt)^2) over the V x 3 array after centring both on their
 /// bounding-box centres, reported x 1e-4, with the mean vertex distance in millimetres beside it.
 /// Reference rows on the same pairs: "no-op" (output = identity mesh) and "pose copy" (output = pose
-/// mesh, possible because the kit shares one topology).
+/// mesh, possible because the kit shares one topology). The `shared_topology` row is what
+/// `npt transfer` does when both meshes are bodies of one template: the pairs in their true vertex
+/// order, rotation transfer of the identity's surface onto the pose mesh (`npt_deform::rotation`);
+/// every other row keeps the shuffled orders, so no other path can take that shortcut.
 #[derive(clap::Args, Debug)]
 #[command(
     after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set"
@@ -48,7 +53,7 @@ pub struct Args {
     #[arg(long)]
     pub no_density: bool,
     /// Skip the refined row (the network's result refined onto the identity's surface, what
-    /// `npt transfer` writes by default; `npt_core::refine`).
+    /// `npt transfer` writes by default; `npt_deform::refine`).
     #[arg(long)]
     pub no_refine: bool,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
@@ -73,6 +78,9 @@ struct Rows {
     model: SetScores,
     /// The model's result refined onto the identity's surface (the tools' default output).
     refined: SetScores,
+    /// Rotation transfer with vertex order as the correspondence (the tools' output for meshes
+    /// of one template).
+    shared_topology: SetScores,
     noop: SetScores,
     copy: SetScores,
     /// Only the edge distortion of the ground truth: what a perfect result scores on that figure.
@@ -159,6 +167,23 @@ impl Scorer<'_> {
         if !self.args.no_density {
             self.score_density(rows, index, set, m, &pose_pts, &mut rng)?;
         }
+        if !self.args.oracle {
+            let targets = pose_in_identity_frame(
+                &m.identity.positions,
+                &pose_pts,
+                &TransferOptions::reference(),
+            )?;
+            let shared = RotationTransfer::new(
+                &m.identity.positions,
+                self.triangles,
+                RotationOptions::default(),
+            )
+            .and_then(|rt| rt.transfer(&targets, None))
+            .context("rotation transfer")?;
+            let row = rows.shared_topology.at(set);
+            row.add(&shared, gt)?;
+            row.add_edge(self.triangles, &shared, &m.identity.positions);
+        }
         rows.truth
             .at(set)
             .add_edge(self.triangles, gt, &m.identity.positions);
@@ -231,11 +256,11 @@ fn score_dt(
     let third = kit.posed(third_id, third_pose)?;
     let t = std::time::Instant::now();
     // Skinning leaves a few sliver triangles in the source reference; plain DT blows up on them,
-    // so they are skipped (npt-dt documents the tolerance).
-    let solver = npt_dt::DeformationTransfer::with_options(
+    // so they are skipped (npt_deform::dt documents the tolerance).
+    let solver = npt_deform::dt::DeformationTransfer::with_options(
         kit.triangles(),
         &m.identity.positions,
-        npt_dt::Options::skip(npt_dt::SLIVER_TOLERANCE),
+        npt_deform::dt::Options::skip(npt_deform::dt::SLIVER_TOLERANCE),
     )
     .with_context(|| format!("deformation transfer setup, pair {index}"))?;
     let t1 = std::time::Instant::now();
@@ -395,6 +420,9 @@ impl Report<'_> {
         if !a.no_refine {
             v["refined"] = Self::row(&r.refined);
         }
+        if !a.oracle {
+            v["shared_topology"] = Self::row(&r.shared_topology);
+        }
         if !a.no_density {
             v["density_identity"] = Self::row(&r.density_identity);
             v["density_pose"] = Self::row(&r.density_pose);
@@ -457,6 +485,9 @@ impl Report<'_> {
         if !a.no_refine {
             rows.push(("npt, refined", &r.refined));
         }
+        if !a.oracle {
+            rows.push(("shared topology", &r.shared_topology));
+        }
         rows.extend([("no-op (identity mesh)", &r.noop), ("pose copy", &r.copy)]);
         if a.baseline.is_some() {
             rows.push(("deformation transfer", &r.dt));
@@ -471,6 +502,9 @@ impl Report<'_> {
         let mut rows = vec![(self.label(), &r.model)];
         if !a.no_refine {
             rows.push(("npt, refined", &r.refined));
+        }
+        if !a.oracle {
+            rows.push(("shared topology", &r.shared_topology));
         }
         rows.push(("ground truth", &r.truth));
         if !a.no_density {

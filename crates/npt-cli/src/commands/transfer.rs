@@ -54,7 +54,7 @@ pub fn run(a: Args) -> Result<()> {
         ProgressBar::hidden()
     };
     let t = Instant::now();
-    let done = conv.transfer(seq.up, &seq.frames, |n| bar.inc(n as u64))?;
+    let done = conv.transfer(seq.up, &seq.frames, &seq.triangles, |n| bar.inc(n as u64))?;
     let dt = t.elapsed();
     bar.finish_and_clear();
     let layout = if a.split {

@@ -73,7 +73,7 @@ impl UpChoice {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
     pub auto_transfer: bool,
-    /// Refine results onto the identity's surface (`npt_core::refine`, as `npt transfer` does).
+    /// Refine results onto the identity's surface (`npt_deform::refine`, as `npt transfer` does).
     pub refine: bool,
     pub color_by_index: bool,
     pub shuffle_identity: bool,

@@ -1,0 +1,135 @@
+//! `--correspondence`: bodies of one template go by vertex order (rotation transfer of the
+//! identity's surface), meshes that share nothing through the network.
+
+mod common;
+use common::{kit_pose, npt, root, text, tmpdir};
+use glam::{Quat, Vec3};
+use npt_core::mesh::{load_mesh, save_mesh};
+use npt_core::metrics::{mean_vertex_distance, pmd};
+use std::path::Path;
+
+fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "transfer",
+        "--pose",
+        pose.to_str().unwrap(),
+        "--identity",
+        identity.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    npt(&args)
+}
+
+fn ok(o: std::process::Output) -> String {
+    assert!(o.status.success(), "{}", text(&o));
+    text(&o)
+}
+
+#[test]
+fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {
+    let tmp = tmpdir("corr-order");
+    let dir = tmp.path();
+    let (pose, identity, truth) = (
+        dir.join("pose.obj"),
+        dir.join("identity.obj"),
+        dir.join("truth.obj"),
+    );
+    kit_pose(30, "unseen:5", &pose);
+    kit_pose(31, "seen:9", &identity);
+    kit_pose(31, "unseen:5", &truth);
+    let by_order = dir.join("order.obj");
+    let report = ok(transfer(&pose, &identity, &by_order, &[]));
+    assert!(
+        report.contains("vertex order (shared topology)"),
+        "{report}"
+    );
+    let forced = ok(transfer(
+        &pose,
+        &identity,
+        &dir.join("index.obj"),
+        &["--correspondence", "index"],
+    ));
+    assert!(forced.contains("vertex order"), "{forced}");
+    let network = dir.join("network.obj");
+    let report = ok(transfer(
+        &pose,
+        &identity,
+        &network,
+        &["--correspondence", "none"],
+    ));
+    assert!(report.contains("network (no correspondence)"), "{report}");
+    let gt = load_mesh(&truth).unwrap().positions;
+    let e_order = pmd(&load_mesh(&by_order).unwrap().positions, &gt).unwrap();
+    let e_net = pmd(&load_mesh(&network).unwrap().positions, &gt).unwrap();
+    // A prototype measured 6.0 vs 22.3 (PMD x1e-4, five kit pairs): at least twice as good.
+    assert!(
+        e_order * 2.0 < e_net,
+        "vertex order PMD {e_order:.3e}, network {e_net:.3e}"
+    );
+}
+
+#[test]
+fn a_turned_pose_of_the_same_template_gives_the_same_result() {
+    let tmp = tmpdir("corr-turned");
+    let dir = tmp.path();
+    let (pose, identity) = (dir.join("pose.obj"), dir.join("identity.obj"));
+    kit_pose(20, "wide_unseen:7", &pose);
+    kit_pose(21, "seen:3", &identity);
+    let base = dir.join("base.obj");
+    ok(transfer(&pose, &identity, &base, &[]));
+    let base = load_mesh(&base).unwrap().positions;
+    let mut m = load_mesh(&pose).unwrap();
+    let q = Quat::from_axis_angle(Vec3::Z, 90f32.to_radians());
+    for p in &mut m.positions {
+        *p = ((q * *p) * 1e6).round() / 1e6;
+    }
+    let turned = dir.join("turned.obj");
+    save_mesh(&m, &turned).unwrap();
+    let out = dir.join("out.obj");
+    let report = ok(transfer(&turned, &identity, &out, &[]));
+    assert!(report.contains("pose +x"), "{report}");
+    let d = mean_vertex_distance(&load_mesh(&out).unwrap().positions, &base).unwrap();
+    assert!(d < 1e-4, "{d} m from the unturned pose's result ({report})");
+}
+
+#[test]
+fn index_correspondence_needs_a_shared_topology() {
+    let tmp = tmpdir("corr-index");
+    let dir = tmp.path();
+    let r = root();
+    let o = transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity_remeshed.obj"),
+        &dir.join("out.obj"),
+        &["--correspondence", "index"],
+    );
+    assert!(!o.status.success());
+    let msg = text(&o);
+    assert!(
+        msg.contains("6177 vertices") && msg.contains("13718"),
+        "the error names both counts: {msg}"
+    );
+    assert!(!dir.join("out.obj").exists());
+    // auto takes the network for meshes that share nothing.
+    let report = ok(transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity_remeshed.obj"),
+        &dir.join("auto.obj"),
+        &["--facing", "+z"],
+    ));
+    assert!(report.contains("network (no correspondence)"), "{report}");
+    let bad = transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity.obj"),
+        &dir.join("x.obj"),
+        &["--correspondence", "order"],
+    );
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad).contains("not auto, index or none"),
+        "{}",
+        text(&bad)
+    );
+}
