@@ -27,9 +27,10 @@ use glam::DVec3;
 
 use crate::error::FactorError;
 
-/// Which of faer's two Cholesky kernels factors the matrix. On the body meshes' systems (about
-/// 14k unknowns, 6 neighbours each) the simplicial one is the faster, measured in
-/// `examples/factor_bench.rs` (`docs/ROTATION_TRANSFER.md`, "Timings"), hence the default.
+/// Which of faer's two Cholesky kernels factors the matrix. On a body mesh's system (13,718
+/// unknowns, 6 neighbours each) both factor in about 18 ms and the simplicial one solves twice as
+/// fast (0.8 against 1.7 ms; `examples/deform_timings.rs`, `docs/ROTATION_TRANSFER.md`), hence
+/// the default.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Method {
     /// Column by column: best when the factor stays very sparse (surface meshes).
