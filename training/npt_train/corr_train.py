@@ -33,7 +33,7 @@ from pathlib import Path
 
 import torch
 
-from .corr_model import CorrConfig, CorrNet
+from .corr_model import ARCHITECTURE, ARCHITECTURES, CorrConfig, CorrNet
 from .kit.body import BodyKit
 from .kit.stylize import Stylizer
 from .pairs import bbox_center
@@ -57,6 +57,9 @@ def parse_args(argv=None):
     p.add_argument("--kit", default="assets/kit/anny_kit.safetensors")
     p.add_argument("--run", required=True, help="run directory (created; resumed when it has a checkpoint)")
     p.add_argument("--widths", default=None, help="JSON list of the 7 hidden widths (default corr_model's)")
+    p.add_argument("--architecture", default=ARCHITECTURE, choices=ARCHITECTURES,
+                   help="corr-v2 adds the pooled codes after the instance norm; corr-v1 (no pooled context) "
+                        "is kept for its run (a resumed run keeps its checkpoint's)")
     p.add_argument("--steps", type=int, default=20000, help="total steps of the cosine schedule")
     p.add_argument("--batch", type=int, default=8)
     p.add_argument("--subset", type=int, default=1024, help="vertices per mesh per sample (0 = all)")
@@ -215,6 +218,12 @@ def validate(model, pairs, template, device) -> tuple[dict, float]:
     return summarize(torch.cat(errs)), float(torch.cat(canon).pow(2).mean().sqrt()) * 100
 
 
+def config_of_state(state: dict) -> CorrConfig:
+    """The config a state dict was made with (checkpoints from before corr-v2 hold no config text)."""
+    widths = [int(state[f"conv{i}.weight"].shape[0]) for i in range(1, 8)]
+    return CorrConfig(widths, "corr-v2" if "global4.weight" in state else "corr-v1")
+
+
 def save_corr_weights(model: CorrNet, path, provenance: dict) -> None:
     metadata = {"config": model.config.to_json(), "provenance": json.dumps(provenance, sort_keys=True)}
     write_safetensors(model.state_dict(), metadata, path)
@@ -231,16 +240,20 @@ def main(argv=None):
         precision = "bf16" if device.type == "cuda" or cpu_has_native_bf16() else "fp32"
     kit = BodyKit.load(args.kit)
     template = canonical_template(kit)
-    config = CorrConfig(json.loads(args.widths)) if args.widths else CorrConfig()
+    ckpt_path = run / "checkpoint.pt"
+    ck = torch.load(ckpt_path, map_location=device, weights_only=False) if ckpt_path.exists() else None
+    if ck is not None:
+        config = config_of_state(ck["model"])  # a resumed run keeps its own architecture and widths
+    else:
+        config = CorrConfig(json.loads(args.widths) if args.widths else CorrConfig().widths, args.architecture)
+    args.architecture = config.architecture
     model = CorrNet(config).to(device)
     sampler = CorrSampler(kit, args, template, args.seed)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     val_pairs = validation_set(kit, args.val_pairs, args.val_seed, sampler)
 
-    ckpt_path = run / "checkpoint.pt"
     step, elapsed, best = 0, 0.0, float("inf")
-    if ckpt_path.exists():
-        ck = torch.load(ckpt_path, map_location=device, weights_only=False)
+    if ck is not None:
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sampler.set_state(ck["sampler_rng"])
@@ -252,7 +265,8 @@ def main(argv=None):
     def save_checkpoint():
         tmp = ckpt_path.with_suffix(".tmp")
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "sampler_rng": sampler.state(),
-                    "step": step, "elapsed": elapsed, "best": best, "args": vars(args)}, tmp)
+                    "step": step, "elapsed": elapsed, "best": best, "args": vars(args),
+                    "config": config.to_json()}, tmp)
         os.replace(tmp, ckpt_path)
 
     def provenance(val: dict) -> dict:

@@ -1,6 +1,7 @@
 //! `--backend auto|gpu|cpu|reference` and `--adapter`, shared by every command.
 
 use anyhow::Result;
+use npt_core::corr::{CorrBackend, CorrNetwork};
 use npt_core::{Backend, Network};
 use npt_runtime::BackendKind;
 
@@ -18,6 +19,16 @@ pub struct BackendArgs {
 /// job continues on the CPU.
 pub fn open(args: &BackendArgs, network: &Network) -> Result<Box<dyn Backend + Send>> {
     Ok(npt_runtime::open_backend(
+        args.backend,
+        args.adapter.as_deref(),
+        network,
+        Some(Box::new(|m: &str| eprintln!("warning: {m}"))),
+    )?)
+}
+
+/// Opens the correspondence network on the same choice of engine (and the same fallback).
+pub fn open_corr(args: &BackendArgs, network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>> {
+    Ok(npt_runtime::open_corr_backend(
         args.backend,
         args.adapter.as_deref(),
         network,

@@ -19,6 +19,8 @@ use npt_core::metrics::edge_distortion;
 use npt_core::transfer::{output_mesh, transfer_with, TransferOptions, UpAxis};
 use npt_core::Backend;
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
+use npt_core::corr::CorrBackend;
+use npt_deform::learned::LearnedTransfer;
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use std::path::{Path, PathBuf};
 
@@ -48,12 +50,19 @@ pub struct JobArgs {
     /// Where the identity's vertices are on the pose mesh. `auto`: by vertex order when both
     /// meshes share a topology (same vertex count and triangle list: two bodies of one template,
     /// such as two kit bodies or a character and its own animation), else the network; `index`:
-    /// by vertex order, an error if the topologies differ; `none`: the network (with refinement)
-    /// whatever the meshes. With a correspondence the identity's own surface is turned patch by
-    /// patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its shape is
-    /// kept exactly and the kit benchmark's error falls several-fold (docs/CORRESPONDENCE.md).
+    /// by vertex order, an error if the topologies differ; `learned`: the correspondence network
+    /// (`--corr-weights`) matches the meshes whatever their topologies; `none`: the network (with
+    /// refinement) whatever the meshes. With a correspondence the identity's own surface is turned
+    /// patch by patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its
+    /// shape is kept exactly; with vertex order the kit benchmark's error falls about 2x, while the
+    /// shipped correspondence network is not yet accurate enough to beat the network, so `auto`
+    /// does not use it (docs/CORRESPONDENCE.md has the figures).
     #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
     pub correspondence: Correspondence,
+    /// Correspondence network for `--correspondence learned` (safetensors); default: the shipped
+    /// one (`assets/weights/npt-corr.safetensors`).
+    #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
+    pub corr_weights: Option<PathBuf>,
     #[command(flatten)]
     pub model: ModelArgs,
     #[command(flatten)]
@@ -65,10 +74,7 @@ pub struct JobArgs {
 }
 
 fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
-    match Correspondence::parse(s) {
-        Some(c @ (Correspondence::Auto | Correspondence::Index | Correspondence::None)) => Ok(c),
-        _ => Err(format!("{s:?} is not auto, index or none")),
-    }
+    Correspondence::parse(s).ok_or_else(|| format!("{s:?} is not auto, index, learned or none"))
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -93,6 +99,8 @@ pub enum Route {
     Network,
     /// Rotation transfer with vertex order as the correspondence (shared topology).
     VertexOrder,
+    /// Rotation transfer with the correspondence network's matches.
+    Learned,
 }
 
 impl Route {
@@ -100,6 +108,7 @@ impl Route {
         match self {
             Route::Network => "network (no correspondence)",
             Route::VertexOrder => "vertex order (shared topology), rotation transfer",
+            Route::Learned => "learned (correspondence network), rotation transfer",
         }
     }
 }
@@ -164,6 +173,14 @@ pub struct Converter {
     /// Rotation transfer onto the identity, factored on first use (only the vertex-order route
     /// needs it) and kept for every later source.
     rotation: Option<RotationTransfer>,
+    /// `--corr-weights` (resolved when the learned route first runs).
+    corr_weights: Option<PathBuf>,
+    /// The correspondence network's engine, opened on first use on `--backend`'s choice.
+    corr: Option<Box<dyn CorrBackend + Send>>,
+    backend_args: crate::backend::BackendArgs,
+    /// The learned route's state for the identity (its canonical coordinates, its factored
+    /// rotation transfer), built on first use once the identity's facing is known.
+    learned: Option<LearnedTransfer>,
 }
 
 /// Where a sequence's results go.
@@ -272,8 +289,19 @@ impl Converter {
             refiner,
             correspondence: job.correspondence,
             rotation: None,
+            corr_weights: job.corr_weights.clone(),
+            corr: None,
+            backend_args: job.backend.clone(),
+            learned: None,
         };
         Ok((conv, model))
+    }
+
+    /// The correspondence network's file and engine, once the learned route has used it.
+    pub fn corr_description(&self) -> Option<String> {
+        let corr = self.corr.as_ref()?;
+        let path = npt_runtime::resolve_corr_weights(self.corr_weights.as_deref());
+        Some(format!("{}, backend {}", path.display(), corr.describe()))
     }
 
     /// Edge-length distortion of a result against the identity mesh.
@@ -327,7 +355,8 @@ impl Converter {
             )
         };
         Ok(match self.correspondence {
-            Correspondence::None | Correspondence::Learned => Route::Network,
+            Correspondence::None => Route::Network,
+            Correspondence::Learned => Route::Learned,
             Correspondence::Auto => match mismatch() {
                 None => Route::VertexOrder,
                 Some(_) => Route::Network,
@@ -361,7 +390,62 @@ impl Converter {
         match route {
             Route::VertexOrder => self.transfer_by_order(pose_up, frames, done),
             Route::Network => self.transfer_by_network(pose_up, frames, done),
+            Route::Learned => self.transfer_by_learned(pose_up, frames, done),
         }
+    }
+
+    /// The learned route: facings as on the network route, the correspondence network run on the
+    /// identity once per job and on the first frame of each source (its match holds for every
+    /// frame, which share its vertices), then rotation transfer of the identity's surface.
+    fn transfer_by_learned(
+        &mut self,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred> {
+        let mut opts = self.frame.options(pose_up, self.identity_up);
+        let Some(first) = frames.first() else {
+            return self.transfer_by_network(pose_up, frames, done);
+        };
+        self.resolve_facing(&mut opts, first)?;
+        let what = || format!("learned correspondence onto {}", self.identity_path.display());
+        if self.corr.is_none() {
+            let path = npt_runtime::resolve_corr_weights(self.corr_weights.as_deref());
+            let weights = npt_runtime::load_corr_weights(&path)?;
+            self.corr = Some(crate::backend::open_corr(&self.backend_args, &weights.network)?);
+        }
+        let Some(corr) = self.corr.as_deref_mut() else {
+            bail!("the correspondence network is not open");
+        };
+        if self.learned.is_none() {
+            let lt = LearnedTransfer::new(
+                corr,
+                &self.identity.positions,
+                &self.identity.triangles,
+                &opts,
+                RotationOptions::default(),
+            )
+            .with_context(what)?;
+            self.learned = Some(lt);
+        }
+        let Some(lt) = self.learned.as_ref() else {
+            bail!("the learned route is not set up");
+        };
+        let matched = lt.match_pose(corr, first, &opts).with_context(what)?;
+        let mut out = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.batch.max(1)) {
+            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
+            out.extend(lt.transfer_many(&matched, &refs, &opts, None).with_context(what)?);
+            done(chunk.len());
+        }
+        let edge_distortions = out.iter().map(|r| self.edge_distortion(r)).collect();
+        Ok(Transferred {
+            frames: out,
+            route: Route::Learned,
+            identity_facing: opts.identity_facing,
+            pose_facing: opts.pose_facing,
+            edge_distortions,
+        })
     }
 
     /// The vertex-order route: each frame's points, placed in the identity's frame, are the

@@ -252,7 +252,10 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         }
     }
     // The WGSL engine (lavapipe in CI) and the native CPU backend agree on the benchmark.
-    let gpu = run(&["--backend", "gpu"]);
+    // The learned rows run the correspondence network twice per pair, minutes on lavapipe: the
+    // GPU run skips them (the engines' parity is tested in npt-gpu), the CPU run checks them.
+    let gpu = run(&["--backend", "gpu", "--no-learned"]);
+    assert!(gpu.get("learned").is_none(), "{gpu}");
     assert!(
         gpu["adapter"].as_str().unwrap().starts_with("gpu:"),
         "{gpu}"
@@ -269,5 +272,19 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         );
         assert!(g > 0.0 && g.is_finite());
         assert!((g - c).abs() <= 1e-3 * g, "{set}: gpu {g} vs cpu {c}");
+        // The top level is the tools' default (network + refinement), the raw network beside it.
+        assert_eq!(cpu[format!("{set}_pmd_e4")], cpu["refined"][format!("{set}_pmd_e4")]);
+        let raw = cpu["raw"][format!("{set}_pmd_e4")].as_f64().unwrap();
+        assert!(raw > 0.0 && raw != c, "{set}: raw {raw} vs refined {c}");
+        // The test's model is untrained, so only the routes that do not start from its result
+        // must beat the no-op by far; the network-guess row only has to be there.
+        let guess = cpu["learned_network_guess"][format!("{set}_pmd_e4")].as_f64().unwrap();
+        assert!(guess.is_finite() && guess > 0.0, "{guess}");
+        for row in ["learned", "shared_topology"] {
+            let v = cpu[row][format!("{set}_pmd_e4")].as_f64().unwrap();
+            let noop = cpu["noop"][format!("{set}_pmd_e4")].as_f64().unwrap();
+            assert!(v > 0.0 && v < noop / 3.0, "{row} {set}: {v} (no-op {noop})");
+        }
     }
+    assert_eq!(cpu["pipeline"], "network + refinement");
 }

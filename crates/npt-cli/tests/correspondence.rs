@@ -2,30 +2,10 @@
 //! identity's surface), meshes that share nothing through the network.
 
 mod common;
-use common::{kit_pose, npt, root, text, tmpdir};
+use common::{kit_pose, ok, root, text, tmpdir, transfer};
 use glam::{Quat, Vec3};
 use npt_core::mesh::{load_mesh, save_mesh};
 use npt_core::metrics::{mean_vertex_distance, pmd};
-use std::path::Path;
-
-fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    let mut args = vec![
-        "transfer",
-        "--pose",
-        pose.to_str().unwrap(),
-        "--identity",
-        identity.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
-    args.extend_from_slice(extra);
-    npt(&args)
-}
-
-fn ok(o: std::process::Output) -> String {
-    assert!(o.status.success(), "{}", text(&o));
-    text(&o)
-}
 
 #[test]
 fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {
@@ -128,8 +108,70 @@ fn index_correspondence_needs_a_shared_topology() {
     );
     assert!(!bad.status.success());
     assert!(
-        text(&bad).contains("not auto, index or none"),
+        text(&bad).contains("not auto, index, learned or none"),
         "{}",
         text(&bad)
     );
+}
+
+#[test]
+fn learned_correspondence_places_a_body_that_shares_nothing() {
+    let tmp = tmpdir("corr-learned");
+    let dir = tmp.path();
+    let r = root();
+    let (pose, identity) = (
+        r.join("assets/samples/pose.obj"),
+        r.join("assets/samples/identity_remeshed.obj"),
+    );
+    let out = dir.join("learned.obj");
+    let report = ok(transfer(
+        &pose,
+        &identity,
+        &out,
+        &["--correspondence", "learned", "--facing", "+z"],
+    ));
+    assert!(report.contains("learned (correspondence network)"), "{report}");
+    assert!(
+        report.contains("correspondence network") && report.contains("npt-corr.safetensors"),
+        "the report names the correspondence network: {report}"
+    );
+    // The result is the remeshed identity in the pose: closer to the network's own result than
+    // the identity's rest shape is (the two routes agree on where the body goes).
+    let network = dir.join("network.obj");
+    ok(transfer(&pose, &identity, &network, &["--facing", "+z"]));
+    let rest = load_mesh(&identity).unwrap().positions;
+    let learned = load_mesh(&out).unwrap();
+    assert_eq!(learned.positions.len(), rest.len());
+    let net = load_mesh(&network).unwrap().positions;
+    let apart = mean_vertex_distance(&learned.positions, &net).unwrap();
+    let moved = mean_vertex_distance(&rest, &net).unwrap();
+    assert!(
+        apart < 0.5 * moved,
+        "learned result {apart} m from the network's, the rest shape {moved} m"
+    );
+    // Bad correspondence weights: an error naming the file, nothing written.
+    for (file, needle) in [
+        (dir.join("missing.safetensors"), "missing.safetensors"),
+        (
+            r.join("assets/weights/npt-tiny-maxpool.safetensors"),
+            "pose-transfer (NPT) network",
+        ),
+    ] {
+        let o = transfer(
+            &pose,
+            &identity,
+            &dir.join("bad.obj"),
+            &[
+                "--correspondence",
+                "learned",
+                "--facing",
+                "+z",
+                "--corr-weights",
+                file.to_str().unwrap(),
+            ],
+        );
+        assert!(!o.status.success());
+        assert!(text(&o).contains(needle), "{}", text(&o));
+        assert!(!dir.join("bad.obj").exists());
+    }
 }

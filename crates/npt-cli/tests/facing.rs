@@ -2,7 +2,7 @@
 //! so a turned pair gives the unturned pair's result (turned back with the identity).
 
 mod common;
-use common::{kit_pose, npt, text, tmpdir};
+use common::{kit_pose, npt, ok, text, tmpdir};
 use glam::{Quat, Vec3};
 use npt_core::mesh::{load_mesh, save_mesh};
 use npt_core::metrics::mean_vertex_distance;
@@ -38,21 +38,9 @@ fn exact(p: Vec3) -> Vec3 {
 /// A transfer through the network: these bodies share the kit's topology, which would otherwise
 /// take the vertex-order route (tested in `vertex_order_route_*`).
 fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> String {
-    let mut args = vec![
-        "transfer",
-        "--correspondence",
-        "none",
-        "--pose",
-        pose.to_str().unwrap(),
-        "--identity",
-        identity.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
+    let mut args = vec!["--correspondence", "none"];
     args.extend_from_slice(extra);
-    let o = npt(&args);
-    assert!(o.status.success(), "{}", text(&o));
-    text(&o)
+    ok(common::transfer(pose, identity, out, &args))
 }
 
 fn distortion(report: &str) -> f64 {

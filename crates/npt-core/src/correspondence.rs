@@ -160,15 +160,22 @@ pub fn pose_facing_by_order(identity: &[Vec3], pose: &[Vec3], opts: &TransferOpt
 
 /// Neighbours whose points are blended into one target: a vertex of a denser identity falls
 /// between pose vertices, and one neighbour alone would snap it to the nearest.
-const BLEND_NEIGHBOURS: usize = 4;
+pub const BLEND_NEIGHBOURS: usize = 4;
 
-/// A learned correspondence: for every identity vertex, a point on the pose mesh and how far apart
-/// the two were in canonical space (the matcher's doubt).
+/// A learned correspondence: for every identity vertex, the pose vertices it falls between (with
+/// their blend weights) and how far apart the two were in canonical space (the matcher's doubt).
+/// Found once per pose mesh and applied to every frame of it ([`Matches::targets`]): frames of one
+/// animation share their vertices, so the correspondence holds across them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Matches {
-    pub targets: Vec<Vec3>,
+    /// Pose-vertex indices per identity vertex (unused slots have weight 0).
+    pub neighbours: Vec<[u32; BLEND_NEIGHBOURS]>,
+    /// Blend weights per identity vertex, summing to 1.
+    pub weights: Vec<[f32; BLEND_NEIGHBOURS]>,
     /// Canonical-space distance to the nearest pose vertex (metres of the template).
     pub distance: Vec<f32>,
+    /// Vertex count of the pose mesh the indices point into.
+    pub pose_vertices: usize,
 }
 
 impl Matches {
@@ -181,42 +188,102 @@ impl Matches {
             .map(|&d| (1.0 - (d - sure) / (2.0 * sure)).clamp(0.0, 1.0))
             .collect()
     }
+
+    /// The matched point of every identity vertex on one frame of the pose mesh (its points in
+    /// the pose's vertex order, in any frame: the blend is affine). `None` when the frame does
+    /// not have the matched mesh's vertex count.
+    pub fn targets(&self, pose_points: &[Vec3]) -> Option<Vec<Vec3>> {
+        if pose_points.len() != self.pose_vertices {
+            return None;
+        }
+        Some(
+            self.neighbours
+                .iter()
+                .zip(&self.weights)
+                .map(|(n, w)| {
+                    n.iter()
+                        .zip(w)
+                        .fold(Vec3::ZERO, |acc, (&i, &w)| acc + pose_points[i as usize] * w)
+                })
+                .collect(),
+        )
+    }
 }
 
 /// Matches every identity vertex to the pose mesh through canonical coordinates (one per vertex of
-/// each mesh, as the correspondence network gives them): the inverse-distance blend of the pose
-/// points of its nearest canonical neighbours (inverse squared distance) (a KD-tree over the pose's coordinates).
-/// `None` when a side is empty or the counts disagree.
-pub fn match_canonical(
+/// each mesh, as the correspondence network gives them): a KD-tree (kiddo) over the pose's
+/// coordinates, and each identity vertex blended from its nearest canonical neighbours by
+/// inverse squared distance (Shepard weights). `None` when a side is empty or holds a non-finite
+/// coordinate.
+pub fn match_canonical(identity_canonical: &[Vec3], pose_canonical: &[Vec3]) -> Option<Matches> {
+    let id: Vec<[f32; 3]> = identity_canonical.iter().map(|p| p.to_array()).collect();
+    let pose: Vec<[f32; 3]> = pose_canonical.iter().map(|p| p.to_array()).collect();
+    nearest_blend(&id, &pose)
+}
+
+/// Matches in the joint space of position and canonical coordinate: identity vertex i at its
+/// current guess `identity_points[i]` (e.g. a first transfer, in the pose's frame) with canonical
+/// coordinate c_i against pose vertex j at `pose_points[j]` with c_j, distance
+/// `|x_i - p_j|^2 + weight^2 |c_i - c_j|^2`. A match that the canonical coordinates alone got
+/// slightly wrong is pulled onto the pose's surface where the guess lies; `distance` is the joint
+/// distance. `None` as [`match_canonical`], or when the lengths disagree.
+pub fn match_joint(
+    identity_points: &[Vec3],
     identity_canonical: &[Vec3],
-    pose_canonical: &[Vec3],
     pose_points: &[Vec3],
+    pose_canonical: &[Vec3],
+    weight: f32,
 ) -> Option<Matches> {
-    if identity_canonical.is_empty()
-        || pose_canonical.is_empty()
-        || pose_canonical.len() != pose_points.len()
-    {
+    if identity_points.len() != identity_canonical.len() || pose_points.len() != pose_canonical.len() {
         return None;
     }
-    let coords: Vec<[f32; 3]> = pose_canonical.iter().map(|p| p.to_array()).collect();
-    let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&coords);
-    let k = NonZero::new(BLEND_NEIGHBOURS.min(coords.len())).unwrap_or(NonZero::<usize>::MIN);
-    let mut targets = Vec::with_capacity(identity_canonical.len());
-    let mut distance = Vec::with_capacity(identity_canonical.len());
-    for q in identity_canonical {
-        let found = tree.nearest_n::<SquaredEuclidean>(&q.to_array(), k);
-        let nearest = found.first().map_or(f32::INFINITY, |n| n.distance.sqrt());
-        // Shepard weights 1/d^2 (`distance` is squared), floored at 0.1 mm so an exact hit wins.
-        let (mut sum, mut wsum) = (Vec3::ZERO, 0.0f32);
-        for n in &found {
-            let w = 1.0 / (n.distance + 1e-8);
-            sum += pose_points[n.item as usize] * w;
-            wsum += w;
-        }
-        targets.push(if wsum > 0.0 { sum / wsum } else { Vec3::NAN });
-        distance.push(nearest);
+    let joint = |p: &[Vec3], c: &[Vec3]| -> Vec<[f32; 6]> {
+        p.iter()
+            .zip(c)
+            .map(|(p, c)| {
+                let c = *c * weight;
+                [p.x, p.y, p.z, c.x, c.y, c.z]
+            })
+            .collect()
+    };
+    nearest_blend(
+        &joint(identity_points, identity_canonical),
+        &joint(pose_points, pose_canonical),
+    )
+}
+
+/// The blend of each query's nearest `points` (Shepard weights), in `D` dimensions.
+fn nearest_blend<const D: usize>(queries: &[[f32; D]], points: &[[f32; D]]) -> Option<Matches> {
+    let finite = |c: &[[f32; D]]| !c.is_empty() && c.iter().flatten().all(|v| v.is_finite());
+    if !finite(queries) || !finite(points) || points.len() > u32::MAX as usize {
+        return None;
     }
-    Some(Matches { targets, distance })
+    let tree: ImmutableKdTree<f32, u32, D, 32> = ImmutableKdTree::new_from_slice(points);
+    let k = NonZero::new(BLEND_NEIGHBOURS.min(points.len())).unwrap_or(NonZero::<usize>::MIN);
+    let n = queries.len();
+    let (mut neighbours, mut weights, mut distance) =
+        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    for q in queries {
+        let found = tree.nearest_n::<SquaredEuclidean>(q, k);
+        distance.push(found.first().map_or(f32::INFINITY, |n| n.distance.sqrt()));
+        // `distance` is squared; floored at 0.1 mm so an exact hit wins without dividing by 0.
+        let mut idx = [0u32; BLEND_NEIGHBOURS];
+        let mut w = [0f32; BLEND_NEIGHBOURS];
+        for (slot, n) in found.iter().enumerate().take(BLEND_NEIGHBOURS) {
+            idx[slot] = n.item;
+            w[slot] = 1.0 / (n.distance + 1e-8);
+        }
+        let sum: f32 = w.iter().sum();
+        w.iter_mut().for_each(|w| *w /= sum);
+        neighbours.push(idx);
+        weights.push(w);
+    }
+    Some(Matches {
+        neighbours,
+        weights,
+        distance,
+        pose_vertices: points.len(),
+    })
 }
 
 #[cfg(test)]
@@ -308,18 +375,24 @@ mod tests {
         let order: Vec<usize> = (0..50).rev().collect();
         let pc: Vec<Vec3> = order.iter().map(|&i| canon[i]).collect();
         let pp: Vec<Vec3> = order.iter().map(|&i| pose[i]).collect();
-        let m = match_canonical(&canon, &pc, &pp).unwrap();
-        for (t, p) in m.targets.iter().zip(&pose) {
+        let m = match_canonical(&canon, &pc).unwrap();
+        let targets = m.targets(&pp).unwrap();
+        for (t, p) in targets.iter().zip(&pose) {
             assert!(t.distance(*p) < 1e-3, "{t} vs {p}");
         }
         assert!(m.distance.iter().all(|&d| d < 1e-6));
         assert!(m.confidence(0.02).iter().all(|&c| c == 1.0));
+        // Another frame of the same pose mesh: the same blend, applied to its points.
+        let moved: Vec<Vec3> = pp.iter().map(|p| *p + Vec3::X).collect();
+        let t2 = m.targets(&moved).unwrap();
+        assert!(t2.iter().zip(&targets).all(|(a, b)| a.distance(*b + Vec3::X) < 1e-4));
+        assert!(m.targets(&pp[1..]).is_none(), "another vertex count");
         let far = Matches {
-            targets: vec![Vec3::ZERO; 3],
             distance: vec![0.01, 0.04, 0.07],
+            ..m
         };
         assert_eq!(far.confidence(0.02), vec![1.0, 0.5, 0.0]);
-        assert!(match_canonical(&canon, &pc, &pp[1..]).is_none());
-        assert!(match_canonical(&[], &pc, &pp).is_none());
+        assert!(match_canonical(&[], &pc).is_none());
+        assert!(match_canonical(&canon, &[Vec3::NAN]).is_none());
     }
 }

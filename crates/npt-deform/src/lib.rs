@@ -5,6 +5,8 @@
 //!   with a data term, Sorkine & Alexa 2007), what `npt transfer` writes by default;
 //! - [`rotation`]: rotation transfer, the identity turned as a corresponding pose mesh turns
 //!   (per-vertex rotations from the correspondence, one ARAP-style solve);
+//! - [`learned`]: rotation transfer through the correspondence network's canonical coordinates,
+//!   for meshes that share no topology;
 //! - [`dt`]: Deformation Transfer (Sumner & Popović 2004), the benchmark's baseline;
 //! - [`factor`]: the sparse symmetric positive definite system all three solve ([`SpdSystem`]).
 //!
@@ -15,6 +17,7 @@
 pub mod dt;
 pub mod error;
 pub mod factor;
+pub mod learned;
 pub mod polar;
 pub mod refine;
 pub mod rotation;
@@ -23,5 +26,6 @@ mod surface;
 pub use dt::DeformationTransfer;
 pub use error::{DeformError, DtError, FactorError, Input, MeshRole};
 pub use factor::SpdSystem;
+pub use learned::{LearnedError, LearnedTransfer, PoseMatch};
 pub use refine::Refiner;
 pub use rotation::{RotationOptions, RotationTransfer};

@@ -11,6 +11,6 @@ pub use backend::{adapters, open_backend, Adapter, BackendKind, RuntimeError};
 pub use corr::{load_corr_weights, open_corr_backend};
 pub use fallback::{FallbackToCpu, Notice};
 pub use weights::{
-    distortion_warning, load_weights, resolve_weights, LoadedWeights, DEFAULT_WEIGHTS,
-    DISTORTION_WARNING,
+    distortion_warning, load_weights, resolve_corr_weights, resolve_weights, LoadedWeights,
+    DEFAULT_CORR_WEIGHTS, DEFAULT_WEIGHTS, DISTORTION_WARNING,
 };

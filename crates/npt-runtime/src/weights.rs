@@ -28,22 +28,36 @@ pub fn distortion_warning(edge_distortion: f64) -> Option<String> {
     })
 }
 
+/// The shipped correspondence network (`npt_train.corr_train`), in `assets/weights/` beside the
+/// pose-transfer model.
+pub const DEFAULT_CORR_WEIGHTS: &str = "npt-corr.safetensors";
+
 /// `explicit`, else `$NPT_WEIGHTS`, else the default model in `./assets/weights/`, else the one in
 /// the source tree this binary was built from.
 pub fn resolve_weights(explicit: Option<&Path>) -> PathBuf {
+    resolve(explicit, "NPT_WEIGHTS", DEFAULT_WEIGHTS)
+}
+
+/// The correspondence network's file: `explicit`, else `$NPT_CORR_WEIGHTS`, else
+/// [`DEFAULT_CORR_WEIGHTS`] where [`resolve_weights`] looks.
+pub fn resolve_corr_weights(explicit: Option<&Path>) -> PathBuf {
+    resolve(explicit, "NPT_CORR_WEIGHTS", DEFAULT_CORR_WEIGHTS)
+}
+
+fn resolve(explicit: Option<&Path>, var: &str, default: &str) -> PathBuf {
     if let Some(p) = explicit {
         return p.to_path_buf();
     }
-    if let Some(p) = std::env::var_os("NPT_WEIGHTS").filter(|p| !p.is_empty()) {
+    if let Some(p) = std::env::var_os(var).filter(|p| !p.is_empty()) {
         return PathBuf::from(p);
     }
-    let local = Path::new("assets/weights").join(DEFAULT_WEIGHTS);
+    let local = Path::new("assets/weights").join(default);
     if local.exists() {
         return local;
     }
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../assets/weights")
-        .join(DEFAULT_WEIGHTS)
+        .join(default)
 }
 
 pub struct LoadedWeights {

@@ -12,6 +12,7 @@ use npt_core::perturb::{add_noise, normal_field, permute_points, unpermute_point
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
+use npt_deform::learned::LearnedTransfer;
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -27,7 +28,11 @@ use std::path::{Path, PathBuf};
 /// mesh, possible because the kit shares one topology). The `shared_topology` row is what
 /// `npt transfer` does when both meshes are bodies of one template: the pairs in their true vertex
 /// order, rotation transfer of the identity's surface onto the pose mesh (`npt_deform::rotation`);
-/// every other row keeps the shuffled orders, so no other path can take that shortcut.
+/// every other row keeps the shuffled orders, so no other path can take that shortcut. The
+/// `learned` rows are what `npt transfer` does for meshes that share nothing: the correspondence
+/// network's canonical coordinates of both meshes (the pose shuffled), matched by nearest
+/// neighbours (then `--corr-rounds` of re-matching in position + canonical space), then rotation
+/// transfer; `learned_network_guess` re-matches from the tools' network result instead.
 #[derive(clap::Args, Debug)]
 #[command(
     after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set"
@@ -56,6 +61,22 @@ pub struct Args {
     /// `npt transfer` writes by default; `npt_deform::refine`).
     #[arg(long)]
     pub no_refine: bool,
+    /// Correspondence network for the learned rows (safetensors); default: the shipped one.
+    #[arg(long, env = "NPT_CORR_WEIGHTS")]
+    pub corr_weights: Option<PathBuf>,
+    /// Skip the learned-correspondence rows.
+    #[arg(long)]
+    pub no_learned: bool,
+    /// Canonical distance (metres) up to which a learned match counts as sure (confidence 1,
+    /// falling to 0 at three times it).
+    #[arg(long, default_value_t = npt_deform::learned::DEFAULT_SURE)]
+    pub corr_sure: f32,
+    /// Rounds of joint (position + canonical) re-matching after the first learned transfer.
+    #[arg(long, default_value_t = npt_deform::learned::DEFAULT_ROUNDS)]
+    pub corr_rounds: usize,
+    /// Weight of the canonical coordinate against position in joint re-matching.
+    #[arg(long, default_value_t = npt_deform::learned::DEFAULT_JOINT_WEIGHT)]
+    pub corr_weight: f32,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
     #[arg(long)]
     pub oracle: bool,
@@ -81,6 +102,12 @@ struct Rows {
     /// Rotation transfer with vertex order as the correspondence (the tools' output for meshes
     /// of one template).
     shared_topology: SetScores,
+    /// Rotation transfer through the correspondence network's matches.
+    learned: SetScores,
+    /// The same, re-matched in position + canonical space from the network's result.
+    learned_network_guess: SetScores,
+    /// Share of identity vertices matched with full confidence, summed over pairs, and the pairs.
+    learned_sure: (f64, usize),
     noop: SetScores,
     copy: SetScores,
     /// Only the edge distortion of the ground truth: what a perfect result scores on that figure.
@@ -116,6 +143,8 @@ const SPARSE_FRACTION: f64 = 0.25;
 struct Scorer<'a> {
     args: &'a Args,
     be: &'a mut dyn npt_core::Backend,
+    /// The correspondence network, unless `--no-learned` or `--oracle`.
+    corr: Option<&'a mut dyn npt_core::corr::CorrBackend>,
     triangles: &'a [[u32; 3]],
 }
 
@@ -184,6 +213,9 @@ impl Scorer<'_> {
             row.add(&shared, gt)?;
             row.add_edge(self.triangles, &shared, &m.identity.positions);
         }
+        if let Some(corr) = self.corr.as_deref_mut() {
+            learned_rows(rows, corr, self.args, set, m, self.triangles, &pose_pts, &output, &mut rng)?;
+        }
         rows.truth
             .at(set)
             .add_edge(self.triangles, gt, &m.identity.positions);
@@ -242,6 +274,49 @@ impl Scorer<'_> {
         }
         Ok(())
     }
+}
+
+/// The learned-correspondence rows of one pair: the pose in a shuffled vertex order, matched to
+/// the identity through the correspondence network, then rotation transfer; once re-matched from
+/// its own transfers, once from `network` (the tools' network result) as the first guess.
+#[allow(clippy::too_many_arguments)]
+fn learned_rows(
+    rows: &mut Rows,
+    corr: &mut dyn npt_core::corr::CorrBackend,
+    args: &Args,
+    set: BenchmarkSet,
+    m: &PairMeshes,
+    triangles: &[[u32; 3]],
+    pose_pts: &[Vec3],
+    network: &[Vec3],
+    rng: &mut SplitMix64,
+) -> Result<()> {
+    let gt = &m.ground_truth.positions;
+    let identity = &m.identity.positions;
+    let opts = TransferOptions::reference();
+    let pose_s = permute_points(pose_pts, &rng.permutation(pose_pts.len()));
+    let mut lt = LearnedTransfer::new(corr, identity, triangles, &opts, RotationOptions::default())
+        .context("learned correspondence")?;
+    lt.sure = args.corr_sure;
+    let matched = lt.match_pose(corr, &pose_s, &opts).context("learned correspondence")?;
+    let from_network = lt
+        .sharpen_from(matched.clone(), Some(network), &pose_s, &opts, args.corr_rounds.max(1), args.corr_weight)
+        .context("learned correspondence")?;
+    let matched = lt
+        .sharpen(matched, &pose_s, &opts, args.corr_rounds, args.corr_weight)
+        .context("learned correspondence")?;
+    rows.learned_sure.0 += matched.sure_share();
+    rows.learned_sure.1 += 1;
+    for (row, m) in [(&mut rows.learned, &matched), (&mut rows.learned_network_guess, &from_network)] {
+        let out = lt
+            .transfer_many(m, &[&pose_s], &opts, None)
+            .context("learned correspondence")?
+            .remove(0);
+        let score = row.at(set);
+        score.add(&out, gt)?;
+        score.add_edge(triangles, &out, identity);
+    }
+    Ok(())
 }
 
 /// Deformation Transfer on one pair: it also gets the third mesh and the shared topology.
@@ -320,6 +395,13 @@ pub fn run(a: Args) -> Result<()> {
         Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
     let (weights, wpath) = a.model.load()?;
     let mut be = backend::open(&a.backend, &weights.network)?;
+    let corr_path = npt_runtime::resolve_corr_weights(a.corr_weights.as_deref());
+    let mut corr = if a.no_learned || a.oracle {
+        None
+    } else {
+        let w = npt_runtime::load_corr_weights(&corr_path)?;
+        Some(backend::open_corr(&a.backend, &w.network)?)
+    };
     if let Some(d) = &a.dump {
         std::fs::create_dir_all(d).with_context(|| format!("cannot create {}", d.display()))?;
     }
@@ -336,6 +418,10 @@ pub fn run(a: Args) -> Result<()> {
     let mut scorer = Scorer {
         args: &a,
         be: be.as_mut(),
+        corr: match corr.as_mut() {
+            Some(c) => Some(c.as_mut()),
+            None => None,
+        },
         triangles: kit.triangles(),
     };
     for (index, pair) in &pairs {
@@ -355,6 +441,7 @@ pub fn run(a: Args) -> Result<()> {
         args: &a,
         rows: &rows,
         backend: be.describe(),
+        corr: corr.as_ref().map(|c| (c.describe(), corr_path.clone())),
         weights: &wpath,
         variant: weights.config().variant,
         seconds: t0.elapsed().as_secs_f64(),
@@ -372,6 +459,8 @@ struct Report<'a> {
     args: &'a Args,
     rows: &'a Rows,
     backend: String,
+    /// The correspondence network's engine and file, when the learned rows ran.
+    corr: Option<(String, PathBuf)>,
     weights: &'a Path,
     variant: npt_core::Variant,
     seconds: f64,
@@ -382,7 +471,7 @@ impl Report<'_> {
         if self.args.oracle {
             "oracle (ground truth)"
         } else {
-            "npt"
+            "network (raw)"
         }
     }
 
@@ -410,9 +499,26 @@ impl Report<'_> {
             .collect()
     }
 
+    /// What `npt transfer` writes by default for meshes of no shared topology (the benchmark's
+    /// shuffled pairs): the network refined onto the identity's surface, or the raw network with
+    /// `--no-refine`; the oracle under `--oracle`.
+    fn default_row(&self) -> (&'static str, &SetScores) {
+        if self.args.oracle {
+            ("oracle (ground truth)", &self.rows.model)
+        } else if self.args.no_refine {
+            ("network (raw)", &self.rows.model)
+        } else {
+            ("network + refinement", &self.rows.refined)
+        }
+    }
+
     fn json(&self) -> serde_json::Value {
         let (a, r) = (self.args, self.rows);
-        let mut v = Self::row(&r.model);
+        // Top level: exactly what the tools do by default; every path is also a named row.
+        let (pipeline, default) = self.default_row();
+        let mut v = Self::row(default);
+        v["pipeline"] = json!(pipeline);
+        v["raw"] = Self::row(&r.model);
         v["pairs"] = json!(self.counts());
         v["noop"] = Self::row(&r.noop);
         v["pose_copy"] = Self::row(&r.copy);
@@ -422,6 +528,14 @@ impl Report<'_> {
         }
         if !a.oracle {
             v["shared_topology"] = Self::row(&r.shared_topology);
+        }
+        if let Some((engine, path)) = &self.corr {
+            v["learned"] = Self::row(&r.learned);
+            v["learned_network_guess"] = Self::row(&r.learned_network_guess);
+            v["learned_sure_share"] = json!(r.learned_sure.0 / r.learned_sure.1.max(1) as f64);
+            v["corr_sure_m"] = json!(a.corr_sure);
+            v["corr_backend"] = json!(engine);
+            v["corr_weights"] = json!(path);
         }
         if !a.no_density {
             v["density_identity"] = Self::row(&r.density_identity);
@@ -475,18 +589,26 @@ impl Report<'_> {
             println!();
         };
         let density = [
-            ("npt, identity 1:4 sides", &r.density_identity),
-            ("npt, pose 1:4 sides", &r.density_pose),
-            ("npt, pose subdivided", &r.subdivided_pose),
+            ("raw, identity 1:4 sides", &r.density_identity),
+            ("raw, pose 1:4 sides", &r.density_pose),
+            ("raw, pose subdivided", &r.subdivided_pose),
         ];
+        println!(
+            "default pipeline (the JSON's top level): {}",
+            self.default_row().0
+        );
         println!("PMD x 1e-4 (mean vertex distance, mm)");
         header();
         let mut rows = vec![(self.label(), &r.model)];
         if !a.no_refine {
-            rows.push(("npt, refined", &r.refined));
+            rows.push(("network + refinement", &r.refined));
         }
         if !a.oracle {
             rows.push(("shared topology", &r.shared_topology));
+        }
+        if self.corr.is_some() {
+            rows.push(("learned corr.", &r.learned));
+            rows.push(("learned, network guess", &r.learned_network_guess));
         }
         rows.extend([("no-op (identity mesh)", &r.noop), ("pose copy", &r.copy)]);
         if a.baseline.is_some() {
@@ -501,16 +623,29 @@ impl Report<'_> {
         println!("edge-length distortion against the identity mesh (needs no ground truth)");
         let mut rows = vec![(self.label(), &r.model)];
         if !a.no_refine {
-            rows.push(("npt, refined", &r.refined));
+            rows.push(("network + refinement", &r.refined));
         }
         if !a.oracle {
             rows.push(("shared topology", &r.shared_topology));
+        }
+        if self.corr.is_some() {
+            rows.push(("learned corr.", &r.learned));
+            rows.push(("learned, network guess", &r.learned_network_guess));
         }
         rows.push(("ground truth", &r.truth));
         if !a.no_density {
             rows.extend(density);
         }
         print_rows(&rows, |s| Some(format!("{:.4}", s.edge_distortion()?)));
+        if let Some((engine, path)) = &self.corr {
+            println!(
+                "learned correspondence: {} on {}; {:.1}% of identity vertices matched within {} m",
+                path.display(),
+                engine,
+                100.0 * r.learned_sure.0 / r.learned_sure.1.max(1) as f64,
+                a.corr_sure
+            );
+        }
         let dt_pairs: usize = BenchmarkSet::ALL
             .iter()
             .filter_map(|&s| r.dt.get(s).map(Score::scored))

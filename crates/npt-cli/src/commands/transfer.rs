@@ -91,5 +91,8 @@ pub fn run(a: Args) -> Result<()> {
         conv.backend.describe(),
         dt.as_secs_f64() * 1e3
     );
+    if let Some(corr) = conv.corr_description() {
+        println!("correspondence network {corr}");
+    }
     Ok(())
 }

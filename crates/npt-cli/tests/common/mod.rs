@@ -48,3 +48,24 @@ pub fn kit_pose(identity: u32, pose: &str, out: &Path) {
     ]);
     assert!(o.status.success(), "{}", text(&o));
 }
+
+/// `npt transfer --pose POSE --identity IDENTITY -o OUT EXTRA...`.
+pub fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "transfer",
+        "--pose",
+        pose.to_str().unwrap(),
+        "--identity",
+        identity.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    npt(&args)
+}
+
+/// The report of a command that must succeed.
+pub fn ok(o: std::process::Output) -> String {
+    assert!(o.status.success(), "{}", text(&o));
+    text(&o)
+}
