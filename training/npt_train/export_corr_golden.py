@@ -1,8 +1,10 @@
-"""Golden vectors of the correspondence network (``corr-v1``, ``npt_train.corr_model``): a small seeded
-CorrNet, meshes of awkward vertex counts and PyTorch's output for each, for checking the Rust engines.
+"""Golden vectors of the correspondence network (``corr-v1`` and ``corr-v2``, ``npt_train.corr_model``): a
+small seeded CorrNet per case, meshes of awkward vertex counts and PyTorch's output for each, for checking
+the Rust engines.
 
 ``python -m npt_train.export_corr_golden --out tests/data`` writes ``golden_<case>.safetensors``, each
-holding every weight under its state_dict name (``conv1.weight`` ... ``conv8.bias``) plus, for mesh k,
+holding every weight under its state_dict name (``conv1.weight`` ... ``conv8.bias``, and for corr-v2
+``global4`` / ``global6``) plus, for mesh k,
 ``golden.mesh.<k>`` [V_k, 3] (network frame: bounding-box centred) and ``golden.output.<k>`` [V_k, 3]
 (the model run on that mesh alone, batch 1); metadata ``config`` (``CorrConfig.to_json()``),
 ``golden.meshes`` (decimal count) and ``provenance``. Float32 throughout; bytes are deterministic
@@ -21,18 +23,20 @@ from .corr_model import CorrConfig, CorrNet
 from .export_golden import init_golden_weights_, random_cloud
 from .weights_io import read_safetensors, write_safetensors
 
-# name -> (widths, vertex counts of the meshes, torch seed). Widths are multiples of no tile, SIMD
-# width or reduction depth (below and above 64 output channels, reductions of 3, 17, 40, 70, 65, 19);
-# 4 vertices is the fewest the engines accept, 37 is under one 64-column tile, 1001 leaves a ragged one.
+# name -> (widths, vertex counts of the meshes, torch seed, architecture). Widths are multiples of no
+# tile, SIMD width or reduction depth (below and above 64 output channels, reductions of 3, 17, 40, 70,
+# 65, 19, and for corr-v2's pooled codes 67 and 33); 4 vertices is the fewest the engines accept, 37 is
+# under one 64-column tile, 1001 leaves a ragged one.
 CASES = {
-    "corr_awkward": ([17, 40, 67, 70, 33, 65, 19], [4, 37, 1001], 2001),
+    "corr_awkward": ([17, 40, 67, 70, 33, 65, 19], [4, 37, 1001], 2001, "corr-v1"),
+    "corr_v2_awkward": ([17, 40, 67, 70, 33, 65, 19], [4, 37, 1001], 2002, "corr-v2"),
 }
 
 
 def make_case(name: str) -> tuple[CorrNet, dict[str, torch.Tensor]]:
-    widths, counts, seed = CASES[name]
+    widths, counts, seed, architecture = CASES[name]
     gen = torch.Generator().manual_seed(seed)
-    model = CorrNet(CorrConfig(widths)).eval()
+    model = CorrNet(CorrConfig(widths, architecture)).eval()
     init_golden_weights_(model, gen)
     tensors = {}
     with torch.inference_mode():

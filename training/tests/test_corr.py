@@ -55,9 +55,10 @@ def test_rest_and_heads_go_together(kit):
         kit.pose(torch.tensor([0]), rot[:1], tr[:1], rest=kit.rest_vertices[:1])
 
 
-def test_corr_net_is_pointwise_up_to_pooling_and_order_free():
+@pytest.mark.parametrize("architecture", ["corr-v1", "corr-v2"])
+def test_corr_net_is_pointwise_up_to_pooling_and_order_free(architecture):
     torch.manual_seed(0)
-    net = CorrNet(CorrConfig([5, 7, 9, 6, 11, 4, 3])).eval()
+    net = CorrNet(CorrConfig([5, 7, 9, 6, 11, 4, 3], architecture)).eval()
     x = torch.randn(1, 3, 50)
     perm = torch.randperm(50)
     with torch.no_grad():
@@ -65,11 +66,35 @@ def test_corr_net_is_pointwise_up_to_pooling_and_order_free():
         yp = net(x[:, :, perm])
     assert y.shape == (1, 3, 50)
     assert torch.allclose(y[:, :, perm], yp, atol=1e-5)
-    assert CorrConfig.from_json(net.config.to_json()).widths == [5, 7, 9, 6, 11, 4, 3]
+    assert CorrConfig.from_json(net.config.to_json()) == net.config
     with pytest.raises(ValueError):
         CorrConfig([1, 2, 3])
     with pytest.raises(ValueError):
+        CorrConfig([1] * 7, "corr-v9")
+    with pytest.raises(ValueError):
         net(torch.randn(1, 4, 5))
+
+
+def test_corr_config_json_and_sizes():
+    """The numbers the Rust side (npt_core::corr::CorrConfig) repeats."""
+    v1, v2 = CorrConfig(architecture="corr-v1"), CorrConfig()
+    assert v2.architecture == "corr-v2"
+    assert v1.to_json() == '{"architecture":"corr-v1","widths":[64,128,256,256,512,256,128]}'
+    assert v2.to_json() == '{"architecture":"corr-v2","widths":[64,128,256,256,512,256,128]}'
+    assert (v1.macs_per_vertex(), v2.macs_per_vertex()) == (500_288, 303_680)
+    count = lambda m: sum(p.numel() for p in m.parameters())
+    assert (count(CorrNet(v1)), count(CorrNet(v2))) == (501_891, 502_403)
+    assert v2.global_in_out() == {"global4": (256, 256), "global6": (512, 256)} and v1.global_in_out() == {}
+    with pytest.raises(ValueError):
+        CorrConfig.from_json('{"widths":[1,2,3,4,5,6,7]}')
+
+
+def test_config_of_state_picks_the_architecture():
+    from npt_train.corr_train import config_of_state
+
+    for architecture in ("corr-v1", "corr-v2"):
+        config = CorrConfig([4, 5, 6, 7, 3, 5, 2], architecture)
+        assert config_of_state(CorrNet(config).state_dict()) == config
 
 
 def test_trainer_runs_resumes_and_exports(tmp_path):
@@ -87,5 +112,6 @@ def test_trainer_runs_resumes_and_exports(tmp_path):
     out = tmp_path / "corr.safetensors"
     main(common + ["--export", str(out)])
     tensors, meta = read_safetensors(out)
-    assert CorrConfig.from_json(meta["config"]).widths == [8] * 7
-    assert set(tensors) == {f"conv{i}.{p}" for i in range(1, 9) for p in ("weight", "bias")}
+    assert CorrConfig.from_json(meta["config"]) == CorrConfig([8] * 7, "corr-v2")
+    convs = [f"conv{i}" for i in range(1, 9)] + ["global4", "global6"]
+    assert set(tensors) == {f"{c}.{p}" for c in convs for p in ("weight", "bias")}

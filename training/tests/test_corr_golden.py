@@ -27,8 +27,8 @@ def test_committed_corr_golden_files(name, tmp_path):
     committed = DATA / f"golden_{name}.safetensors"
     fresh = export_corr_golden.export_case(name, tmp_path)
     g, f = export_corr_golden.load_corr_golden(committed), export_corr_golden.load_corr_golden(fresh)
-    widths, counts, _ = export_corr_golden.CASES[name]
-    assert g["config"] == CorrConfig(widths)
+    widths, counts, _, architecture = export_corr_golden.CASES[name]
+    assert g["config"] == CorrConfig(widths, architecture)
     assert [m.shape for m in g["meshes"]] == [(v, 3) for v in counts]
     assert [o.shape for o in g["outputs"]] == [(v, 3) for v in counts]
     # Weights and inputs come from the RNG alone: exact. Outputs may differ in the last bits between CPUs.
@@ -43,7 +43,9 @@ def test_committed_corr_golden_files(name, tmp_path):
     _, metadata = read_safetensors(committed)
     assert set(metadata) == {"config", "provenance", "golden.meshes"}
     assert json.loads(metadata["provenance"])["kind"] == "golden"
-    assert json.loads(metadata["config"])["architecture"] == "corr-v1"
+    assert json.loads(metadata["config"])["architecture"] == architecture
+    globals_ = {"global4.weight", "global4.bias", "global6.weight", "global6.bias"}
+    assert (globals_ <= g["state_dict"].keys()) == (architecture == "corr-v2")
 
     # The weights load into CorrNet by name (strict), and a float64 evaluation is close to the output.
     model = CorrNet(g["config"]).double().eval()
@@ -53,6 +55,22 @@ def test_committed_corr_golden_files(name, tmp_path):
             out64 = model(mesh.double().T.unsqueeze(0))[0].T
             assert out.abs().max() > 0.1, "golden output is ~0"
             torch.testing.assert_close(out.double(), out64, atol=1e-4, rtol=1e-4)
+
+
+def _golden_model(name: str):
+    g = export_corr_golden.load_corr_golden(DATA / f"golden_{name}.safetensors")
+    model = CorrNet(g["config"]).double().eval()
+    model.load_state_dict(g["state_dict"])
+    return model, g["config"], g["meshes"][2].double().T.unsqueeze(0)
+
+
+def _rerandomized(model, x, params, seed=5):
+    """The output of `model` on `x` after `params` are drawn afresh (in place)."""
+    with torch.no_grad():
+        gen = torch.Generator().manual_seed(seed)
+        for p in params:
+            p.copy_(torch.randn(p.shape, generator=gen, dtype=p.dtype))
+        return model(x)
 
 
 def test_pooled_vectors_cancel_under_instance_norm():
@@ -71,4 +89,38 @@ def test_pooled_vectors_cancel_under_instance_norm():
         model.conv4.weight[:, w2:] = torch.randn(model.conv4.weight[:, w2:].shape, generator=gen, dtype=torch.double)
         model.conv6.weight[:, w4:] = torch.randn(model.conv6.weight[:, w4:].shape, generator=gen, dtype=torch.double)
         after = model(x)
+    torch.testing.assert_close(after, before, atol=1e-9, rtol=1e-9)
+
+
+def test_corr_v2_pooled_codes_reach_the_output():
+    """corr-v2 adds the pooled codes after the norm: global4 / global6 and conv3 / conv5 (which make the
+    codes) change the output, where in corr-v1 conv3 does not."""
+    for name, live in (("corr_awkward", False), ("corr_v2_awkward", True)):
+        model, config, x = _golden_model(name)
+        assert config.architecture == ("corr-v2" if live else "corr-v1")
+        with torch.no_grad():
+            before = model(x)
+        groups = [[model.conv3.weight], [model.conv5.weight]]
+        if live:
+            groups += [[model.global4.weight], [model.global6.weight], [model.global4.bias]]
+        for params in groups:
+            saved = [p.detach().clone() for p in params]
+            after = _rerandomized(model, x, params)
+            change = float((after - before).abs().max())
+            if live:
+                assert change > 1e-2, (name, change)
+            else:
+                assert change < 1e-9, (name, change)
+            with torch.no_grad():
+                for p, s in zip(params, saved):
+                    p.copy_(s)
+
+
+def test_corr_v2_biases_before_a_norm_cancel():
+    """What the Rust engines rely on in corr-v2: conv1..conv7's biases feed an InstanceNorm and cancel;
+    the global convs' biases enter after it and do not (tested above)."""
+    model, _, x = _golden_model("corr_v2_awkward")
+    with torch.no_grad():
+        before = model(x)
+    after = _rerandomized(model, x, [getattr(model, f"conv{i}").bias for i in range(1, 8)])
     torch.testing.assert_close(after, before, atol=1e-9, rtol=1e-9)

@@ -7,7 +7,7 @@
 //! - [`normalize`], [`metrics`]: the reference's centring and PMD;
 //! - [`reference`]: the plain CPU forward pass, the oracle for the fast backends;
 //! - [`backend`], [`transfer`]: the interface every backend implements, and its use on meshes.
-//! - [`corr`]: the correspondence network (corr-v1): config, weights, f64 reference, engine trait.
+//! - [`corr`]: the correspondence network (corr-v1, corr-v2): config, weights, f64 reference, engine trait.
 
 pub mod backend;
 pub mod config;

@@ -11,8 +11,8 @@
 //! InstanceNorm cancel and are skipped, and in the max-pool variant the pooled encoder features
 //! (the same at every vertex) fold into decoder conv1's bias, removing that GEMM.
 //!
-//! [`CpuCorrEngine`] runs the correspondence network (`corr-v1`) with the same kernels, implementing
-//! [`npt_core::CorrBackend`].
+//! [`CpuCorrEngine`] runs the correspondence network (`corr-v1` and `corr-v2`) with the same kernels,
+//! implementing [`npt_core::CorrBackend`].
 //!
 //! Memory per call: two stored activations of the widest layer for one mesh (poses of a batch run
 //! one after another), per-thread chunk scratch, and a copy of the weights. Buffers are kept for

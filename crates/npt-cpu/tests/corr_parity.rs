@@ -2,9 +2,9 @@
 //! outputs. The shared checks live in `npt_core::testing::corr_parity`; chunking and threads are this
 //! engine's own.
 
-use npt_core::corr::{CorrBackend, CorrNetwork};
+use npt_core::corr::{CorrArchitecture, CorrBackend, CorrNetwork};
 use npt_core::resample::body_cloud as cloud;
-use npt_core::testing::corr_parity::{awkward, matches_reference};
+use npt_core::testing::corr_parity::{awkward, awkward_of, awkward_v2, matches_reference};
 use npt_cpu::{CpuCorrEngine, CpuOptions};
 
 fn engine(net: &CorrNetwork, opts: CpuOptions) -> CpuCorrEngine {
@@ -22,17 +22,19 @@ npt_core::corr_backend_parity_tests!(make);
 
 #[test]
 fn tiny_and_long_chunks_match_reference() {
-    // 7-row chunks: dozens per mesh, a ragged last one, statistics merged across all; then one
-    // 1500-row chunk, whose f32 partial sums are flushed to f64 in blocks.
-    let net = CorrNetwork::random(awkward(), 7);
-    let meshes = [cloud(4, 1), cloud(301, 2), cloud(1500, 3)];
-    for (chunk_rows, threads) in [(7, 1), (7, 3), (4096, 1)] {
-        let opts = CpuOptions {
-            chunk_rows,
-            threads: Some(threads),
-            ..Default::default()
-        };
-        matches_reference(&mut engine(&net, opts), &net, &meshes, 1e-4);
+    // 7-row chunks: dozens per mesh, a ragged last one, statistics (and corr-v2's maxima) merged
+    // across all; then one 1500-row chunk, whose f32 partial sums are flushed to f64 in blocks.
+    for architecture in CorrArchitecture::ALL {
+        let net = CorrNetwork::random(awkward_of(architecture), 7);
+        let meshes = [cloud(4, 1), cloud(301, 2), cloud(1500, 3)];
+        for (chunk_rows, threads) in [(7, 1), (7, 3), (4096, 1)] {
+            let opts = CpuOptions {
+                chunk_rows,
+                threads: Some(threads),
+                ..Default::default()
+            };
+            matches_reference(&mut engine(&net, opts), &net, &meshes, 1e-4);
+        }
     }
 }
 
@@ -58,6 +60,18 @@ fn bad_options_and_weights_are_errors() {
         .expect("a short weight is an error")
         .to_string();
     assert!(e.contains("conv6"), "{e}");
+    // corr-v2 without its global convolutions, or with a short one.
+    let mut broken = CorrNetwork::random(awkward_v2(), 1);
+    if let Some(g) = &mut broken.globals {
+        g[0].weight.pop();
+    }
+    let e = CpuCorrEngine::new(&broken, CpuOptions::default())
+        .err()
+        .expect("a short global weight is an error")
+        .to_string();
+    assert!(e.contains("global4"), "{e}");
+    broken.globals = None;
+    assert!(CpuCorrEngine::new(&broken, CpuOptions::default()).is_err());
 }
 
 #[test]

@@ -1,5 +1,6 @@
-//! The correspondence network (`corr-v1`) on the GPU: weights uploaded once, a cached dispatch plan
-//! per (batch, vertex count), meshes of one vertex count run as one batch.
+//! The correspondence network (`corr-v1`, `corr-v2`) on the GPU: weights uploaded once, a cached
+//! dispatch plan per (batch, vertex count), meshes of one vertex count run as one batch (each with
+//! its own statistics and, in corr-v2, its own pooled codes). The passes are in `plan/corr.rs`.
 
 use crate::context::GpuContext;
 use crate::engine::{
@@ -7,10 +8,10 @@ use crate::engine::{
 };
 use crate::error::GpuError;
 use crate::kernels::Kernels;
-use crate::plan::corr::{self, CorrPlan, GpuCorrNetwork};
+use crate::plan::corr::{self, CorrPlan, GpuCorrNetwork, GpuPooledBias};
 use crate::upload::conv;
 use glam::Vec3;
-use npt_core::corr::{check_meshes, CorrBackend, CorrConfig, CorrNetwork};
+use npt_core::corr::{check_meshes, CorrBackend, CorrNetwork};
 use npt_core::network::Conv;
 use npt_core::BackendError;
 
@@ -18,7 +19,6 @@ pub struct GpuCorrEngine {
     ctx: GpuContext,
     kernels: Kernels,
     net: GpuCorrNetwork,
-    config: CorrConfig,
     opts: EngineOptions,
     plan: Option<CorrPlan>,
 }
@@ -39,8 +39,8 @@ fn leading_columns(c: &Conv, inp: usize) -> Conv {
 }
 
 impl GpuCorrEngine {
-    /// Uploads the convolutions that can change the output (see `plan/corr.rs`); `opts`'s
-    /// resampling seed is not used.
+    /// Uploads the convolutions that can change the output (see `plan/corr.rs`): in corr-v2 also
+    /// conv3, conv5 and the global convolutions; `opts`'s resampling seed is not used.
     pub fn new(
         ctx: GpuContext,
         network: &CorrNetwork,
@@ -59,12 +59,17 @@ impl GpuCorrEngine {
                 conv(d, &c[6]),
                 conv(d, &c[7]),
             ],
+            pooled: network.globals.as_ref().map(|[g4, g6]| {
+                [(&c[2], g4), (&c[4], g6)].map(|(feature, global)| GpuPooledBias {
+                    conv: conv(d, feature),
+                    global: conv(d, global),
+                })
+            }),
         };
         Ok(Self {
             kernels: Kernels::new(&ctx.device),
             ctx,
             net,
-            config: network.config,
             opts,
             plan: None,
         })
@@ -81,8 +86,9 @@ impl GpuCorrEngine {
 
     /// How many meshes of `verts` vertices run as one GPU batch.
     pub fn batch_capacity(&self, verts: usize) -> usize {
-        let [w1, w2, _, w4, _, w6, w7] = self.config.widths;
-        let floats = 3 + w1.max(w4).max(w7) + w2.max(w6) + 3;
+        // Input, the two activation slots and the output, per vertex.
+        let [a, b] = self.net.slot_widths();
+        let floats = 3 + a + b + 3;
         let per_mesh = (floats * verts * 4) as u64;
         (self.opts.memory_budget_bytes / per_mesh.max(1)).max(1) as usize
     }
@@ -120,9 +126,17 @@ impl GpuCorrEngine {
                 .as_ref()
                 .ok_or_else(|| GpuError::Readback("no plan".into()))?;
             upload_columns(&ctx.queue, &plan.space, &plan.input, meshes);
-            ctx.checked(|| submit_dispatches(ctx, &[], &plan.dispatches, &plan.out, &plan.staging))
-                .and_then(|()| read_buffer(&ctx.device, &plan.staging))
-                .map(|raw: Vec<f32>| unpack_columns(&plan.space, plan.batch, &raw))
+            ctx.checked(|| {
+                submit_dispatches(
+                    ctx,
+                    &plan.clears,
+                    &plan.dispatches,
+                    &plan.out,
+                    &plan.staging,
+                )
+            })
+            .and_then(|()| read_buffer(&ctx.device, &plan.staging))
+            .map(|raw: Vec<f32>| unpack_columns(&plan.space, plan.batch, &raw))
         };
         if result.is_err() {
             // The plan's buffers may be what failed: build them again next time.

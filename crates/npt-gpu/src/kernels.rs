@@ -1,7 +1,8 @@
 //! Compute pipelines for every kernel, built once per device.
 
 use crate::params::{
-    ConcatParams, FinalizeParams, MatmulParams, MaxpoolParams, StatsParams, PARAM_BYTES,
+    ConcatParams, FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, StatsParams,
+    PARAM_BYTES,
 };
 use crate::shaders;
 use std::marker::PhantomData;
@@ -40,6 +41,7 @@ pub struct Kernels {
     pub maxpool: Kernel<MaxpoolParams>,
     pub concat_gather: Kernel<ConcatParams>,
     pub concat_pooled: Kernel<ConcatParams>,
+    pub pooled_bias: Kernel<PooledBiasParams>,
 }
 
 /// Binding 0 is the per-dispatch uniform block (dynamic offset); then storage buffers, `true` = writable.
@@ -133,6 +135,13 @@ impl Kernels {
             ),
             concat_gather: concat(false),
             concat_pooled: concat(true),
+            pooled_bias: kernel(
+                device,
+                "pooled_bias",
+                shaders::POOLED_BIAS,
+                &[false, false, true],
+                &[],
+            ),
         }
     }
 

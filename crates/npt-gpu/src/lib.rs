@@ -2,8 +2,8 @@
 //!
 //! [`GpuContext`] picks an adapter (the best one, or `NPT_ADAPTER`), [`GpuEngine`] uploads a network
 //! once and runs batches of pose meshes against one identity, implementing
-//! [`npt_core::Backend`]; [`GpuCorrEngine`] runs the correspondence network (`corr-v1`) with the same
-//! kernels, implementing [`npt_core::CorrBackend`]. The kernels live in the workspace's `shaders/` folder.
+//! [`npt_core::Backend`]; [`GpuCorrEngine`] runs the correspondence network (`corr-v1`, `corr-v2`) with
+//! the same kernels (and one of its own, `pooled_bias`), implementing [`npt_core::CorrBackend`]. The kernels live in the workspace's `shaders/` folder.
 
 mod context;
 mod corr;

@@ -88,6 +88,20 @@ pub struct ConcatParams {
     pub write_fixed: u32,
 }
 
+/// `shaders/pooled_bias.wgsl`: corr-v2's per-mesh bias after a norm, folded into its mean.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct PooledBiasParams {
+    pub out_ch: u32,
+    pub in_ch: u32,
+    pub meshes: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+    pub _pad3: u32,
+    pub _pad4: u32,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,6 +217,20 @@ mod tests {
                     enc_start,
                     enc_cols,
                     write_fixed
+                }),
+            ),
+            (
+                shaders::POOLED_BIAS,
+                "PooledBiasParams",
+                fields!(PooledBiasParams {
+                    out_ch,
+                    in_ch,
+                    meshes,
+                    _pad0,
+                    _pad1,
+                    _pad2,
+                    _pad3,
+                    _pad4
                 }),
             ),
         ];

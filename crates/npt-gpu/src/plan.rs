@@ -16,7 +16,7 @@ mod ops;
 
 use crate::context::GpuContext;
 use crate::kernels::Kernels;
-use crate::params::{ConcatParams, MaxpoolParams};
+use crate::params::ConcatParams;
 use crate::upload::{GpuBlock, GpuNetwork};
 use builder::Builder;
 use chunking::COLS_PER_GROUP;
@@ -168,27 +168,7 @@ fn decoder_input(
 impl DecoderInput {
     /// Max-pools relu(IN(encoder features)) over each mesh into `pooled` (atomic max across chunks).
     fn pool(&self, b: &mut Builder, enc: &Chunking, e3: usize, encoded: &Encoded) {
-        let kernels = b.kernels;
-        for (c, features) in encoded.features.iter().enumerate() {
-            let (s, n) = enc.range(c);
-            let (first, meshes) = enc.meshes_in(c);
-            let params = MaxpoolParams {
-                channels: u(e3),
-                cols: u(n),
-                col_offset: u(s),
-                verts: u(enc.verts),
-                first_mesh: u(first),
-                ..bytemuck::Zeroable::zeroed()
-            };
-            let buffers = [features, &encoded.stats, &self.pooled];
-            b.push(
-                &kernels.maxpool,
-                "maxpool",
-                params,
-                &buffers,
-                [u(e3), u(meshes), 1],
-            );
-        }
+        b.maxpool(enc, &encoded.features, &encoded.stats, e3, &self.pooled);
     }
 
     /// Fills `x`: per decoder chunk, one pass per encoder chunk gathering the features of the pose

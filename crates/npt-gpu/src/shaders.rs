@@ -11,6 +11,7 @@ pub const FINALIZE: &str = concat!(
 );
 pub const MAXPOOL: &str = include_str!("../../../shaders/maxpool.wgsl");
 pub const CONCAT: &str = include_str!("../../../shaders/concat.wgsl");
+pub const POOLED_BIAS: &str = include_str!("../../../shaders/pooled_bias.wgsl");
 
 /// Every shader module as (name, source), for validation.
 pub const ALL: &[(&str, &str)] = &[
@@ -19,4 +20,5 @@ pub const ALL: &[(&str, &str)] = &[
     ("finalize", FINALIZE),
     ("maxpool", MAXPOOL),
     ("concat", CONCAT),
+    ("pooled_bias", POOLED_BIAS),
 ];

@@ -1,4 +1,4 @@
-//! Times one forward pass of the correspondence network (`corr-v1`, random weights) on a body-sized
+//! Times one forward pass of the correspondence network (default architecture, corr-v2; random weights) on a body-sized
 //! point cloud with the native CPU engine and the WGSL engine (whatever adapter wgpu picks; lavapipe
 //! on a machine without a GPU), and PyTorch's forward pass on the same size in the same run:
 //!
@@ -39,7 +39,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let net = CorrNetwork::random(config, 1);
     let mesh = body_cloud(vertices, 2);
     println!(
-        "corr-v1 {:?}, V={vertices}: {} MACs/vertex as written, {} that change the output",
+        "{} {:?}, V={vertices}: {} MACs/vertex as written, {} that change the output",
+        config.architecture,
         config.widths,
         config.macs_per_vertex(),
         config.live_macs_per_vertex()

@@ -1,4 +1,4 @@
-//! The correspondence network (`corr-v1`) behind the same backend choice as NPT: `auto` prefers a
+//! The correspondence network (`corr-v1`, `corr-v2`) behind the same backend choice as NPT: `auto` prefers a
 //! real GPU (falling back to the native CPU engine when it fails mid-job) and takes the CPU engine on
 //! machines whose only adapter is a software one; `gpu`, `cpu` and `reference` name one engine.
 

@@ -11,9 +11,11 @@ use glam::Vec3;
 
 /// `tests/data/golden_<name>.safetensors` files every corr engine is checked against.
 pub const CORR_CASES: &[&str] = &[
-    // Widths [17, 40, 67, 70, 33, 65, 19] (remainders for every tile and SIMD width), meshes of 4,
-    // 37 and 1001 vertices.
+    // corr-v1, widths [17, 40, 67, 70, 33, 65, 19] (remainders for every tile and SIMD width),
+    // meshes of 4, 37 and 1001 vertices.
     "corr_awkward",
+    // corr-v2, the same widths and vertex counts, its own seed.
+    "corr_v2_awkward",
 ];
 
 /// Metadata key: how many meshes the file holds (`golden.mesh.<k>`, `golden.output.<k>`).

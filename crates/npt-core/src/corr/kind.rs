@@ -2,7 +2,7 @@
 //! the correspondence network ([`super::CorrWeights`]). Each loader refuses the other's files with
 //! [`crate::WeightsError::WrongNetwork`], so a file given in the wrong place is named for what it is.
 
-use super::config::ARCHITECTURE;
+use super::config::CorrArchitecture;
 use crate::tensors::TensorFile;
 use crate::weights::{WeightsError, CONFIG_KEY};
 
@@ -10,7 +10,7 @@ use crate::weights::{WeightsError, CONFIG_KEY};
 pub enum NetworkKind {
     /// Neural Pose Transfer: its config has a `variant` and no `architecture`.
     Npt,
-    /// The correspondence network: its config's `architecture` is `corr-v1`.
+    /// The correspondence network: its config's `architecture` is `corr-v1` or `corr-v2`.
     Corr,
 }
 
@@ -18,24 +18,27 @@ impl std::fmt::Display for NetworkKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             NetworkKind::Npt => "a pose-transfer (NPT) network",
-            NetworkKind::Corr => "a correspondence network (corr-v1)",
+            NetworkKind::Corr => "a correspondence network (corr-v1/corr-v2)",
         })
     }
 }
 
 /// The kind of network in `file`: from the metadata config when present (an `architecture` key
 /// means a correspondence network, and one this build does not know is a metadata error), else
-/// from the tensor names (`encoder.conv1.weight` for NPT, `conv1.weight` for corr-v1). A file that
+/// from the tensor names (`encoder.conv1.weight` for NPT, `conv1.weight` for corr). A file that
 /// shows neither is taken as NPT, whose loader then names the missing tensor.
 pub fn network_kind(file: &TensorFile) -> Result<NetworkKind, WeightsError> {
     if let Some(text) = file.metadata.get(CONFIG_KEY) {
         let json: Option<serde_json::Value> = serde_json::from_str(text).ok();
         return match json.as_ref().and_then(|j| j.get("architecture")) {
             None => Ok(NetworkKind::Npt),
-            Some(a) if a.as_str() == Some(ARCHITECTURE) => Ok(NetworkKind::Corr),
+            Some(a) if a.as_str().and_then(CorrArchitecture::from_name).is_some() => {
+                Ok(NetworkKind::Corr)
+            }
             Some(a) => Err(WeightsError::Metadata(format!(
                 "`{CONFIG_KEY}` names the architecture {a}, which this build does not know \
-                 (it reads {ARCHITECTURE} and NPT configs)"
+                 (it reads {} and NPT configs)",
+                CorrArchitecture::names()
             ))),
         };
     }

@@ -3,11 +3,15 @@
 use super::config::CorrConfig;
 use crate::network::Conv;
 
-/// `conv1..conv8` of `CorrNet`, each a 1x1 convolution with PyTorch's `[out, in]` weight layout.
+/// `conv1..conv8` of `CorrNet`, each a 1x1 convolution with PyTorch's `[out, in]` weight layout, and
+/// for corr-v2 the two convolutions on the pooled codes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CorrNetwork {
     pub config: CorrConfig,
     pub convs: [Conv; 8],
+    /// `global4` (`w3 -> w4`, on `g1`) and `global6` (`w5 -> w6`, on `g2`): present exactly when the
+    /// architecture is corr-v2 ([`Self::check`] holds the two together).
+    pub globals: Option<[Conv; 2]>,
 }
 
 impl CorrNetwork {
@@ -22,7 +26,8 @@ impl CorrNetwork {
         }
     }
 
-    /// The network with each convolution made by `conv(name, in, out)` (PyTorch module names).
+    /// The network with each convolution made by `conv(name, in, out)` (PyTorch module names, in
+    /// state_dict order).
     pub(crate) fn build<E>(
         config: CorrConfig,
         mut conv: impl FnMut(&str, usize, usize) -> Result<Conv, E>,
@@ -30,22 +35,48 @@ impl CorrNetwork {
         let io = config.in_out();
         let mut c = |k: usize| conv(&format!("conv{}", k + 1), io[k].0, io[k].1);
         let convs = [c(0)?, c(1)?, c(2)?, c(3)?, c(4)?, c(5)?, c(6)?, c(7)?];
-        Ok(Self { config, convs })
+        let globals = match config.globals().as_slice() {
+            [(n4, i4, o4), (n6, i6, o6)] => Some([conv(n4, *i4, *o4)?, conv(n6, *i6, *o6)?]),
+            _ => None,
+        };
+        Ok(Self {
+            config,
+            convs,
+            globals,
+        })
     }
 
-    /// Every convolution with its PyTorch module name, `conv1..conv8`.
+    /// Every convolution with its PyTorch module name, in state_dict order: `conv1..conv8`, then
+    /// `global4`, `global6` where present.
     pub fn named_convs(&self) -> Vec<(String, &Conv)> {
+        let globals = self.globals.iter().flatten();
         self.convs
             .iter()
             .enumerate()
             .map(|(k, c)| (format!("conv{}", k + 1), c))
+            .chain(
+                ["global4", "global6"]
+                    .map(String::from)
+                    .into_iter()
+                    .zip(globals),
+            )
             .collect()
     }
 
     /// Checks the config and every convolution's shape against it (the engines rely on both).
     pub fn check(&self) -> Result<(), String> {
         self.config.check()?;
-        for ((name, conv), (inp, out)) in self.named_convs().into_iter().zip(self.config.in_out()) {
+        let expected = self.config.convs();
+        let have = self.named_convs();
+        if have.len() != expected.len() {
+            return Err(format!(
+                "{} has {} convolutions, the network holds {}",
+                self.config.architecture,
+                expected.len(),
+                have.len()
+            ));
+        }
+        for ((name, conv), (_, inp, out)) in have.into_iter().zip(expected) {
             conv.check(&name, inp, out)?;
         }
         Ok(())

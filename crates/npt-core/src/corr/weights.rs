@@ -1,8 +1,9 @@
 //! A loaded correspondence network: safetensors weights ([`crate::tensors`]) under `CorrNet`'s
-//! state_dict names (`conv1.weight` ... `conv8.bias`), the architecture from the metadata config
-//! (`npt_train.corr_train.save_corr_weights` writes it) or inferred from the shapes.
+//! state_dict names (`conv1.weight` ... `conv8.bias`, and `global4` / `global6` in corr-v2), the
+//! architecture from the metadata config (`npt_train.corr_train.save_corr_weights` writes it) or
+//! inferred from the tensors.
 
-use super::config::CorrConfig;
+use super::config::{CorrArchitecture, CorrConfig};
 use super::kind::{network_kind, NetworkKind};
 use super::network::CorrNetwork;
 use crate::tensors::{Tensor, TensorFile};
@@ -62,7 +63,9 @@ impl CorrWeights {
     }
 }
 
-/// The architecture: from the metadata when present, else the output widths of `conv1..conv7`.
+/// The architecture: from the metadata when present, else inferred as `npt_train.corr_train.
+/// config_of_state` does: corr-v2 when `global4.weight` is present, the widths from the outputs of
+/// `conv1..conv7`.
 fn config_of(file: &TensorFile) -> Result<(CorrConfig, bool), WeightsError> {
     if let Some(json) = file.metadata.get(CONFIG_KEY) {
         let c = CorrConfig::from_json(json)
@@ -77,7 +80,17 @@ fn config_of(file: &TensorFile) -> Result<(CorrConfig, bool), WeightsError> {
                 WeightsError::Infer(format!("tensor `{name}` has an empty shape"))
             })?;
     }
-    let c = CorrConfig { widths };
+    let architecture = if file.tensors.contains_key("global4.weight")
+        || file.non_float.contains_key("global4.weight")
+    {
+        CorrArchitecture::V2
+    } else {
+        CorrArchitecture::V1
+    };
+    let c = CorrConfig {
+        architecture,
+        widths,
+    };
     c.check().map_err(WeightsError::Infer)?;
     Ok((c, false))
 }

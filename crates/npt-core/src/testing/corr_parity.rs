@@ -3,7 +3,7 @@
 //! with a constructor for its own engine. Failures panic with the case named: callers are tests.
 
 use super::{max_abs_err, max_rel_err};
-use crate::corr::{canonical_one, CorrBackend, CorrConfig, CorrNetwork};
+use crate::corr::{canonical_one, CorrArchitecture, CorrBackend, CorrConfig, CorrNetwork};
 use crate::resample::body_cloud as cloud;
 use crate::resample::SplitMix64;
 use glam::Vec3;
@@ -12,10 +12,24 @@ use glam::Vec3;
 pub type MakeCorr<'a> = dyn FnMut(&CorrNetwork) -> Box<dyn CorrBackend> + 'a;
 
 /// Widths that are a multiple of no tile, SIMD vector or reduction depth: below and above a 64-row
-/// tile, reductions of 3, 17, 40, 70 and 65 channels.
+/// tile, reductions of 3, 17, 40, 70 and 65 channels. corr-v1 (the golden file `corr_awkward`'s).
 pub fn awkward() -> CorrConfig {
+    CorrConfig::v1(AWKWARD_WIDTHS)
+}
+
+/// [`awkward`]'s widths in corr-v2 (the golden file `corr_v2_awkward`'s): pooled codes of 67 and 33
+/// channels into 70 and 65.
+pub fn awkward_v2() -> CorrConfig {
+    CorrConfig::v2(AWKWARD_WIDTHS)
+}
+
+const AWKWARD_WIDTHS: [usize; 7] = [17, 40, 67, 70, 33, 65, 19];
+
+/// [`awkward`] or [`awkward_v2`].
+pub fn awkward_of(architecture: CorrArchitecture) -> CorrConfig {
     CorrConfig {
-        widths: [17, 40, 67, 70, 33, 65, 19],
+        architecture,
+        widths: AWKWARD_WIDTHS,
     }
 }
 
@@ -44,7 +58,16 @@ pub fn matches_reference(
 /// Meshes of different, awkward vertex counts in one call (the fewest the network accepts, fewer
 /// than one tile, several tiles with a ragged one), and two of one count beside each other.
 pub fn awkward_sizes(make: &mut MakeCorr) {
-    let net = CorrNetwork::random(awkward(), 7);
+    awkward_sizes_of(make, CorrArchitecture::V1);
+}
+
+/// [`awkward_sizes`] in corr-v2: every mesh has its own pooled codes, batched or not.
+pub fn awkward_sizes_v2(make: &mut MakeCorr) {
+    awkward_sizes_of(make, CorrArchitecture::V2);
+}
+
+fn awkward_sizes_of(make: &mut MakeCorr, architecture: CorrArchitecture) {
+    let net = CorrNetwork::random(awkward_of(architecture), 7);
     let mut backend = make(&net);
     let meshes: Vec<Vec<Vec3>> = [4, 37, 1001, 301, 301, 63]
         .iter()
@@ -54,9 +77,22 @@ pub fn awkward_sizes(make: &mut MakeCorr) {
     matches_reference(backend.as_mut(), &net, &meshes, 1e-4);
 }
 
-/// The widths `CorrNet` trains with, at a vertex count that is a multiple of no tile.
+/// The widths `CorrNet` trains with (corr-v1), at a vertex count that is a multiple of no tile.
 pub fn default_widths(make: &mut MakeCorr) {
-    let net = CorrNetwork::random(CorrConfig::default(), 3);
+    default_widths_of(make, CorrArchitecture::V1);
+}
+
+/// [`default_widths`] in corr-v2 (`CorrNet`'s default).
+pub fn default_widths_v2(make: &mut MakeCorr) {
+    default_widths_of(make, CorrArchitecture::V2);
+}
+
+fn default_widths_of(make: &mut MakeCorr, architecture: CorrArchitecture) {
+    let config = CorrConfig {
+        architecture,
+        ..CorrConfig::default()
+    };
+    let net = CorrNetwork::random(config, 3);
     let mut backend = make(&net);
     matches_reference(backend.as_mut(), &net, &[cloud(203, 5)], 1e-4);
 }
@@ -64,7 +100,16 @@ pub fn default_widths(make: &mut MakeCorr) {
 /// Every layer but the last is per vertex and InstanceNorm and max-pool ignore order: reordering
 /// the vertices reorders the output the same way.
 pub fn vertex_order_permutes_output(make: &mut MakeCorr) {
-    let net = CorrNetwork::random(awkward(), 11);
+    vertex_order_permutes_output_of(make, CorrArchitecture::V1);
+}
+
+/// [`vertex_order_permutes_output`] in corr-v2.
+pub fn vertex_order_permutes_output_v2(make: &mut MakeCorr) {
+    vertex_order_permutes_output_of(make, CorrArchitecture::V2);
+}
+
+fn vertex_order_permutes_output_of(make: &mut MakeCorr, architecture: CorrArchitecture) {
+    let net = CorrNetwork::random(awkward_of(architecture), 11);
     let mesh = cloud(257, 2);
     let perm = SplitMix64::new(5).permutation(mesh.len());
     let shuffled: Vec<_> = perm.iter().map(|&i| mesh[i as usize]).collect();
@@ -82,7 +127,17 @@ pub fn vertex_order_permutes_output(make: &mut MakeCorr) {
 /// Calls that reuse buffers or plans sized by earlier calls give the same answer again, and a mesh
 /// in a call with others gets what it gets alone.
 pub fn repeated_calls_are_deterministic(make: &mut MakeCorr) {
-    let net = CorrNetwork::random(awkward(), 2);
+    repeated_calls_are_deterministic_of(make, CorrArchitecture::V1);
+}
+
+/// [`repeated_calls_are_deterministic`] in corr-v2: a mesh batched with another of its vertex count
+/// keeps its own pooled codes.
+pub fn repeated_calls_are_deterministic_v2(make: &mut MakeCorr) {
+    repeated_calls_are_deterministic_of(make, CorrArchitecture::V2);
+}
+
+fn repeated_calls_are_deterministic_of(make: &mut MakeCorr, architecture: CorrArchitecture) {
+    let net = CorrNetwork::random(awkward_of(architecture), 2);
     let mut backend = make(&net);
     let (m1, m2) = (cloud(400, 2), cloud(400, 3));
     let a = backend.canonical(&[&m1, &m2]).expect("canonical");
@@ -99,7 +154,7 @@ pub fn repeated_calls_are_deterministic(make: &mut MakeCorr) {
     assert_ne!(a[0], a[1]);
 }
 
-/// Outputs of the PyTorch module (tests/data/golden_corr_*), within 1e-4.
+/// Outputs of the PyTorch module (tests/data/golden_corr_*, corr-v1 and corr-v2), within 1e-4.
 pub fn golden_parity_with_pytorch(make: &mut MakeCorr) {
     for name in crate::corr::golden::CORR_CASES {
         let case = crate::corr::golden::CorrGoldenCase::load(name).expect("golden case");
@@ -120,9 +175,15 @@ pub fn golden_parity_with_pytorch(make: &mut MakeCorr) {
 }
 
 /// No meshes, an empty mesh, too few vertices, NaN or infinite coordinates: errors naming the mesh,
-/// not panics or garbage; the engine still works afterwards.
+/// not panics or garbage; the engine still works afterwards. Both architectures.
 pub fn bad_inputs_are_errors(make: &mut MakeCorr) {
-    let net = CorrNetwork::random(awkward(), 1);
+    for architecture in CorrArchitecture::ALL {
+        bad_inputs_are_errors_of(make, architecture);
+    }
+}
+
+fn bad_inputs_are_errors_of(make: &mut MakeCorr, architecture: CorrArchitecture) {
+    let net = CorrNetwork::random(awkward_of(architecture), 1);
     let mut backend = make(&net);
     let good = cloud(50, 1);
     let err = |b: &mut dyn CorrBackend, meshes: &[&[Vec3]]| match b.canonical(meshes) {
@@ -154,7 +215,9 @@ macro_rules! corr_backend_parity_tests {
     ($make:path) => {
         $crate::corr_backend_parity_tests!(@each $make;
             awkward_sizes, default_widths, vertex_order_permutes_output,
-            repeated_calls_are_deterministic, golden_parity_with_pytorch, bad_inputs_are_errors);
+            repeated_calls_are_deterministic, golden_parity_with_pytorch, bad_inputs_are_errors,
+            awkward_sizes_v2, default_widths_v2, vertex_order_permutes_output_v2,
+            repeated_calls_are_deterministic_v2);
     };
     (@each $make:path; $($check:ident),*) => {
         $(

@@ -1,11 +1,13 @@
-//! The plan's two multi-dispatch operations, each recorded once per chunk of its column space:
-//! a 1x1 convolution with its fused prologue and epilogue, and instance-norm statistics.
+//! The plan's multi-dispatch operations, each recorded once per chunk of its column space: a 1x1
+//! convolution with its fused prologue and epilogue, instance-norm statistics, and the per-mesh
+//! max-pool of a normalized activation; and the one-dispatch fold of a pooled code's bias into a
+//! norm (corr-v2).
 
 use super::builder::Builder;
 use super::chunking::COLS_PER_GROUP;
 use super::{u, Chunking, Slot};
 use crate::kernels::{Epilogue, Prologue};
-use crate::params::{FinalizeParams, MatmulParams, StatsParams};
+use crate::params::{FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, StatsParams};
 use crate::upload::GpuConv;
 use bytemuck::Zeroable;
 
@@ -168,5 +170,56 @@ impl Builder<'_> {
             groups,
         );
         out
+    }
+
+    /// Max-pools `relu(IN(x))` (`channels` wide, normalized with `stats`) over each mesh's vertices
+    /// into `pooled` (`[batch, channels]`, which must be zeroed before every run: chunks combine by
+    /// atomic max, see `shaders/maxpool.wgsl`).
+    pub fn maxpool(
+        &mut self,
+        space: &Chunking,
+        x: &Slot,
+        stats: &wgpu::Buffer,
+        channels: usize,
+        pooled: &wgpu::Buffer,
+    ) {
+        let kernels = self.kernels;
+        for (c, xc) in x.iter().enumerate() {
+            let (s, n) = space.range(c);
+            let (first, meshes) = space.meshes_in(c);
+            let params = MaxpoolParams {
+                channels: u(channels),
+                cols: u(n),
+                col_offset: u(s),
+                verts: u(space.verts),
+                first_mesh: u(first),
+                ..Zeroable::zeroed()
+            };
+            let buffers = [xc, stats, pooled];
+            // One workgroup per (channel, mesh overlapping this chunk).
+            let groups = [u(channels), u(meshes), 1];
+            self.push(&kernels.maxpool, "maxpool", params, &buffers, groups);
+        }
+    }
+
+    /// corr-v2: adds `global(pooled)` (a 1x1 convolution of each mesh's pooled code) after the norm
+    /// that `stats` describes, by shifting its mean in place (see `shaders/pooled_bias.wgsl`).
+    pub fn pooled_bias(&mut self, global: &GpuConv, pooled: &wgpu::Buffer, stats: &wgpu::Buffer) {
+        let params = PooledBiasParams {
+            out_ch: u(global.out),
+            in_ch: u(global.inp),
+            meshes: u(self.batch),
+            ..Zeroable::zeroed()
+        };
+        // One thread per (mesh, output channel), 64 per workgroup.
+        let groups = [u((self.batch * global.out).div_ceil(64)), 1, 1];
+        let kernels = self.kernels;
+        self.push(
+            &kernels.pooled_bias,
+            "pooled_bias",
+            params,
+            &[&global.buffer, pooled, stats],
+            groups,
+        );
     }
 }
