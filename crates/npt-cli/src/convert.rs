@@ -6,22 +6,15 @@ use crate::options::{FrameArgs, SourceArgs};
 use crate::weights::ModelArgs;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
-use npt_core::correspondence::{
-    pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
-};
-use npt_core::facing::{detect_facing, Facing, FacingChoice};
+use npt_core::correspondence::Correspondence;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{
     extension_of, save_mesh_with, sync_parent, temporary_sibling, write_atomic, Compression, Mesh,
     PoseSequence,
 };
-use npt_core::metrics::edge_distortion;
-use npt_core::transfer::{output_mesh, transfer_with, TransferOptions, UpAxis};
-use npt_core::Backend;
-use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
-use npt_core::corr::CorrBackend;
-use npt_deform::learned::LearnedTransfer;
-use npt_deform::rotation::{RotationOptions, RotationTransfer};
+use npt_core::transfer::{output_mesh, UpAxis};
+use npt_deform::refine::DEFAULT_SMOOTHING;
+use npt_runtime::pipeline::{Engines, Pipeline, Settings};
 use std::path::{Path, PathBuf};
 
 /// What every conversion command takes besides its inputs and outputs.
@@ -92,95 +85,20 @@ impl From<CompressArg> for Compression {
     }
 }
 
-/// Which way a transfer went.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Route {
-    /// The network, refined onto the identity's surface unless `--no-refine`.
-    Network,
-    /// Rotation transfer with vertex order as the correspondence (shared topology).
-    VertexOrder,
-    /// Rotation transfer with the correspondence network's matches.
-    Learned,
-}
+pub use npt_runtime::pipeline::{Route, Transferred};
 
-impl Route {
-    pub fn describe(self) -> &'static str {
-        match self {
-            Route::Network => "network (no correspondence)",
-            Route::VertexOrder => "vertex order (shared topology), rotation transfer",
-            Route::Learned => "learned (correspondence network), rotation transfer",
-        }
-    }
-}
-
-/// The results of one pose source and how its meshes were placed.
-pub struct Transferred {
-    pub frames: Vec<Vec<Vec3>>,
-    /// How the frames were made.
-    pub route: Route,
-    pub identity_facing: Facing,
-    pub pose_facing: Facing,
-    /// Edge-length distortion of each result against the identity mesh (a plausibility figure
-    /// that needs no ground truth; see `npt_runtime::DISTORTION_WARNING`), one per frame; on the
-    /// network route taken before the refinement, which would hide a wrong facing or a mesh that
-    /// is not a body.
-    /// Batch conversion runs several pose files as the frames of one call and reports each.
-    pub edge_distortions: Vec<Option<f64>>,
-}
-
-impl Transferred {
-    /// The first result's plausibility figure (what reports and warnings show).
-    pub fn edge_distortion(&self) -> Option<f64> {
-        self.edge_distortions.first().copied().flatten()
-    }
-
-    /// One line for reports: the route, facings and the plausibility figure.
-    pub fn describe(&self) -> String {
-        format!(
-            "correspondence: {}; facing identity {} pose {}, edge distortion {}",
-            self.route.describe(),
-            self.identity_facing,
-            self.pose_facing,
-            self.edge_distortion()
-                .map_or_else(|| "-".into(), |d| format!("{d:.3}"))
-        )
-    }
-
-    /// The apps' warning when the result looks implausible.
-    pub fn warning(&self) -> Option<String> {
-        self.edge_distortion()
-            .and_then(npt_runtime::distortion_warning)
-    }
-}
-
+/// One identity and its output settings around the shared transfer pipeline
+/// ([`npt_runtime::Pipeline`]: routes, facings, refinement).
 pub struct Converter {
-    pub backend: Box<dyn Backend + Send>,
+    /// What runs the networks.
+    pub engines: Engines,
+    pipeline: Pipeline,
     pub identity: Mesh,
     pub identity_path: PathBuf,
     /// The identity's up axis, resolved once from its file and `--up`/`--identity-up`.
     pub identity_up: UpAxis,
-    /// The identity's facing once known (given, or found with the first pose source).
-    identity_facing: Option<Facing>,
-    pub frame: FrameArgs,
-    /// Poses per network call (the GPU runs a batch in one pass).
-    pub batch: usize,
     /// `--compress`, when given (else [`Converter::compression`]'s defaults).
     pub compress: Option<Compression>,
-    /// The refinement onto the identity's surface, unless `--no-refine`.
-    refiner: Option<Refiner>,
-    /// `--correspondence`.
-    pub correspondence: Correspondence,
-    /// Rotation transfer onto the identity, factored on first use (only the vertex-order route
-    /// needs it) and kept for every later source.
-    rotation: Option<RotationTransfer>,
-    /// `--corr-weights` (resolved when the learned route first runs).
-    corr_weights: Option<PathBuf>,
-    /// The correspondence network's engine, opened on first use on `--backend`'s choice.
-    corr: Option<Box<dyn CorrBackend + Send>>,
-    backend_args: crate::backend::BackendArgs,
-    /// The learned route's state for the identity (its canonical coordinates, its factored
-    /// rotation transfer), built on first use once the identity's facing is known.
-    learned: Option<LearnedTransfer>,
 }
 
 /// Where a sequence's results go.
@@ -273,109 +191,61 @@ impl Converter {
         let (weights, path) = job.model.load()?;
         let backend = crate::backend::open(&job.backend, &weights.network)?;
         let model = format!("{} ({})", path.display(), weights.config().variant);
-        let refiner = (!job.no_refine)
-            .then(|| Refiner::new(&identity.positions, &identity.triangles, job.smoothing))
-            .transpose()
-            .with_context(|| format!("cannot refine onto {}", identity_path.display()))?;
-        let conv = Converter {
+        let identity_up = job.frame.identity_axis(UpAxis::of_file(identity_path));
+        let f = &job.frame;
+        let settings = Settings {
+            identity_up,
+            pose_up: f.pose_up_forced(),
+            identity_facing: f.identity_facing(),
+            pose_facing: f.pose_facing(),
+            scale: f.scale,
+            weld: !f.no_weld,
+            refine: (!job.no_refine).then_some(job.smoothing),
+            correspondence: job.correspondence,
+            batch: job.batch_size,
+        };
+        let pipeline = Pipeline::new(
+            identity.positions.clone(),
+            identity.triangles.clone(),
+            settings,
+        )
+        .with_context(|| format!("cannot set up the transfer onto {}", identity_path.display()))?;
+        let engines = Engines::new(
             backend,
+            job.backend.backend,
+            job.backend.adapter.clone(),
+            job.corr_weights.clone(),
+        )
+        .with_corr_notice(|m| eprintln!("warning: {m}"));
+        let conv = Converter {
+            engines,
+            pipeline,
             identity,
             identity_path: identity_path.to_path_buf(),
-            identity_up: job.frame.identity_axis(UpAxis::of_file(identity_path)),
-            identity_facing: job.frame.identity_facing().known(),
-            frame: job.frame.clone(),
-            batch: job.batch_size,
+            identity_up,
             compress: job.compress.map(Compression::from),
-            refiner,
-            correspondence: job.correspondence,
-            rotation: None,
-            corr_weights: job.corr_weights.clone(),
-            corr: None,
-            backend_args: job.backend.clone(),
-            learned: None,
         };
         Ok((conv, model))
     }
 
-    /// The correspondence network's file and engine, once the learned route has used it.
-    pub fn corr_description(&self) -> Option<String> {
-        let corr = self.corr.as_ref()?;
-        let path = npt_runtime::resolve_corr_weights(self.corr_weights.as_deref());
-        Some(format!("{}, backend {}", path.display(), corr.describe()))
+    /// What runs the pose-transfer network.
+    pub fn backend_description(&self) -> String {
+        self.engines.backend.describe()
     }
 
-    /// Edge-length distortion of a result against the identity mesh.
-    pub fn edge_distortion(&self, result: &[Vec3]) -> Option<f64> {
-        edge_distortion(&self.identity.triangles, result, &self.identity.positions)
+    /// The correspondence network's file and engine, once the learned route has used it.
+    pub fn corr_description(&self) -> Option<String> {
+        self.engines.corr_description()
     }
 
     /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
     /// may frames of different sources share one network batch.
     pub fn pose_facing_is_fixed(&self) -> bool {
-        self.frame.pose_facing().known().is_some()
+        self.pipeline.pose_facing_is_fixed()
     }
 
-    /// Resolves `auto` facings on the sequence's first frame (the identity's only once per job).
-    fn resolve_facing(&mut self, opts: &mut TransferOptions, first: &[Vec3]) -> Result<()> {
-        let identity = match self.identity_facing {
-            Some(f) => FacingChoice::Fixed(f),
-            None => self.frame.identity_facing(),
-        };
-        let pose = self.frame.pose_facing();
-        if let (FacingChoice::Fixed(i), FacingChoice::Fixed(p)) = (identity, pose) {
-            opts.identity_facing = i;
-            opts.pose_facing = p;
-            return Ok(());
-        }
-        let found = detect_facing(
-            self.backend.as_mut(),
-            &self.identity.positions,
-            &self.identity.triangles,
-            first,
-            opts,
-            identity,
-            pose,
-        )
-        .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
-        opts.identity_facing = found.identity;
-        opts.pose_facing = found.pose;
-        self.identity_facing = Some(found.identity);
-        Ok(())
-    }
-
-    /// The route for frames with `pose_triangles` (all frames of a source share its triangles):
-    /// vertex order where `--correspondence` allows it and the topologies match.
-    pub fn route(&self, vertices: usize, pose_triangles: &[[u32; 3]]) -> Result<Route> {
-        let mismatch = || {
-            topology_mismatch(
-                self.identity.vertex_count(),
-                &self.identity.triangles,
-                vertices,
-                pose_triangles,
-            )
-        };
-        Ok(match self.correspondence {
-            Correspondence::None => Route::Network,
-            Correspondence::Learned => Route::Learned,
-            Correspondence::Auto => match mismatch() {
-                None => Route::VertexOrder,
-                Some(_) => Route::Network,
-            },
-            Correspondence::Index => match mismatch() {
-                None => Route::VertexOrder,
-                Some(why) => bail!(
-                    "--correspondence index needs meshes that share a topology, but {why}                      (use --correspondence auto or none)"
-                ),
-            },
-        })
-    }
-
-    /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
-    /// `pose_up` is the frames' own file convention ([`PoseSequence::up`]); `--up`/`--pose-up`
-    /// override it. `pose_triangles` are the frames' triangles (they decide the route, see
-    /// [`Converter::route`]). `auto` facings are found on the first frame (on the network route;
-    /// with vertex order both bodies come from one template and face the same way unless the
-    /// facings are given).
+    /// Transfers every frame onto the identity ([`Pipeline::transfer`]); `done(n)` after each
+    /// batch. `pose_up` is the frames' own file convention ([`PoseSequence::up`]).
     pub fn transfer(
         &mut self,
         pose_up: UpAxis,
@@ -383,175 +253,9 @@ impl Converter {
         pose_triangles: &[[u32; 3]],
         done: impl FnMut(usize),
     ) -> Result<Transferred> {
-        let route = match frames.first() {
-            Some(first) => self.route(first.len(), pose_triangles)?,
-            None => Route::Network,
-        };
-        match route {
-            Route::VertexOrder => self.transfer_by_order(pose_up, frames, done),
-            Route::Network => self.transfer_by_network(pose_up, frames, done),
-            Route::Learned => self.transfer_by_learned(pose_up, frames, done),
-        }
-    }
-
-    /// The learned route: facings as on the network route, the correspondence network run on the
-    /// identity once per job and on the first frame of each source (its match holds for every
-    /// frame, which share its vertices), then rotation transfer of the identity's surface.
-    fn transfer_by_learned(
-        &mut self,
-        pose_up: UpAxis,
-        frames: &[Vec<Vec3>],
-        mut done: impl FnMut(usize),
-    ) -> Result<Transferred> {
-        let mut opts = self.frame.options(pose_up, self.identity_up);
-        let Some(first) = frames.first() else {
-            return self.transfer_by_network(pose_up, frames, done);
-        };
-        self.resolve_facing(&mut opts, first)?;
-        let what = || format!("learned correspondence onto {}", self.identity_path.display());
-        if self.corr.is_none() {
-            let path = npt_runtime::resolve_corr_weights(self.corr_weights.as_deref());
-            let weights = npt_runtime::load_corr_weights(&path)?;
-            self.corr = Some(crate::backend::open_corr(&self.backend_args, &weights.network)?);
-        }
-        let Some(corr) = self.corr.as_deref_mut() else {
-            bail!("the correspondence network is not open");
-        };
-        if self.learned.is_none() {
-            let lt = LearnedTransfer::new(
-                corr,
-                &self.identity.positions,
-                &self.identity.triangles,
-                &opts,
-                RotationOptions::default(),
-            )
-            .with_context(what)?;
-            self.learned = Some(lt);
-        }
-        let Some(lt) = self.learned.as_ref() else {
-            bail!("the learned route is not set up");
-        };
-        let matched = lt.match_pose(corr, first, &opts).with_context(what)?;
-        let mut out = Vec::with_capacity(frames.len());
-        for chunk in frames.chunks(self.batch.max(1)) {
-            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
-            out.extend(lt.transfer_many(&matched, &refs, &opts, None).with_context(what)?);
-            done(chunk.len());
-        }
-        let edge_distortions = out.iter().map(|r| self.edge_distortion(r)).collect();
-        Ok(Transferred {
-            frames: out,
-            route: Route::Learned,
-            identity_facing: opts.identity_facing,
-            pose_facing: opts.pose_facing,
-            edge_distortions,
-        })
-    }
-
-    /// The vertex-order route: each frame's points, placed in the identity's frame, are the
-    /// targets of a rotation transfer of the identity's surface. An `auto` pose facing is the
-    /// quarter turn that best lines the first frame up with the identity, vertex by vertex
-    /// (exact for bodies of one template whatever their poses); an `auto` identity facing is the
-    /// one found earlier in the job, else the convention (+z): the result faces the identity's way.
-    fn transfer_by_order(
-        &mut self,
-        pose_up: UpAxis,
-        frames: &[Vec<Vec3>],
-        mut done: impl FnMut(usize),
-    ) -> Result<Transferred> {
-        let mut opts = self.frame.options(pose_up, self.identity_up);
-        if let Some(f) = self.identity_facing {
-            opts.identity_facing = f;
-        }
-        if let (None, Some(first)) = (self.frame.pose_facing().known(), frames.first()) {
-            opts.pose_facing = pose_facing_by_order(&self.identity.positions, first, &opts);
-        }
-        if self.rotation.is_none() {
-            let rt = RotationTransfer::new(
-                &self.identity.positions,
-                &self.identity.triangles,
-                RotationOptions::default(),
-            )
-            .with_context(|| {
-                format!(
-                    "cannot set up rotation transfer onto {}",
-                    self.identity_path.display()
-                )
-            })?;
-            self.rotation = Some(rt);
-        }
-        let Some(rt) = self.rotation.as_ref() else {
-            bail!("rotation transfer is not set up");
-        };
-        let mut out = Vec::with_capacity(frames.len());
-        for chunk in frames.chunks(self.batch.max(1)) {
-            let targets: Vec<Vec<Vec3>> = chunk
-                .iter()
-                .map(|f| pose_in_identity_frame(&self.identity.positions, f, &opts))
-                .collect::<Result<_, _>>()
-                .with_context(|| {
-                    format!("transfer onto {} failed", self.identity_path.display())
-                })?;
-            let refs: Vec<&[Vec3]> = targets.iter().map(Vec::as_slice).collect();
-            out.extend(rt.transfer_many(&refs).with_context(|| {
-                format!(
-                    "rotation transfer onto {} failed",
-                    self.identity_path.display()
-                )
-            })?);
-            done(chunk.len());
-        }
-        let edge_distortions = out.iter().map(|r| self.edge_distortion(r)).collect();
-        Ok(Transferred {
-            frames: out,
-            route: Route::VertexOrder,
-            identity_facing: opts.identity_facing,
-            pose_facing: opts.pose_facing,
-            edge_distortions,
-        })
-    }
-
-    fn transfer_by_network(
-        &mut self,
-        pose_up: UpAxis,
-        frames: &[Vec<Vec3>],
-        mut done: impl FnMut(usize),
-    ) -> Result<Transferred> {
-        let mut opts = self.frame.options(pose_up, self.identity_up);
-        if let Some(first) = frames.first() {
-            self.resolve_facing(&mut opts, first)?;
-        }
-        let mut out = Vec::with_capacity(frames.len());
-        let mut edge_distortions = Vec::with_capacity(frames.len());
-        for chunk in frames.chunks(self.batch.max(1)) {
-            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
-            let raw = transfer_with(
-                self.backend.as_mut(),
-                &self.identity.positions,
-                &refs,
-                &opts,
-            )
-            .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
-            edge_distortions.extend(raw.iter().map(|r| self.edge_distortion(r)));
-            match &self.refiner {
-                // The chunk's frames in parallel, on the one factored system.
-                Some(refiner) => {
-                    let raw: Vec<&[Vec3]> = raw.iter().map(Vec::as_slice).collect();
-                    out.extend(refiner.refine_many(&raw).with_context(|| {
-                        format!("refinement onto {} failed", self.identity_path.display())
-                    })?);
-                }
-                None => out.extend(raw),
-            }
-            done(chunk.len());
-        }
-        Ok(Transferred {
-            frames: out,
-            route: Route::Network,
-            identity_facing: opts.identity_facing,
-            pose_facing: opts.pose_facing,
-            edge_distortions,
-        })
+        self.pipeline
+            .transfer(&mut self.engines, pose_up, frames, pose_triangles, done)
+            .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))
     }
 
     /// The identity in one result pose: its faces, UVs and materials, normals recomputed. glTF

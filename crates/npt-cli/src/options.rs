@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use npt_core::facing::{Facing, FacingChoice};
 use npt_core::mesh::{extension_of, load_gltf, load_mesh, Mesh, SequenceOptions};
-use npt_core::transfer::{ScaleMode, TransferOptions, UpAxis};
+use npt_core::transfer::{ScaleMode, UpAxis};
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -90,9 +90,13 @@ impl FrameArgs {
         self.identity_up.unwrap_or(self.up).resolve(natural)
     }
 
-    /// A pose source's up axis, given its file's convention ([`npt_core::mesh::PoseSequence::up`]).
-    pub fn pose_axis(&self, natural: UpAxis) -> UpAxis {
-        self.pose_up.unwrap_or(self.up).resolve(natural)
+    /// `--pose-up`/`--up` when they name an axis (`None`: each pose file's own convention).
+    pub fn pose_up_forced(&self) -> Option<UpAxis> {
+        match self.pose_up.unwrap_or(self.up) {
+            Up::Y => Some(UpAxis::Y),
+            Up::Z => Some(UpAxis::Z),
+            Up::Auto => None,
+        }
     }
 
     pub fn identity_facing(&self) -> FacingChoice {
@@ -101,19 +105,6 @@ impl FrameArgs {
 
     pub fn pose_facing(&self) -> FacingChoice {
         self.pose_facing.unwrap_or(self.facing)
-    }
-
-    /// Options for one pose source onto an identity whose up axis is already resolved; facings are
-    /// the files' convention until [`crate::convert::Converter`] resolves `auto`.
-    pub fn options(&self, pose_natural: UpAxis, identity_up: UpAxis) -> TransferOptions {
-        TransferOptions {
-            identity_up,
-            pose_up: self.pose_axis(pose_natural),
-            identity_facing: self.identity_facing().or_convention(),
-            pose_facing: self.pose_facing().or_convention(),
-            scale: self.scale,
-            weld: !self.no_weld,
-        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! so a turned pair gives the unturned pair's result (turned back with the identity).
 
 mod common;
-use common::{kit_pose, npt, ok, text, tmpdir};
+use common::{kit_pose, ok, tmpdir};
 use glam::{Quat, Vec3};
 use npt_core::mesh::{load_mesh, save_mesh};
 use npt_core::metrics::mean_vertex_distance;

@@ -694,7 +694,7 @@ impl Job<'_> {
             complete: pending == 0,
             output_bytes,
             model: &self.model,
-            backend: self.conv.backend.describe(),
+            backend: self.conv.backend_description(),
             unlisted_folders: self.unlisted,
             items: report,
         };
@@ -742,7 +742,7 @@ pub fn run(a: Args) -> Result<()> {
             .map(|(i, n)| format!(" (shard {i}/{n} of {total})"))
             .unwrap_or_default(),
         a.identity.display(),
-        conv.backend.describe()
+        conv.backend_description()
     );
     let bar = ProgressBar::new(mine.len() as u64).with_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}")

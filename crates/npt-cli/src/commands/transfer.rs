@@ -88,7 +88,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     println!(
         "model {model}, backend {}, {:.1} ms",
-        conv.backend.describe(),
+        conv.backend_description(),
         dt.as_secs_f64() * 1e3
     );
     if let Some(corr) = conv.corr_description() {

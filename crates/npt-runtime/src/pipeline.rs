@@ -1,0 +1,493 @@
+//! One identity, many pose sources: the whole transfer as the apps run it (CLI and viewer alike),
+//! from the route choice to the result in the identity's frame.
+//!
+//! Routes ([`Route`]), chosen per pose source by `--correspondence` ([`Correspondence`]):
+//! - **vertex order** when both meshes share a topology (same vertex count and triangles): the pose
+//!   facing is the quarter turn that lines the meshes up vertex by vertex, then rotation transfer of
+//!   the identity's surface onto the pose mesh's points;
+//! - **learned**: the correspondence network's canonical coordinates matched by nearest
+//!   neighbours, then rotation transfer ([`npt_deform::learned`]);
+//! - **network**: the pose-transfer network, refined onto the identity's surface unless refinement
+//!   is off ([`npt_deform::refine`]).
+//!
+//! Everything that depends only on the identity (its refinement and rotation-transfer systems,
+//! its canonical coordinates, its facing once found) is built on first use and kept for every
+//! later source, so an animation or a batch pays for it once.
+
+use crate::backend::{BackendKind, RuntimeError};
+use crate::corr::{load_corr_weights, open_corr_backend};
+use crate::fallback::Notice;
+use crate::weights::resolve_corr_weights;
+use glam::Vec3;
+use npt_core::corr::CorrBackend;
+use npt_core::correspondence::{
+    pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
+};
+use npt_core::facing::{detect_facing, Facing, FacingChoice};
+use npt_core::metrics::edge_distortion;
+use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions, UpAxis};
+use npt_core::{Backend, BackendError};
+use npt_deform::learned::{LearnedError, LearnedTransfer};
+use npt_deform::refine::Refiner;
+use npt_deform::rotation::{RotationOptions, RotationTransfer};
+use npt_deform::DeformError;
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("--correspondence index needs meshes that share a topology, but {0} (use --correspondence auto or none)")]
+    NoSharedTopology(String),
+    #[error(transparent)]
+    Network(#[from] BackendError),
+    #[error("refinement failed")]
+    Refine(#[source] DeformError),
+    #[error("rotation transfer failed")]
+    Rotation(#[source] DeformError),
+    #[error("learned correspondence failed")]
+    Learned(#[from] LearnedError),
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+}
+
+/// Which way a transfer went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Route {
+    /// The network, refined onto the identity's surface unless refinement is off.
+    Network,
+    /// Rotation transfer with vertex order as the correspondence (shared topology).
+    VertexOrder,
+    /// Rotation transfer with the correspondence network's matches.
+    Learned,
+}
+
+impl Route {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Route::Network => "network (no correspondence)",
+            Route::VertexOrder => "vertex order (shared topology), rotation transfer",
+            Route::Learned => "learned (correspondence network), rotation transfer",
+        }
+    }
+
+    /// A short name for status bars.
+    pub fn short(self) -> &'static str {
+        match self {
+            Route::Network => "network",
+            Route::VertexOrder => "vertex order",
+            Route::Learned => "learned",
+        }
+    }
+}
+
+/// The results of one pose source and how its meshes were placed.
+#[derive(Debug, Clone)]
+pub struct Transferred {
+    pub frames: Vec<Vec<Vec3>>,
+    /// How the frames were made.
+    pub route: Route,
+    pub identity_facing: Facing,
+    pub pose_facing: Facing,
+    /// Edge-length distortion of each result against the identity mesh (a plausibility figure
+    /// that needs no ground truth; see [`crate::DISTORTION_WARNING`]), one per frame; on the
+    /// network route taken before the refinement, which would hide a wrong facing or a mesh that
+    /// is not a body.
+    pub edge_distortions: Vec<Option<f64>>,
+}
+
+impl Transferred {
+    /// The first result's plausibility figure (what reports and warnings show).
+    pub fn edge_distortion(&self) -> Option<f64> {
+        self.edge_distortions.first().copied().flatten()
+    }
+
+    /// One line for reports: the route, facings and the plausibility figure.
+    pub fn describe(&self) -> String {
+        format!(
+            "correspondence: {}; facing identity {} pose {}, edge distortion {}",
+            self.route.describe(),
+            self.identity_facing,
+            self.pose_facing,
+            self.edge_distortion()
+                .map_or_else(|| "-".into(), |d| format!("{d:.3}"))
+        )
+    }
+
+    /// The apps' warning when the result looks implausible.
+    pub fn warning(&self) -> Option<String> {
+        self.edge_distortion().and_then(crate::distortion_warning)
+    }
+}
+
+/// How a job places and transfers its meshes (the CLI's flags, the viewer's controls).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settings {
+    pub identity_up: UpAxis,
+    /// The poses' up axis when forced; else each source's own convention.
+    pub pose_up: Option<UpAxis>,
+    pub identity_facing: FacingChoice,
+    pub pose_facing: FacingChoice,
+    pub scale: ScaleMode,
+    pub weld: bool,
+    /// The refinement's smoothing length (a fraction, see [`Refiner::new`]); `None`: the
+    /// network's raw result.
+    pub refine: Option<f64>,
+    pub correspondence: Correspondence,
+    /// Poses per network call.
+    pub batch: usize,
+}
+
+impl Settings {
+    /// Where the meshes go for a source whose own up axis is `pose_natural`, `auto` facings
+    /// taken as the convention (+z) until found.
+    pub fn options(&self, pose_natural: UpAxis) -> TransferOptions {
+        TransferOptions {
+            identity_up: self.identity_up,
+            pose_up: self.pose_up.unwrap_or(pose_natural),
+            identity_facing: self.identity_facing.or_convention(),
+            pose_facing: self.pose_facing.or_convention(),
+            scale: self.scale,
+            weld: self.weld,
+        }
+    }
+}
+
+/// What runs the networks: the pose-transfer backend (opened by the app) and the correspondence
+/// network, opened on the same choice of engine the first time the learned route runs.
+pub struct Engines {
+    pub backend: Box<dyn Backend + Send>,
+    kind: BackendKind,
+    adapter: Option<String>,
+    corr_weights: Option<PathBuf>,
+    corr: Option<Box<dyn CorrBackend + Send>>,
+    /// Told when the correspondence network's GPU fails and it moves to the CPU.
+    corr_notice: Option<fn(&str)>,
+}
+
+impl Engines {
+    /// `kind`, `adapter` and `corr_weights` (`None`: the shipped file, [`resolve_corr_weights`])
+    /// say how to open the correspondence network when it is needed.
+    pub fn new(
+        backend: Box<dyn Backend + Send>,
+        kind: BackendKind,
+        adapter: Option<String>,
+        corr_weights: Option<PathBuf>,
+    ) -> Self {
+        Self {
+            backend,
+            kind,
+            adapter,
+            corr_weights,
+            corr: None,
+            corr_notice: None,
+        }
+    }
+
+    /// Announces a GPU failure of the correspondence network through `notice`.
+    pub fn with_corr_notice(mut self, notice: fn(&str)) -> Self {
+        self.corr_notice = Some(notice);
+        self
+    }
+
+    fn corr(&mut self) -> Result<&mut (dyn CorrBackend + Send), RuntimeError> {
+        let path = self.corr_path();
+        let opened = match &mut self.corr {
+            Some(c) => c,
+            slot @ None => {
+                let weights = load_corr_weights(&path)?;
+                let notice: Option<Notice> = self
+                    .corr_notice
+                    .map(|f| Box::new(move |m: &str| f(m)) as Notice);
+                slot.insert(open_corr_backend(
+                    self.kind,
+                    self.adapter.as_deref(),
+                    &weights.network,
+                    notice,
+                )?)
+            }
+        };
+        Ok(opened.as_mut())
+    }
+
+    /// The correspondence network's file.
+    pub fn corr_path(&self) -> PathBuf {
+        resolve_corr_weights(self.corr_weights.as_deref())
+    }
+
+    /// The correspondence network's file and engine, once a learned transfer has opened it.
+    pub fn corr_description(&self) -> Option<String> {
+        let corr = self.corr.as_ref()?;
+        Some(format!(
+            "{}, backend {}",
+            self.corr_path().display(),
+            corr.describe()
+        ))
+    }
+}
+
+/// The transfer pipeline for one identity mesh.
+pub struct Pipeline {
+    identity: Vec<Vec3>,
+    triangles: Vec<[u32; 3]>,
+    pub settings: Settings,
+    /// The identity's facing once known (given, or found with the first pose source).
+    identity_facing: Option<Facing>,
+    refiner: Option<Refiner>,
+    rotation: Option<RotationTransfer>,
+    learned: Option<LearnedTransfer>,
+}
+
+impl Pipeline {
+    /// The pipeline for `identity` (positions and triangles); the refinement's system is factored
+    /// here when the settings refine.
+    pub fn new(
+        identity: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+        settings: Settings,
+    ) -> Result<Self, PipelineError> {
+        let refiner = settings
+            .refine
+            .map(|s| Refiner::new(&identity, &triangles, s))
+            .transpose()
+            .map_err(PipelineError::Refine)?;
+        Ok(Self {
+            identity_facing: settings.identity_facing.known(),
+            identity,
+            triangles,
+            settings,
+            refiner,
+            rotation: None,
+            learned: None,
+        })
+    }
+
+    pub fn identity(&self) -> &[Vec3] {
+        &self.identity
+    }
+
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Edge-length distortion of a result against the identity mesh.
+    pub fn edge_distortion(&self, result: &[Vec3]) -> Option<f64> {
+        edge_distortion(&self.triangles, result, &self.identity)
+    }
+
+    /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
+    /// may frames of different sources share one network batch.
+    pub fn pose_facing_is_fixed(&self) -> bool {
+        self.settings.pose_facing.known().is_some()
+    }
+
+    /// The route for frames of `vertices` vertices and `pose_triangles` (all frames of a source
+    /// share its triangles): vertex order where `correspondence` allows it and the topologies
+    /// match, the correspondence network when asked for.
+    pub fn route(
+        &self,
+        vertices: usize,
+        pose_triangles: &[[u32; 3]],
+    ) -> Result<Route, PipelineError> {
+        let mismatch = || {
+            topology_mismatch(
+                self.identity.len(),
+                &self.triangles,
+                vertices,
+                pose_triangles,
+            )
+        };
+        Ok(match self.settings.correspondence {
+            Correspondence::None => Route::Network,
+            Correspondence::Learned => Route::Learned,
+            Correspondence::Auto => match mismatch() {
+                None => Route::VertexOrder,
+                Some(_) => Route::Network,
+            },
+            Correspondence::Index => match mismatch() {
+                None => Route::VertexOrder,
+                Some(why) => return Err(PipelineError::NoSharedTopology(why)),
+            },
+        })
+    }
+
+    /// Transfers every frame onto the identity, `batch` at a time; `done(n)` after each batch.
+    /// `pose_up` is the frames' own file convention (overridden by `settings.pose_up`);
+    /// `pose_triangles` decide the route ([`Pipeline::route`]).
+    pub fn transfer(
+        &mut self,
+        engines: &mut Engines,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        pose_triangles: &[[u32; 3]],
+        done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let route = match frames.first() {
+            Some(first) => self.route(first.len(), pose_triangles)?,
+            None => Route::Network,
+        };
+        match route {
+            Route::VertexOrder => self.by_order(pose_up, frames, done),
+            Route::Network => self.by_network(engines.backend.as_mut(), pose_up, frames, done),
+            Route::Learned => self.by_learned(engines, pose_up, frames, done),
+        }
+    }
+
+    /// Resolves `auto` facings on a source's first frame through the network's plausibility (the
+    /// identity's only once per pipeline).
+    fn resolve_facing(
+        &mut self,
+        backend: &mut dyn Backend,
+        opts: &mut TransferOptions,
+        first: &[Vec3],
+    ) -> Result<(), PipelineError> {
+        let identity = match self.identity_facing {
+            Some(f) => FacingChoice::Fixed(f),
+            None => self.settings.identity_facing,
+        };
+        let pose = self.settings.pose_facing;
+        if let (FacingChoice::Fixed(i), FacingChoice::Fixed(p)) = (identity, pose) {
+            opts.identity_facing = i;
+            opts.pose_facing = p;
+            return Ok(());
+        }
+        let found = detect_facing(
+            backend,
+            &self.identity,
+            &self.triangles,
+            first,
+            opts,
+            identity,
+            pose,
+        )?;
+        opts.identity_facing = found.identity;
+        opts.pose_facing = found.pose;
+        self.identity_facing = Some(found.identity);
+        Ok(())
+    }
+
+    /// The vertex-order route: each frame's points, placed in the identity's frame, are the
+    /// targets of a rotation transfer of the identity's surface. An `auto` pose facing is the
+    /// quarter turn that best lines the first frame up with the identity, vertex by vertex
+    /// (exact for bodies of one template whatever their poses); an `auto` identity facing is the
+    /// one found earlier, else the convention (+z): the result faces the identity's way.
+    fn by_order(
+        &mut self,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let mut opts = self.settings.options(pose_up);
+        if let Some(f) = self.identity_facing {
+            opts.identity_facing = f;
+        }
+        if let (None, Some(first)) = (self.settings.pose_facing.known(), frames.first()) {
+            opts.pose_facing = pose_facing_by_order(&self.identity, first, &opts);
+        }
+        let rt = match &mut self.rotation {
+            Some(rt) => rt,
+            slot @ None => slot.insert(
+                RotationTransfer::new(&self.identity, &self.triangles, RotationOptions::default())
+                    .map_err(PipelineError::Rotation)?,
+            ),
+        };
+        let mut out = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.settings.batch.max(1)) {
+            let targets: Vec<Vec<Vec3>> = chunk
+                .iter()
+                .map(|f| pose_in_identity_frame(&self.identity, f, &opts))
+                .collect::<Result<_, _>>()?;
+            let refs: Vec<&[Vec3]> = targets.iter().map(Vec::as_slice).collect();
+            out.extend(
+                rt.transfer_many(&refs)
+                    .map_err(PipelineError::Rotation)?,
+            );
+            done(chunk.len());
+        }
+        Ok(self.finished(out, None, Route::VertexOrder, &opts))
+    }
+
+    fn by_network(
+        &mut self,
+        backend: &mut dyn Backend,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let mut opts = self.settings.options(pose_up);
+        if let Some(first) = frames.first() {
+            self.resolve_facing(backend, &mut opts, first)?;
+        }
+        let mut out = Vec::with_capacity(frames.len());
+        let mut distortions = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.settings.batch.max(1)) {
+            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
+            let raw = transfer_with(backend, &self.identity, &refs, &opts)?;
+            distortions.extend(raw.iter().map(|r| self.edge_distortion(r)));
+            match &self.refiner {
+                // The chunk's frames in parallel, on the one factored system.
+                Some(refiner) => {
+                    let raw: Vec<&[Vec3]> = raw.iter().map(Vec::as_slice).collect();
+                    out.extend(refiner.refine_many(&raw).map_err(PipelineError::Refine)?);
+                }
+                None => out.extend(raw),
+            }
+            done(chunk.len());
+        }
+        Ok(self.finished(out, Some(distortions), Route::Network, &opts))
+    }
+
+    /// The learned route: facings as on the network route, the correspondence network run on the
+    /// identity once per pipeline and on the first frame of each source (its match holds for every
+    /// frame, which share its vertices), then rotation transfer of the identity's surface.
+    fn by_learned(
+        &mut self,
+        engines: &mut Engines,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let mut opts = self.settings.options(pose_up);
+        let Some(first) = frames.first() else {
+            return Ok(self.finished(Vec::new(), None, Route::Learned, &opts));
+        };
+        self.resolve_facing(engines.backend.as_mut(), &mut opts, first)?;
+        let corr = engines.corr()?;
+        let lt = match &mut self.learned {
+            Some(lt) => lt,
+            slot @ None => slot.insert(LearnedTransfer::new(
+                corr,
+                &self.identity,
+                &self.triangles,
+                &opts,
+                RotationOptions::default(),
+            )?),
+        };
+        let matched = lt.match_pose(corr, first, &opts)?;
+        let mut out = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(self.settings.batch.max(1)) {
+            let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
+            out.extend(lt.transfer_many(&matched, &refs, &opts, None)?);
+            done(chunk.len());
+        }
+        Ok(self.finished(out, None, Route::Learned, &opts))
+    }
+
+    /// The results with their plausibility figures (`raw` ones from the network route, else the
+    /// results' own).
+    fn finished(
+        &self,
+        frames: Vec<Vec<Vec3>>,
+        raw: Option<Vec<Option<f64>>>,
+        route: Route,
+        opts: &TransferOptions,
+    ) -> Transferred {
+        let edge_distortions =
+            raw.unwrap_or_else(|| frames.iter().map(|r| self.edge_distortion(r)).collect());
+        Transferred {
+            frames,
+            route,
+            identity_facing: opts.identity_facing,
+            pose_facing: opts.pose_facing,
+            edge_distortions,
+        }
+    }
+}
