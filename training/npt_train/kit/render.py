@@ -37,13 +37,19 @@ def _draw_view(draw, verts, faces, u_axis, depth_axis, origin, scale, color, tow
 
 
 def contact_sheet(meshes, faces, labels=None, cols=8, cell=(240, 300), path=None, title=None, supersample=2):
-    """meshes: list of [V, 3] arrays (metres). Returns the PIL image (and saves it when `path` is given)."""
-    faces = np.asarray(faces, dtype=np.int64)
+    """meshes: list of [V, 3] arrays (metres); faces: one [F, 3] array for all, or a list of one per mesh
+    (meshes of different topologies). Returns the PIL image (and saves it when `path` is given)."""
     meshes = [np.asarray(m, dtype=np.float64) for m in meshes]
-    # Orient faces outward once, from the first mesh's signed volume.
-    t = meshes[0][faces]
-    if np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() < 0:
-        faces = faces[:, ::-1]
+    per_mesh = isinstance(faces, (list, tuple)) and len(faces) == len(meshes) and np.asarray(faces[0]).ndim == 2
+    face_list = [np.asarray(f, dtype=np.int64) for f in faces] if per_mesh else \
+        [np.asarray(faces, dtype=np.int64)] * len(meshes)
+
+    def outward(f, m):
+        # Orient faces outward from the mesh's signed volume.
+        t = m[f]
+        return f[:, ::-1] if np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])).sum() < 0 else f
+
+    face_list = [outward(f, m) for f, m in zip(face_list, meshes)]
     rows = (len(meshes) + cols - 1) // cols
     ss = supersample
     cw, ch = cell[0] * ss, cell[1] * ss
@@ -61,6 +67,7 @@ def contact_sheet(meshes, faces, labels=None, cols=8, cell=(240, 300), path=None
         wf = np.ptp(v[:, 0]) / (np.ptp(v[:, 0]) + np.ptp(v[:, 1]))
         split = x0 + cw * wf
         base_y = y0 + ch / 2 - 6 * ss
+        faces = face_list[k]
         _draw_view(draw, v, faces, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
                    (x0 + cw * wf / 2, base_y), scale, (205, 170, 140), np.array([0, -1.0, 0]))
         _draw_view(draw, v, faces, np.array([0, -1.0, 0]), np.array([-1.0, 0, 0]),
@@ -81,3 +88,36 @@ def _font(size):
         return ImageFont.load_default(size=size)
     except TypeError:  # pillow < 10.1 has no sized default font
         return ImageFont.load_default()
+
+
+def main(argv=None) -> None:
+    """Renders OBJ files side by side on one scale (Z up, front -Y, as the kit's files):
+
+        python -m npt_train.kit.render a.obj b.obj --labels "pose" "result" -o sheet.png
+    """
+    import argparse
+    from pathlib import Path
+
+    from ..round_trip import load_obj_points
+
+    p = argparse.ArgumentParser(description=main.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("meshes", nargs="+", type=Path)
+    p.add_argument("--labels", nargs="+")
+    p.add_argument("--title")
+    p.add_argument("-o", "--output", type=Path, required=True)
+    a = p.parse_args(argv)
+    verts, faces = [], []
+    for path in a.meshes:
+        verts.append(load_obj_points(path))
+        f = []
+        for line in path.read_text().splitlines():
+            if line.startswith("f "):
+                idx = [int(t.split("/")[0]) - 1 for t in line.split()[1:]]
+                f.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
+        faces.append(np.asarray(f))
+    contact_sheet(verts, faces, labels=a.labels, cols=len(verts), path=a.output, title=a.title)
+    print(f"wrote {a.output}")
+
+
+if __name__ == "__main__":
+    main()

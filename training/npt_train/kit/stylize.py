@@ -88,3 +88,43 @@ class Stylizer:
         blended_o = torch.einsum("vj,bjx->bvx", w, offset)
         out = (blended_s @ rest[..., None])[..., 0] + blended_o
         return out.float(), new_heads
+
+
+def main(argv=None) -> None:
+    """Writes one stylized kit body as OBJ (kit frame: Z up, metres, facing -Y), e.g. the stylized sample:
+
+        python -m npt_train.kit.stylize --identity 16 --head 1.6 --arms 0.8 --legs 0.8 -o stylized.obj
+    """
+    import argparse
+    from pathlib import Path
+
+    from .body import BodyKit
+
+    p = argparse.ArgumentParser(description=main.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--kit", default="assets/kit/anny_kit.safetensors")
+    p.add_argument("--identity", type=int, required=True)
+    p.add_argument("--head", type=float, default=1.0, help="head scale (along and across)")
+    p.add_argument("--arms", type=float, default=1.0, help="arm length and girth scale")
+    p.add_argument("--legs", type=float, default=1.0, help="leg length and girth scale")
+    p.add_argument("--torso", type=float, default=1.0, help="torso girth scale")
+    p.add_argument("-o", "--output", type=Path, required=True)
+    a = p.parse_args(argv)
+    kit = BodyKit.load(a.kit)
+    st = Stylizer(kit)
+    s = torch.ones(1, kit.bone_count, 2)
+    s[:, st.head] = a.head
+    s[:, st.arms] = a.arms
+    s[:, st.legs] = a.legs
+    s[:, st.torso, 1] = a.torso
+    rest, _ = st.apply(torch.tensor([a.identity]), s)
+    v = rest[0].numpy()
+    lines = [f"# kit identity {a.identity} stylized by npt_train.kit.stylize: head x{a.head}, arms x{a.arms}, "
+             f"legs x{a.legs}, torso girth x{a.torso} (rest pose)"]
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v]
+    lines += [f"f {i + 1} {j + 1} {k + 1}" for i, j, k in kit.faces.tolist()]
+    a.output.write_text("\n".join(lines) + "\n")
+    print(f"{a.output}: {len(v)} vertices, {kit.faces.shape[0]} triangles")
+
+
+if __name__ == "__main__":
+    main()
