@@ -3,10 +3,8 @@
 //! machines whose only adapter is a software one; `gpu`, `cpu` and `reference` name one engine.
 
 use crate::backend::{BackendKind, RuntimeError};
-use crate::fallback::Notice;
-use glam::Vec3;
+use crate::fallback::{CorrFallbackToCpu, Notice};
 use npt_core::corr::{CorrBackend, CorrNetwork, CorrReference, CorrWeights};
-use npt_core::BackendError;
 use npt_cpu::{CpuCorrEngine, CpuOptions};
 use npt_gpu::{EngineOptions, GpuContext, GpuCorrEngine};
 use std::path::Path;
@@ -20,7 +18,7 @@ pub fn load_corr_weights(path: &Path) -> Result<CorrWeights, RuntimeError> {
     })
 }
 
-fn cpu(network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {
+pub(crate) fn cpu(network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {
     Ok(Box::new(
         CpuCorrEngine::new(network, CpuOptions::default()).map_err(RuntimeError::Cpu)?,
     ))
@@ -58,73 +56,11 @@ pub fn open_corr_backend(
     }
 }
 
-/// `auto` on a real GPU: a device failure mid-job moves the job (and every later one) to the
-/// native CPU engine; input errors are returned as they are.
-struct CorrFallbackToCpu {
-    gpu: Option<Box<dyn CorrBackend + Send>>,
-    cpu: Option<Box<dyn CorrBackend + Send>>,
-    network: CorrNetwork,
-    notice: Option<Notice>,
-    reason: Option<String>,
-}
-
-impl CorrFallbackToCpu {
-    fn new(
-        gpu: Box<dyn CorrBackend + Send>,
-        network: &CorrNetwork,
-        notice: Option<Notice>,
-    ) -> Self {
-        Self {
-            gpu: Some(gpu),
-            cpu: None,
-            network: network.clone(),
-            notice,
-            reason: None,
-        }
-    }
-
-    fn leave_gpu(&mut self, error: String) -> Result<(), BackendError> {
-        let gpu = self.gpu.take().map(|g| g.describe()).unwrap_or_default();
-        let cpu = cpu(&self.network).map_err(|e| {
-            BackendError::Device(format!("{error}; the CPU fallback failed too: {e}"))
-        })?;
-        let message = format!("{gpu} failed ({error}); continuing on {}", cpu.describe());
-        if let Some(n) = &self.notice {
-            n(&message);
-        }
-        self.reason = Some(error);
-        self.cpu = Some(cpu);
-        Ok(())
-    }
-}
-
-impl CorrBackend for CorrFallbackToCpu {
-    fn describe(&self) -> String {
-        match (&self.gpu, &self.cpu, &self.reason) {
-            (Some(g), _, _) => g.describe(),
-            (None, Some(c), Some(r)) => format!("{} (after a GPU failure: {r})", c.describe()),
-            (None, Some(c), None) => c.describe(),
-            (None, None, _) => "no backend".into(),
-        }
-    }
-
-    fn canonical(&mut self, meshes: &[&[Vec3]]) -> Result<Vec<Vec<Vec3>>, BackendError> {
-        if let Some(gpu) = &mut self.gpu {
-            match gpu.canonical(meshes) {
-                Err(BackendError::Device(e)) => self.leave_gpu(e)?,
-                other => return other,
-            }
-        }
-        match &mut self.cpu {
-            Some(cpu) => cpu.canonical(meshes),
-            None => Err(BackendError::Device("no backend is open".into())),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec3;
+    use npt_core::BackendError;
     use npt_core::resample::body_cloud as cloud;
     use npt_core::testing::corr_parity::awkward;
     use std::sync::{Arc, Mutex};

@@ -1,26 +1,75 @@
 //! `auto` on a real GPU: when the device fails mid-job (out of memory, a lost device, a validation
-//! error), the job goes on on the native CPU backend instead of stopping.
+//! error), the job goes on on the native CPU engine instead of stopping. One implementation for
+//! both networks ([`Backend`] for pose transfer, [`CorrBackend`] for correspondence).
 
+use crate::backend::RuntimeError;
+use npt_core::corr::{CorrBackend, CorrNetwork};
 use npt_core::{Backend, BackendError, Network};
 
 /// Called once, with a sentence for the user, when a job moves to the CPU.
 pub type Notice = Box<dyn Fn(&str) + Send>;
 
-pub struct FallbackToCpu {
-    gpu: Option<Box<dyn Backend + Send>>,
-    cpu: Option<Box<dyn Backend + Send>>,
-    network: Network,
+/// An engine that can say what it is (both network traits can).
+pub trait Engine {
+    fn describe(&self) -> String;
+}
+
+impl Engine for dyn Backend + Send {
+    fn describe(&self) -> String {
+        Backend::describe(self)
+    }
+}
+
+impl Engine for dyn CorrBackend + Send {
+    fn describe(&self) -> String {
+        CorrBackend::describe(self)
+    }
+}
+
+/// Opens the CPU engine when the GPU is left.
+type OpenCpu<E> = Box<dyn Fn() -> Result<Box<E>, RuntimeError> + Send>;
+
+/// A GPU engine that hands its job, and every later one, to the CPU engine on a device failure;
+/// input errors are returned as they are (bad input fails the same way everywhere).
+pub struct Fallback<E: ?Sized + Engine> {
+    gpu: Option<Box<E>>,
+    cpu: Option<Box<E>>,
+    open_cpu: OpenCpu<E>,
     notice: Option<Notice>,
     /// Why the GPU was left (shown by `describe`).
     reason: Option<String>,
 }
 
+/// The pose-transfer network's fallback.
+pub type FallbackToCpu = Fallback<dyn Backend + Send>;
+
+/// The correspondence network's fallback.
+pub type CorrFallbackToCpu = Fallback<dyn CorrBackend + Send>;
+
 impl FallbackToCpu {
     pub fn new(gpu: Box<dyn Backend + Send>, network: &Network, notice: Option<Notice>) -> Self {
+        let network = network.clone();
+        Fallback::with_cpu(gpu, Box::new(move || crate::backend::cpu(&network)), notice)
+    }
+}
+
+impl CorrFallbackToCpu {
+    pub fn new(
+        gpu: Box<dyn CorrBackend + Send>,
+        network: &CorrNetwork,
+        notice: Option<Notice>,
+    ) -> Self {
+        let network = network.clone();
+        Fallback::with_cpu(gpu, Box::new(move || crate::corr::cpu(&network)), notice)
+    }
+}
+
+impl<E: ?Sized + Engine> Fallback<E> {
+    fn with_cpu(gpu: Box<E>, open_cpu: OpenCpu<E>, notice: Option<Notice>) -> Self {
         Self {
             gpu: Some(gpu),
             cpu: None,
-            network: network.clone(),
+            open_cpu,
             notice,
             reason: None,
         }
@@ -28,7 +77,7 @@ impl FallbackToCpu {
 
     fn leave_gpu(&mut self, error: String) -> Result<(), BackendError> {
         let gpu = self.gpu.take().map(|g| g.describe()).unwrap_or_default();
-        let cpu = super::backend::cpu(&self.network).map_err(|e| {
+        let cpu = (self.open_cpu)().map_err(|e| {
             BackendError::Device(format!("{error}; the CPU fallback failed too: {e}"))
         })?;
         let message = format!("{gpu} failed ({error}); continuing on {}", cpu.describe());
@@ -39,10 +88,8 @@ impl FallbackToCpu {
         self.cpu = Some(cpu);
         Ok(())
     }
-}
 
-impl Backend for FallbackToCpu {
-    fn describe(&self) -> String {
+    fn describe_engine(&self) -> String {
         match (&self.gpu, &self.cpu, &self.reason) {
             (Some(g), _, _) => g.describe(),
             (None, Some(c), Some(r)) => format!("{} (after a GPU failure: {r})", c.describe()),
@@ -51,22 +98,43 @@ impl Backend for FallbackToCpu {
         }
     }
 
-    fn forward(
+    /// Runs `job` on the GPU, or on the CPU once a device failure has moved the work there.
+    fn run<T>(
         &mut self,
-        identity: &[glam::Vec3],
-        poses: &[&[glam::Vec3]],
-    ) -> Result<Vec<Vec<glam::Vec3>>, BackendError> {
+        mut job: impl FnMut(&mut E) -> Result<T, BackendError>,
+    ) -> Result<T, BackendError> {
         if let Some(gpu) = &mut self.gpu {
-            match gpu.forward(identity, poses) {
-                // Bad input fails the same way everywhere: only device failures move the job.
+            match job(gpu) {
                 Err(BackendError::Device(e)) => self.leave_gpu(e)?,
                 other => return other,
             }
         }
         match &mut self.cpu {
-            Some(cpu) => cpu.forward(identity, poses),
+            Some(cpu) => job(cpu),
             None => Err(BackendError::Device("no backend is open".into())),
         }
+    }
+
+    /// The engine that runs now.
+    fn current(&mut self) -> Option<&mut E> {
+        match (&mut self.gpu, &mut self.cpu) {
+            (Some(b), _) | (None, Some(b)) => Some(b),
+            (None, None) => None,
+        }
+    }
+}
+
+impl Backend for FallbackToCpu {
+    fn describe(&self) -> String {
+        self.describe_engine()
+    }
+
+    fn forward(
+        &mut self,
+        identity: &[glam::Vec3],
+        poses: &[&[glam::Vec3]],
+    ) -> Result<Vec<Vec<glam::Vec3>>, BackendError> {
+        self.run(|b| b.forward(identity, poses))
     }
 
     fn kernel_profile(
@@ -74,10 +142,23 @@ impl Backend for FallbackToCpu {
         identity: &[glam::Vec3],
         poses: &[&[glam::Vec3]],
     ) -> Result<Option<Vec<(&'static str, f64)>>, BackendError> {
-        match (&mut self.gpu, &mut self.cpu) {
-            (Some(b), _) | (None, Some(b)) => b.kernel_profile(identity, poses),
-            (None, None) => Ok(None),
+        match self.current() {
+            Some(b) => b.kernel_profile(identity, poses),
+            None => Ok(None),
         }
+    }
+}
+
+impl CorrBackend for CorrFallbackToCpu {
+    fn describe(&self) -> String {
+        self.describe_engine()
+    }
+
+    fn canonical(
+        &mut self,
+        meshes: &[&[glam::Vec3]],
+    ) -> Result<Vec<Vec<glam::Vec3>>, BackendError> {
+        self.run(|b| b.canonical(meshes))
     }
 }
 
