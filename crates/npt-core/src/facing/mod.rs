@@ -5,6 +5,10 @@
 //! horizontal directions, so each mesh is turned by quarter turns about the up axis into the
 //! network's front before the network runs, and the result is turned back.
 
+mod shape;
+
+pub use shape::{facing_from_shape, ShapeFacing};
+
 use crate::backend::{Backend, BackendError};
 use crate::metrics::edge_distortion;
 use crate::transfer::{finite_in_network, Placement, TransferOptions};
