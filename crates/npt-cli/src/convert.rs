@@ -9,7 +9,8 @@ use glam::Vec3;
 use npt_core::correspondence::Correspondence;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{
-    extension_of, save_mesh_with, sync_parent, temporary_sibling, write_atomic, Compression, Mesh,
+    extension_of, moved_aside_sibling, save_mesh_with, sync_parent, temporary_sibling, write_atomic,
+    Compression, Mesh,
     PoseSequence,
 };
 use npt_core::transfer::{output_mesh, UpAxis};
@@ -379,16 +380,11 @@ impl Converter {
 
 /// Renames folder `new` to `dir`, replacing what `dir` holds (moved aside first, removed after).
 /// Folders cannot be swapped in one rename: between the two renames `dir` is absent for an
-/// instant, and a process killed just then leaves the previous output whole in `.NAME.old-PID`
-/// beside it (never a half-written `dir`: the new one only arrives complete).
+/// instant, and a process killed just then leaves the previous output whole in
+/// `.NAME.old-HOST-PID` beside it (never a half-written `dir`: the new one only arrives complete);
+/// the next run puts it back (`npt_core::mesh::temporaries::clean_stale_leftovers`).
 fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
-    let old = dir.with_file_name(format!(
-        ".{}.old-{}",
-        dir.file_name()
-            .map(|n| n.to_string_lossy())
-            .unwrap_or_default(),
-        std::process::id()
-    ));
+    let old = moved_aside_sibling(dir);
     let had_old = dir.exists();
     if had_old {
         std::fs::rename(dir, &old)

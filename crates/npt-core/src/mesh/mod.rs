@@ -5,6 +5,7 @@ pub mod gltf;
 pub mod material;
 mod obj;
 mod sequence;
+pub mod temporaries;
 mod validate;
 mod weld;
 
@@ -15,6 +16,7 @@ pub use gltf::{load_gltf, Compression};
 pub use material::{Image, Material, MaterialGroup, Surface};
 pub use obj::{load_obj, parse_obj, save_obj, to_obj_string};
 pub use sequence::{load_pose_sequence, PoseSequence, SequenceOptions};
+pub use temporaries::{moved_aside_sibling, temporary_sibling};
 pub use validate::{validate_points, MIN_VERTICES};
 pub use weld::Welded;
 
@@ -207,15 +209,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MeshError> {
     }
     sync_parent(path);
     Ok(())
-}
-
-/// `.NAME.tmp-PID` beside `path`: hidden, and unique per process so parallel shards never share it.
-pub fn temporary_sibling(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// Makes a rename in `path`'s folder durable. Best effort: only Unix can open a folder to sync it.
