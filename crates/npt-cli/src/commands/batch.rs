@@ -1,5 +1,6 @@
 //! `npt batch`: one identity onto many pose sources (files, folders, globs, animations).
 
+use super::shard::{self, Shard, ShardArg};
 use crate::convert::{Converter, JobArgs, Layout, Route};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -20,25 +21,41 @@ use std::time::Instant;
 /// job goes (`"complete": false` and `pending` items until it ends), so a job killed by a time
 /// limit still says what it finished. Exit status: 0
 /// when every item succeeded or was skipped, 1 when any failed (or the job could not start).
+///
+/// On a cluster, `--shard auto` runs the share of one Slurm array task or Kubernetes Indexed Job
+/// pod, and `--merge` joins the shards' summaries into one report (docs/CLUSTER.md).
 #[derive(clap::Args, Debug)]
 #[command(after_help = "Examples:
   npt batch --identity me.obj --poses poses/ -o out/
   npt batch --identity me.glb --poses 'captures/*.glb' --format glb -o out/ --fps 24
   npt batch --identity me.obj --poses poses/ -o out/ --shard 3/16     # one of 16 machines
+  npt batch --identity me.obj --poses poses/ -o out/ --shard auto     # in a Slurm array job
+  npt batch --identity me.obj --poses poses/ -o out/ --shard auto --shards 16   # Kubernetes
+  npt batch --merge out/npt-batch-summary-shard-*-of-16.json          # then: one report
 Sharding: items are sorted by path and shard I of N (0 <= I < N) takes every N-th one, starting at
-I, so N machines (a Slurm array with --shard $SLURM_ARRAY_TASK_ID/N, a Kubernetes indexed Job with
---shard $JOB_COMPLETION_INDEX/N) split a job without talking to each other.")]
+I, so N machines split a job without talking to each other. `--shard auto` takes I and N from
+the scheduler and prints which it used:
+  Slurm array job: I = SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN, N = SLURM_ARRAY_TASK_COUNT.
+    The array must be contiguous (--array=0-15 or 1-16; a step or a list would leave shards
+    nobody runs, and is refused). With --shards N and an array that is not N contiguous tasks
+    (a rerun of chosen shards: --array=3,7 --shards 16), each array ID is the shard index itself.
+  Kubernetes Indexed Job: I = JOB_COMPLETION_INDEX, N = --shards (required: Kubernetes does not
+    export the Job's completions).
+Merging: --merge checks the summaries are shards of one job (identity, item list, item and shard
+counts, each index once, no item twice), sums them into one summary (--summary, else -o
+OUTDIR/npt-batch-summary.json, else beside the first summary) and exits 1 when a shard is missing
+or incomplete (`complete: false`) or any item failed.")]
 pub struct Args {
     /// Identity mesh (.obj, .gltf, .glb).
-    #[arg(long)]
-    pub identity: PathBuf,
+    #[arg(long, required_unless_present = "merge")]
+    pub identity: Option<PathBuf>,
     /// Pose sources: files, folders (their mesh files: .obj, .gltf, .glb) or glob patterns
     /// ('poses/walk_*'; like folders, they take mesh files only).
-    #[arg(long, num_args = 1.., required = true)]
+    #[arg(long, num_args = 1.., required_unless_present = "merge")]
     pub poses: Vec<PathBuf>,
-    /// Output folder (created).
-    #[arg(short, long)]
-    pub output: PathBuf,
+    /// Output folder (created). With --merge: where the merged summary goes.
+    #[arg(short, long, required_unless_present = "merge")]
+    pub output: Option<PathBuf>,
     /// Output file type.
     #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
     pub format: String,
@@ -52,31 +69,28 @@ pub struct Args {
     /// For animations: one file per frame in a folder instead of one animated file.
     #[arg(long)]
     pub split: bool,
-    /// Run shard I of N (0-based): every N-th item starting at I, after sorting by path.
-    #[arg(long, value_parser = parse_shard)]
-    pub shard: Option<(usize, usize)>,
-    /// Where the JSON summary goes (default: OUTDIR/npt-batch-summary[-shard-I-of-N].json).
+    /// Run shard I of N (0-based): every N-th item starting at I, after sorting by path; `auto`:
+    /// I and N from a Slurm array job or a Kubernetes Indexed Job (see below).
+    #[arg(long, value_name = "I/N|auto", value_parser = shard::parse_shard_arg)]
+    pub shard: Option<ShardArg>,
+    /// The number of shards, for `--shard auto` where the scheduler does not say it (Kubernetes)
+    /// or the array is not the whole job (Slurm).
+    #[arg(long, value_name = "N", requires = "shard", value_parser = shard::parse_count)]
+    pub shards: Option<usize>,
+    /// Merge these shard summaries (npt-batch-summary-shard-I-of-N.json) into one report instead
+    /// of running anything.
+    #[arg(long, value_name = "SUMMARY", num_args = 1.., conflicts_with_all = ["identity", "poses", "shard"])]
+    pub merge: Vec<PathBuf>,
+    /// Where the JSON summary goes (default: OUTDIR/npt-batch-summary[-shard-I-of-N].json; with
+    /// --merge, OUTDIR/npt-batch-summary.json with OUTDIR from -o or the first summary's folder).
     #[arg(long)]
     pub summary: Option<PathBuf>,
     #[command(flatten)]
     pub job: JobArgs,
 }
 
-fn parse_shard(s: &str) -> Result<(usize, usize), String> {
-    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 0/4")?;
-    let i: usize = i
-        .trim()
-        .parse()
-        .map_err(|_| format!("{i:?} is not a number"))?;
-    let n: usize = n
-        .trim()
-        .parse()
-        .map_err(|_| format!("{n:?} is not a number"))?;
-    if n == 0 || i >= n {
-        return Err(format!("shard {i}/{n}: need 0 <= I < N"));
-    }
-    Ok((i, n))
-}
+/// The summary of an unsharded job, and of a merge.
+pub const SUMMARY_NAME: &str = "npt-batch-summary.json";
 
 const MESH_EXTENSIONS: [&str; 3] = ["obj", "gltf", "glb"];
 
@@ -95,7 +109,7 @@ pub struct Source {
 
 /// A sub-folder that `--recursive` could not list: reported in the summary, and the job fails,
 /// but the rest of the job runs.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Unlisted {
     pub folder: PathBuf,
     pub error: String,
@@ -318,6 +332,11 @@ const SUMMARY_EVERY_S: f64 = 5.0;
 struct Summary<'a> {
     identity: &'a Path,
     shard: Option<String>,
+    /// How `--shard auto` found the shard (which scheduler, which variables).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shard_from: Option<&'a str>,
+    /// Of the whole job's sorted inputs: shards of one job agree (`--merge` checks it).
+    items_fingerprint: &'a str,
     /// Items of the whole job, before sharding.
     items_total: usize,
     ok: usize,
@@ -336,9 +355,10 @@ struct Summary<'a> {
     items: Vec<ItemReport>,
 }
 
-#[derive(serde::Serialize)]
+/// One item in a summary; `--merge` reads these back (`shard::ShardSummary`).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 #[serde(tag = "status", rename_all = "lowercase")]
-enum ItemReport {
+pub(crate) enum ItemReport {
     Ok {
         input: PathBuf,
         frames: usize,
@@ -347,9 +367,9 @@ enum ItemReport {
         /// Bytes written for this item (all of its files).
         bytes: u64,
         /// How the identity's vertices were found on the pose mesh (`Route::describe`).
-        correspondence: &'static str,
-        identity_facing: &'static str,
-        pose_facing: &'static str,
+        correspondence: String,
+        identity_facing: String,
+        pose_facing: String,
         /// Of the first result against the identity mesh; `implausible` above the warning level.
         edge_distortion: Option<f64>,
         implausible: bool,
@@ -358,7 +378,7 @@ enum ItemReport {
         input: PathBuf,
         seconds: f64,
         outputs: Vec<PathBuf>,
-        reason: &'static str,
+        reason: String,
     },
     Failed {
         input: PathBuf,
@@ -387,9 +407,9 @@ impl ItemReport {
                 seconds: *seconds,
                 bytes: crate::convert::bytes_of(written),
                 outputs: written.clone(),
-                correspondence: placed.route.describe(),
-                identity_facing: placed.identity_facing.name(),
-                pose_facing: placed.pose_facing.name(),
+                correspondence: placed.route.describe().into(),
+                identity_facing: placed.identity_facing.name().into(),
+                pose_facing: placed.pose_facing.name().into(),
                 edge_distortion: placed.edge_distortion,
                 implausible: placed
                     .edge_distortion
@@ -399,7 +419,7 @@ impl ItemReport {
                 input,
                 seconds: *seconds,
                 outputs: vec![item.layout.key()],
-                reason: "output exists (use --overwrite)",
+                reason: "output exists (use --overwrite)".into(),
             },
             Some((Outcome::Failed(e), seconds)) => ItemReport::Failed {
                 input,
@@ -407,6 +427,23 @@ impl ItemReport {
                 error: format!("{e:#}"),
             },
             None => ItemReport::Pending { input },
+        }
+    }
+
+    pub(crate) fn input(&self) -> &Path {
+        match self {
+            ItemReport::Ok { input, .. }
+            | ItemReport::Skipped { input, .. }
+            | ItemReport::Failed { input, .. }
+            | ItemReport::Pending { input } => input,
+        }
+    }
+
+    /// Bytes written for this item (0 unless ok).
+    pub(crate) fn bytes(&self) -> u64 {
+        match self {
+            ItemReport::Ok { bytes, .. } => *bytes,
+            _ => 0,
         }
     }
 }
@@ -445,17 +482,22 @@ fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
 
 /// Every input of the whole job with its output layout (mirroring sub-folders), the inputs each
 /// output clashes with, and which of them this shard takes.
-fn plan_items(a: &Args, sources: Vec<Source>) -> (Vec<Item>, Vec<(usize, Vec<usize>)>) {
+fn plan_items(
+    a: &Args,
+    output: &Path,
+    shard: Option<Shard>,
+    sources: Vec<Source>,
+) -> (Vec<Item>, Vec<(usize, Vec<usize>)>) {
     let all: Vec<Item> = sources
         .into_iter()
         .map(|s| {
             let layout = if a.split {
                 Layout::Split {
-                    dir: a.output.join(&s.name),
+                    dir: output.join(&s.name),
                     ext: a.format.clone(),
                 }
             } else {
-                let mut file = a.output.join(&s.name).into_os_string();
+                let mut file = output.join(&s.name).into_os_string();
                 file.push(format!(".{}", a.format));
                 Layout::File(file.into())
             };
@@ -469,7 +511,7 @@ fn plan_items(a: &Args, sources: Vec<Source>) -> (Vec<Item>, Vec<(usize, Vec<usi
     let mine = output_clashes(&all)
         .into_iter()
         .enumerate()
-        .filter(|(k, _)| a.shard.is_none_or(|(i, n)| k % n == i))
+        .filter(|(k, _)| shard.is_none_or(|s| k % s.count == s.index))
         .collect();
     (all, mine)
 }
@@ -478,6 +520,12 @@ fn plan_items(a: &Args, sources: Vec<Source>) -> (Vec<Item>, Vec<(usize, Vec<usi
 /// items waiting to share a network batch.
 struct Job<'a> {
     args: &'a Args,
+    identity: &'a Path,
+    output: &'a Path,
+    shard: Option<Shard>,
+    /// `--shard auto`'s account of where the shard came from.
+    shard_from: Option<String>,
+    fingerprint: String,
     conv: Converter,
     /// Every item of the whole job (clash messages name other shards' inputs too).
     all: &'a [Item],
@@ -652,11 +700,10 @@ impl Job<'_> {
     }
 
     fn summary_path(&self) -> PathBuf {
-        let a = self.args;
-        a.summary.clone().unwrap_or_else(|| {
-            a.output.join(match a.shard {
-                Some((i, n)) => format!("npt-batch-summary-shard-{i}-of-{n}.json"),
-                None => "npt-batch-summary.json".into(),
+        self.args.summary.clone().unwrap_or_else(|| {
+            self.output.join(match self.shard {
+                Some(s) => format!("npt-batch-summary-shard-{}-of-{}.json", s.index, s.count),
+                None => SUMMARY_NAME.into(),
             })
         })
     }
@@ -664,7 +711,6 @@ impl Job<'_> {
     /// Writes the summary as it stands (atomically: a reader never sees half a file); returns
     /// the counts of ok, skipped and failed items and the bytes written.
     fn write_summary(&self) -> Result<(usize, usize, usize, u64)> {
-        let a = self.args;
         let report: Vec<ItemReport> = self
             .mine
             .iter()
@@ -676,16 +722,12 @@ impl Job<'_> {
         let skipped = count(|r| matches!(r, ItemReport::Skipped { .. }));
         let failed = count(|r| matches!(r, ItemReport::Failed { .. }));
         let pending = count(|r| matches!(r, ItemReport::Pending { .. }));
-        let output_bytes: u64 = report
-            .iter()
-            .map(|r| match r {
-                ItemReport::Ok { bytes, .. } => *bytes,
-                _ => 0,
-            })
-            .sum();
+        let output_bytes: u64 = report.iter().map(ItemReport::bytes).sum();
         let summary = Summary {
-            identity: &a.identity,
-            shard: a.shard.map(|(i, n)| format!("{i}/{n}")),
+            identity: self.identity,
+            shard: self.shard.map(|s| s.to_string()),
+            shard_from: self.shard_from.as_deref(),
+            items_fingerprint: &self.fingerprint,
             items_total: self.total,
             ok,
             skipped,
@@ -719,6 +761,24 @@ impl Job<'_> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if !a.merge.is_empty() {
+        let out = a
+            .summary
+            .clone()
+            .or_else(|| a.output.as_ref().map(|o| o.join(SUMMARY_NAME)));
+        return shard::merge(&a.merge, out.as_deref());
+    }
+    // clap requires both unless --merge; no unwrap all the same.
+    let (Some(identity), Some(output)) = (a.identity.as_deref(), a.output.as_deref()) else {
+        bail!("--identity and --output are required (or --merge)");
+    };
+    let (shard, shard_from) = match shard::resolve(a.shard, a.shards, &|k| std::env::var(k).ok())? {
+        Some((s, from)) => (Some(s), from),
+        None => (None, None),
+    };
+    if let (Some(s), Some(from)) = (shard, &shard_from) {
+        eprintln!("shard {s} {from}");
+    }
     let Collected { sources, unlisted } = collect_sources(&a.poses, a.recursive)?;
     if sources.is_empty() {
         bail!("no pose sources given");
@@ -731,17 +791,18 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let total = sources.len();
-    let (all, mine) = plan_items(&a, sources);
-    std::fs::create_dir_all(&a.output)
-        .with_context(|| format!("cannot create {}", a.output.display()))?;
-    let (conv, model) = Converter::open(&a.job, &a.identity)?;
+    let fingerprint = shard::fingerprint(sources.iter().map(|s| s.path.as_path()));
+    let (all, mine) = plan_items(&a, output, shard, sources);
+    std::fs::create_dir_all(output)
+        .with_context(|| format!("cannot create {}", output.display()))?;
+    let (conv, model) = Converter::open(&a.job, identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",
         mine.len(),
-        a.shard
-            .map(|(i, n)| format!(" (shard {i}/{n} of {total})"))
+        shard
+            .map(|s| format!(" (shard {s} of {total})"))
             .unwrap_or_default(),
-        a.identity.display(),
+        identity.display(),
         conv.backend_description()
     );
     let bar = ProgressBar::new(mine.len() as u64).with_style(
@@ -751,6 +812,11 @@ pub fn run(a: Args) -> Result<()> {
     let n = mine.len();
     let mut job = Job {
         args: &a,
+        identity,
+        output,
+        shard,
+        shard_from,
+        fingerprint,
         conv,
         all: &all,
         unlisted: &unlisted,
@@ -844,10 +910,40 @@ mod tests {
     }
 
     #[test]
-    fn shards_parse_and_reject_nonsense() {
-        assert_eq!(parse_shard("2/5"), Ok((2, 5)));
-        assert!(parse_shard("5/5").is_err());
-        assert!(parse_shard("1/0").is_err());
-        assert!(parse_shard("x").is_err());
+    fn a_summary_reads_back_as_a_shard_summary() {
+        // `--merge` reads what `write_summary` writes: the two structs must stay in step.
+        let items = vec![
+            ItemReport::Skipped {
+                input: "p0.obj".into(),
+                seconds: 0.0,
+                outputs: vec!["out/p0.glb".into()],
+                reason: "output exists (use --overwrite)".into(),
+            },
+            ItemReport::Pending {
+                input: "p2.obj".into(),
+            },
+        ];
+        let s = Summary {
+            identity: Path::new("me.obj"),
+            shard: Some("0/2".into()),
+            shard_from: Some("from Slurm (SLURM_ARRAY_TASK_ID=0)"),
+            items_fingerprint: "0123456789abcdef",
+            items_total: 3,
+            ok: 0,
+            skipped: 1,
+            failed: 0,
+            pending: 1,
+            complete: false,
+            output_bytes: 0,
+            model: "m",
+            backend: "cpu".into(),
+            unlisted_folders: &[],
+            items,
+        };
+        let back: shard::ShardSummary =
+            serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
+        let m = shard::merge_summaries(vec![("s0.json".into(), back)]).unwrap();
+        assert_eq!((m.skipped, m.pending, m.missing_items), (1, 1, 1));
+        assert!(!m.complete);
     }
 }

@@ -3,6 +3,7 @@ pub mod bench;
 pub mod eval;
 pub mod info;
 pub mod kit;
+pub mod shard;
 pub mod transfer;
 
 /// `npt adapters`: every adapter wgpu sees, best first.

@@ -80,7 +80,7 @@ pub fn facing_from_shape(
     }
     let mut centres = [Vec3::ZERO; 4];
     for (k, (sum, area)) in sums.iter().enumerate() {
-        if !(*area > 0.0) {
+        if area.is_nan() || *area <= 0.0 {
             return None;
         }
         centres[k] = *sum / *area;
