@@ -402,3 +402,32 @@ fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+/// Cleans what killed runs on this machine left in `folders` (temporaries of dead processes; a
+/// folder output they had moved aside comes back when its replacement never arrived), before
+/// anything checks which outputs exist, and says what it did on stderr. Another host's files and
+/// a live job's are left alone (`npt_core::mesh::temporaries`).
+pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
+    let mut folders: Vec<PathBuf> = folders
+        .into_iter()
+        .map(|f| if f.as_os_str().is_empty() { PathBuf::from(".") } else { f })
+        .collect();
+    folders.sort();
+    folders.dedup();
+    for dir in folders {
+        let done = npt_core::mesh::temporaries::clean_stale_leftovers(&dir);
+        for p in &done.removed {
+            eprintln!("removed {} (left by a process that is no longer running)", p.display());
+        }
+        for (from, to) in &done.restored {
+            eprintln!(
+                "restored {} from {} (a killed run had moved it aside)",
+                to.display(),
+                from.display()
+            );
+        }
+        for (p, e) in &done.failed {
+            eprintln!("warning: cannot clean up {}: {e}", p.display());
+        }
+    }
+}

@@ -240,3 +240,39 @@ fn jobs_that_would_do_nothing_exit_nonzero() {
     assert!(!o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("no benchmark pairs"), "{}", text(&o));
 }
+
+#[test]
+fn leftovers_of_killed_runs_are_cleaned_and_live_ones_kept() {
+    use npt_core::mesh::temporaries::host_tag;
+    let tmp = tmpdir("leftovers");
+    let dir = tmp.path();
+    let pose = dir.join("walk.obj");
+    kit_pose(22, "unseen:7", &pose);
+    let out = dir.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    // A process that has exited: its PID is free.
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    let host = host_tag();
+    let live = std::process::id();
+    let stale = out.join(format!(".walk.glb.tmp-{host}-{dead}"));
+    let running = out.join(format!(".walk.glb.tmp-{host}-{live}"));
+    let elsewhere = out.join(format!(".walk.glb.tmp-another-host-{dead}"));
+    // A folder output a killed run had moved aside before its replacement arrived: the only copy.
+    let aside = out.join(format!(".frames.old-{host}-{dead}"));
+    for f in [&stale, &running, &elsewhere] {
+        std::fs::write(f, b"partial").unwrap();
+    }
+    std::fs::create_dir(&aside).unwrap();
+    std::fs::write(aside.join("frame_00000.obj"), b"v 0 0 0\n").unwrap();
+    let o = batch(&[pose.to_str().unwrap()], &out, &["--backend", "cpu"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let said = text(&o);
+    assert!(!stale.exists(), "a dead process's temporary is removed: {said}");
+    assert!(said.contains("no longer running"), "{said}");
+    assert!(running.exists(), "a live job's temporary is kept");
+    assert!(elsewhere.exists(), "another machine's temporary is kept");
+    assert!(!aside.exists() && out.join("frames/frame_00000.obj").exists(), "restored: {said}");
+    assert!(out.join("walk.glb").is_file());
+}

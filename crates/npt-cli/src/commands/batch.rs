@@ -795,6 +795,11 @@ pub fn run(a: Args) -> Result<()> {
     let (all, mine) = plan_items(&a, output, shard, sources);
     std::fs::create_dir_all(output)
         .with_context(|| format!("cannot create {}", output.display()))?;
+    crate::convert::clean_leftovers(
+        all.iter()
+            .filter_map(|i| i.layout.key().parent().map(Path::to_path_buf))
+            .chain(std::iter::once(output.to_path_buf())),
+    );
     let (conv, model) = Converter::open(&a.job, identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",

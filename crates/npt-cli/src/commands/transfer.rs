@@ -65,6 +65,7 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         Layout::File(a.output.clone())
     };
+    crate::convert::clean_leftovers(layout.key().parent().map(std::path::Path::to_path_buf));
     let placed = done.describe();
     let warning = done.warning();
     let written = conv.write(done.frames, &seq, &layout)?;
