@@ -9,9 +9,8 @@ use glam::Vec3;
 use npt_core::correspondence::Correspondence;
 use npt_core::mesh::gltf::sequence_to_gltf_bytes;
 use npt_core::mesh::{
-    extension_of, moved_aside_sibling, save_mesh_with, sync_parent, temporary_sibling, write_atomic,
-    Compression, Mesh,
-    PoseSequence,
+    extension_of, moved_aside_sibling, save_mesh_with, sync_parent, temporary_sibling,
+    write_atomic, Compression, Mesh, PoseSequence,
 };
 use npt_core::transfer::{output_mesh, UpAxis};
 use npt_deform::refine::DEFAULT_SMOOTHING;
@@ -210,7 +209,12 @@ impl Converter {
             identity.triangles.clone(),
             settings,
         )
-        .with_context(|| format!("cannot set up the transfer onto {}", identity_path.display()))?;
+        .with_context(|| {
+            format!(
+                "cannot set up the transfer onto {}",
+                identity_path.display()
+            )
+        })?;
         let engines = Engines::new(
             backend,
             job.backend.backend,
@@ -410,14 +414,23 @@ fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
 pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
     let mut folders: Vec<PathBuf> = folders
         .into_iter()
-        .map(|f| if f.as_os_str().is_empty() { PathBuf::from(".") } else { f })
+        .map(|f| {
+            if f.as_os_str().is_empty() {
+                PathBuf::from(".")
+            } else {
+                f
+            }
+        })
         .collect();
     folders.sort();
     folders.dedup();
     for dir in folders {
         let done = npt_core::mesh::temporaries::clean_stale_leftovers(&dir);
         for p in &done.removed {
-            eprintln!("removed {} (left by a process that is no longer running)", p.display());
+            eprintln!(
+                "removed {} (left by a process that is no longer running)",
+                p.display()
+            );
         }
         for (from, to) in &done.restored {
             eprintln!(

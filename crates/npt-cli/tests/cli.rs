@@ -273,12 +273,17 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         assert!(g > 0.0 && g.is_finite());
         assert!((g - c).abs() <= 1e-3 * g, "{set}: gpu {g} vs cpu {c}");
         // The top level is the tools' default (network + refinement), the raw network beside it.
-        assert_eq!(cpu[format!("{set}_pmd_e4")], cpu["refined"][format!("{set}_pmd_e4")]);
+        assert_eq!(
+            cpu[format!("{set}_pmd_e4")],
+            cpu["refined"][format!("{set}_pmd_e4")]
+        );
         let raw = cpu["raw"][format!("{set}_pmd_e4")].as_f64().unwrap();
         assert!(raw > 0.0 && raw != c, "{set}: raw {raw} vs refined {c}");
         // The test's model is untrained, so only the routes that do not start from its result
         // must beat the no-op by far; the network-guess row only has to be there.
-        let guess = cpu["learned_network_guess"][format!("{set}_pmd_e4")].as_f64().unwrap();
+        let guess = cpu["learned_network_guess"][format!("{set}_pmd_e4")]
+            .as_f64()
+            .unwrap();
         assert!(guess.is_finite() && guess > 0.0, "{guess}");
         for row in ["learned", "shared_topology"] {
             let v = cpu[row][format!("{set}_pmd_e4")].as_f64().unwrap();

@@ -130,7 +130,10 @@ fn learned_correspondence_places_a_body_that_shares_nothing() {
         &out,
         &["--correspondence", "learned", "--facing", "+z"],
     ));
-    assert!(report.contains("learned (correspondence network)"), "{report}");
+    assert!(
+        report.contains("learned (correspondence network)"),
+        "{report}"
+    );
     assert!(
         report.contains("correspondence network") && report.contains("npt-corr.safetensors"),
         "the report names the correspondence network: {report}"

@@ -157,3 +157,36 @@ fn auto_keeps_the_convention_for_bodies_that_face_it() {
         );
     }
 }
+
+#[test]
+fn a_stylized_body_turned_sideways_is_found_by_its_shape() {
+    // The stylized sample (head x1.6, arms and legs x0.8, remeshed): not kit-proportioned, in its
+    // rest shape, so its feet say where it faces before any network runs.
+    let tmp = tmpdir("facing-stylized");
+    let dir = tmp.path();
+    let root = common::root();
+    let stylized = root.join("assets/samples/identity_stylized.obj");
+    let pose = root.join("assets/samples/pose.obj");
+    for (degrees, want) in [(90, "+x"), (180, "-z"), (270, "-x"), (0, "+z")] {
+        let identity = if degrees == 0 {
+            stylized.clone()
+        } else {
+            turned(&stylized, degrees, dir)
+        };
+        // The shape alone decides (no network call for the identity's facing)...
+        let m = load_mesh(&identity).unwrap();
+        let found = npt_core::facing::facing_from_shape(
+            &m.positions,
+            &m.triangles,
+            npt_core::transfer::UpAxis::Z,
+        )
+        .expect("a standing body is decided by its shape");
+        assert_eq!(found.facing.name(), want, "turned {degrees}: {found:?}");
+        // ... and the transfer uses it.
+        let report = transfer(&pose, &identity, &dir.join(format!("r{degrees}.obj")), &[]);
+        assert!(
+            report.contains(&format!("facing identity {want} ")),
+            "turned {degrees}: {report}"
+        );
+    }
+}

@@ -269,10 +269,16 @@ fn leftovers_of_killed_runs_are_cleaned_and_live_ones_kept() {
     let o = batch(&[pose.to_str().unwrap()], &out, &["--backend", "cpu"]);
     assert!(o.status.success(), "{}", text(&o));
     let said = text(&o);
-    assert!(!stale.exists(), "a dead process's temporary is removed: {said}");
+    assert!(
+        !stale.exists(),
+        "a dead process's temporary is removed: {said}"
+    );
     assert!(said.contains("no longer running"), "{said}");
     assert!(running.exists(), "a live job's temporary is kept");
     assert!(elsewhere.exists(), "another machine's temporary is kept");
-    assert!(!aside.exists() && out.join("frames/frame_00000.obj").exists(), "restored: {said}");
+    assert!(
+        !aside.exists() && out.join("frames/frame_00000.obj").exists(),
+        "restored: {said}"
+    );
     assert!(out.join("walk.glb").is_file());
 }

@@ -133,10 +133,20 @@ fn measurable(points: &[Vec3], what: &str) -> Result<(), BackendError> {
     }
 }
 
+/// How much better (least squares) a quarter turn must fit than the files' convention for
+/// [`pose_facing_by_order`] to turn the pose, as [`crate::facing::FACING_MARGIN`] on the network
+/// route. A body that is itself yawed by about 45 degrees fits two turns almost equally (the sample
+/// pose, kit unseen:7: 0.963 of the unturned cost for a quarter turn), and its yaw is part of the
+/// pose, not a turned file, so near-ties keep the convention. A file turned by a quarter turn fits
+/// its true turn far better than the convention's: kit poses of every set against a rest body fit
+/// their true turn at 0.54-0.92 of the next best turn (ten poses; only unseen:5 above 0.9).
+pub const ORDER_FACING_MARGIN: f64 = 0.9;
+
 /// The pose facing that, with vertex order as the correspondence, turns the pose mesh closest
 /// to the identity as `opts` places it (least squares over corresponding vertices, both centred):
 /// bodies of one template need no network to find how one is turned against the other, whatever
-/// their poses. `opts.pose_facing` is ignored.
+/// their poses. `opts.pose_facing` (the convention, or the facing given) is kept unless a turn
+/// fits better by [`ORDER_FACING_MARGIN`].
 pub fn pose_facing_by_order(identity: &[Vec3], pose: &[Vec3], opts: &TransferOptions) -> Facing {
     let id_net = Placement::new(identity, opts.identity_up, opts.scale)
         .facing(opts.identity_facing)
@@ -151,11 +161,13 @@ pub fn pose_facing_by_order(identity: &[Vec3], pose: &[Vec3], opts: &TransferOpt
             .map(|(a, b)| f64::from(a.distance_squared(*b)))
             .sum()
     };
+    let keep = cost(opts.pose_facing);
     Facing::ALL
         .into_iter()
         .map(|f| (cost(f), f))
         .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map_or(opts.identity_facing, |(_, f)| f)
+        .filter(|(c, _)| *c < ORDER_FACING_MARGIN * keep)
+        .map_or(opts.pose_facing, |(_, f)| f)
 }
 
 /// Neighbours whose points are blended into one target: a vertex of a denser identity falls
@@ -201,9 +213,9 @@ impl Matches {
                 .iter()
                 .zip(&self.weights)
                 .map(|(n, w)| {
-                    n.iter()
-                        .zip(w)
-                        .fold(Vec3::ZERO, |acc, (&i, &w)| acc + pose_points[i as usize] * w)
+                    n.iter().zip(w).fold(Vec3::ZERO, |acc, (&i, &w)| {
+                        acc + pose_points[i as usize] * w
+                    })
                 })
                 .collect(),
         )
@@ -234,7 +246,9 @@ pub fn match_joint(
     pose_canonical: &[Vec3],
     weight: f32,
 ) -> Option<Matches> {
-    if identity_points.len() != identity_canonical.len() || pose_points.len() != pose_canonical.len() {
+    if identity_points.len() != identity_canonical.len()
+        || pose_points.len() != pose_canonical.len()
+    {
         return None;
     }
     let joint = |p: &[Vec3], c: &[Vec3]| -> Vec<[f32; 6]> {
@@ -261,8 +275,11 @@ fn nearest_blend<const D: usize>(queries: &[[f32; D]], points: &[[f32; D]]) -> O
     let tree: ImmutableKdTree<f32, u32, D, 32> = ImmutableKdTree::new_from_slice(points);
     let k = NonZero::new(BLEND_NEIGHBOURS.min(points.len())).unwrap_or(NonZero::<usize>::MIN);
     let n = queries.len();
-    let (mut neighbours, mut weights, mut distance) =
-        (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut neighbours, mut weights, mut distance) = (
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+        Vec::with_capacity(n),
+    );
     for q in queries {
         let found = tree.nearest_n::<SquaredEuclidean>(q, k);
         distance.push(found.first().map_or(f32::INFINITY, |n| n.distance.sqrt()));
@@ -363,6 +380,18 @@ mod tests {
                 .collect();
             assert_eq!(pose_facing_by_order(&identity, &pose, &opts), f);
         }
+        // A shape that every quarter turn fits equally (points on the vertical axis) keeps the
+        // convention, whatever it is.
+        let pole: Vec<Vec3> = (0..40)
+            .map(|i| Vec3::new(0.0, 0.0, i as f32 * 0.04))
+            .collect();
+        for f in Facing::ALL {
+            let o = TransferOptions {
+                pose_facing: f,
+                ..opts
+            };
+            assert_eq!(pose_facing_by_order(&pole, &pole, &o), f);
+        }
     }
 
     #[test]
@@ -385,7 +414,10 @@ mod tests {
         // Another frame of the same pose mesh: the same blend, applied to its points.
         let moved: Vec<Vec3> = pp.iter().map(|p| *p + Vec3::X).collect();
         let t2 = m.targets(&moved).unwrap();
-        assert!(t2.iter().zip(&targets).all(|(a, b)| a.distance(*b + Vec3::X) < 1e-4));
+        assert!(t2
+            .iter()
+            .zip(&targets)
+            .all(|(a, b)| a.distance(*b + Vec3::X) < 1e-4));
         assert!(m.targets(&pp[1..]).is_none(), "another vertex count");
         let far = Matches {
             distance: vec![0.01, 0.04, 0.07],

@@ -30,6 +30,18 @@ pub const DEFAULT_SURE: f32 = 0.03;
 /// 115-138 (seen / unseen / wide): no steady gain.
 pub const DEFAULT_ROUNDS: usize = 0;
 
+/// Rotation transfer's options on the learned route: the widest neighbourhood (3 rings), which
+/// averages a learned correspondence's errors over more vertices. On the first 4 benchmark pairs
+/// per set with corr-v1 (`npt eval --limit 4 --no-density --no-refine --corr-rings R
+/// --corr-smoothing S`), PMD x1e-4 seen / unseen / wide: 2 rings 25.0 / 13.6 / 146, 3 rings
+/// 22.0 / 13.1 / 133 (smoothing 5; smoothing 0.5 was worse on seen at every ring count).
+pub fn rotation_options() -> RotationOptions {
+    RotationOptions {
+        rings: crate::rotation::MAX_RINGS,
+        ..RotationOptions::default()
+    }
+}
+
 /// Weight of the canonical coordinate against position in joint matching.
 pub const DEFAULT_JOINT_WEIGHT: f32 = 1.0;
 
@@ -89,12 +101,13 @@ impl PoseMatch {
     }
 }
 
-fn canonical_of(
-    corr: &mut dyn CorrBackend,
-    points: Vec<Vec3>,
-) -> Result<Vec<Vec3>, LearnedError> {
+fn canonical_of(corr: &mut dyn CorrBackend, points: Vec<Vec3>) -> Result<Vec<Vec3>, LearnedError> {
     let expected = points.len();
-    let out = corr.canonical(&[&points])?.into_iter().next().unwrap_or_default();
+    let out = corr
+        .canonical(&[&points])?
+        .into_iter()
+        .next()
+        .unwrap_or_default();
     if out.len() != expected {
         return Err(LearnedError::Output {
             got: out.len(),
@@ -139,7 +152,8 @@ impl LearnedTransfer {
         pose: &[Vec3],
         opts: &TransferOptions,
     ) -> Result<PoseMatch, LearnedError> {
-        let pose_canonical = canonical_of(corr, placed(pose, opts.pose_up, opts, opts.pose_facing))?;
+        let pose_canonical =
+            canonical_of(corr, placed(pose, opts.pose_up, opts, opts.pose_facing))?;
         let matches =
             match_canonical(&self.canonical, &pose_canonical).ok_or(LearnedError::NoMatch)?;
         let confidence = matches.confidence(self.sure);
@@ -218,10 +232,13 @@ impl LearnedTransfer {
                     expected: matched.matches.pose_vertices,
                 })?;
             Ok(match fallback {
-                Some(f) => self
+                Some(f) => {
+                    self.rotation
+                        .transfer_with_fallback(&targets, &matched.confidence, f[k])?
+                }
+                None => self
                     .rotation
-                    .transfer_with_fallback(&targets, &matched.confidence, f[k])?,
-                None => self.rotation.transfer(&targets, Some(&matched.confidence))?,
+                    .transfer(&targets, Some(&matched.confidence))?,
             })
         };
         if frames.is_empty() {

@@ -60,9 +60,9 @@ pub fn open_corr_backend(
 mod tests {
     use super::*;
     use glam::Vec3;
-    use npt_core::BackendError;
     use npt_core::resample::body_cloud as cloud;
     use npt_core::testing::corr_parity::awkward;
+    use npt_core::BackendError;
     use std::sync::{Arc, Mutex};
 
     /// A device that fails on its second job, as a GPU that runs out of memory would.

@@ -12,7 +12,7 @@ mod weights;
 pub use backend::{adapters, open_backend, Adapter, BackendKind, RuntimeError};
 pub use corr::{load_corr_weights, open_corr_backend};
 pub use fallback::{FallbackToCpu, Notice};
-pub use pipeline::{Engines, Pipeline, PipelineError, Route, Settings, Transferred};
+pub use pipeline::{Engines, Pipeline, PipelineError, Route, Settings, StageTimes, Transferred};
 pub use weights::{
     distortion_warning, load_weights, resolve_corr_weights, resolve_weights, LoadedWeights,
     DEFAULT_CORR_WEIGHTS, DEFAULT_WEIGHTS, DISTORTION_WARNING,

@@ -23,7 +23,7 @@ use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{
     pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
 };
-use npt_core::facing::{detect_facing, Facing, FacingChoice};
+use npt_core::facing::{detect_facing, facing_from_shape, Facing, FacingChoice};
 use npt_core::metrics::edge_distortion;
 use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions, UpAxis};
 use npt_core::{Backend, BackendError};
@@ -32,6 +32,7 @@ use npt_deform::refine::Refiner;
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use npt_deform::DeformError;
 use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PipelineError {
@@ -92,6 +93,22 @@ pub struct Transferred {
     /// network route taken before the refinement, which would hide a wrong facing or a mesh that
     /// is not a body.
     pub edge_distortions: Vec<Option<f64>>,
+    /// Where the time went.
+    pub times: StageTimes,
+}
+
+/// Seconds spent in each stage of one [`Pipeline::transfer`] (what `npt transfer --timings`
+/// prints beside reading and writing).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Finding `auto` facings (shape, then the network's plausibility where undecided).
+    pub facing_s: f64,
+    /// The pose-transfer network.
+    pub network_s: f64,
+    /// The correspondence network and matching (learned route).
+    pub correspondence_s: f64,
+    /// The deformation solves: refinement or rotation transfer (factorization included).
+    pub solve_s: f64,
 }
 
 impl Transferred {
@@ -234,6 +251,8 @@ pub struct Pipeline {
     refiner: Option<Refiner>,
     rotation: Option<RotationTransfer>,
     learned: Option<LearnedTransfer>,
+    /// The stages' times of the transfer in progress.
+    times: StageTimes,
 }
 
 impl Pipeline {
@@ -257,6 +276,7 @@ impl Pipeline {
             refiner,
             rotation: None,
             learned: None,
+            times: StageTimes::default(),
         })
     }
 
@@ -320,33 +340,56 @@ impl Pipeline {
         pose_triangles: &[[u32; 3]],
         done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
+        self.times = StageTimes::default();
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
         };
         match route {
             Route::VertexOrder => self.by_order(pose_up, frames, done),
-            Route::Network => self.by_network(engines.backend.as_mut(), pose_up, frames, done),
-            Route::Learned => self.by_learned(engines, pose_up, frames, done),
+            Route::Network => self.by_network(
+                engines.backend.as_mut(),
+                pose_up,
+                frames,
+                pose_triangles,
+                done,
+            ),
+            Route::Learned => self.by_learned(engines, pose_up, frames, pose_triangles, done),
         }
     }
 
-    /// Resolves `auto` facings on a source's first frame through the network's plausibility (the
-    /// identity's only once per pipeline).
+    /// Resolves `auto` facings on a source's first frame: first from the meshes' own shape (a
+    /// standing body faces where its feet point, [`facing_from_shape`]), then, for a side the
+    /// shape leaves undecided, by the network's plausibility ([`detect_facing`]). The identity's is
+    /// found once per pipeline. `pose_triangles` are the frame's (empty: no shape judgement).
     fn resolve_facing(
         &mut self,
         backend: &mut dyn Backend,
         opts: &mut TransferOptions,
         first: &[Vec3],
+        pose_triangles: &[[u32; 3]],
     ) -> Result<(), PipelineError> {
+        let t = Instant::now();
         let identity = match self.identity_facing {
             Some(f) => FacingChoice::Fixed(f),
-            None => self.settings.identity_facing,
+            None => match self.settings.identity_facing {
+                FacingChoice::Auto => {
+                    facing_from_shape(&self.identity, &self.triangles, opts.identity_up)
+                        .map_or(FacingChoice::Auto, |s| FacingChoice::Fixed(s.facing))
+                }
+                given => given,
+            },
         };
-        let pose = self.settings.pose_facing;
+        let pose = match self.settings.pose_facing {
+            FacingChoice::Auto => facing_from_shape(first, pose_triangles, opts.pose_up)
+                .map_or(FacingChoice::Auto, |s| FacingChoice::Fixed(s.facing)),
+            given => given,
+        };
         if let (FacingChoice::Fixed(i), FacingChoice::Fixed(p)) = (identity, pose) {
             opts.identity_facing = i;
             opts.pose_facing = p;
+            self.identity_facing = Some(i);
+            self.times.facing_s += t.elapsed().as_secs_f64();
             return Ok(());
         }
         let found = detect_facing(
@@ -361,14 +404,15 @@ impl Pipeline {
         opts.identity_facing = found.identity;
         opts.pose_facing = found.pose;
         self.identity_facing = Some(found.identity);
+        self.times.facing_s += t.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// The vertex-order route: each frame's points, placed in the identity's frame, are the
     /// targets of a rotation transfer of the identity's surface. An `auto` pose facing is the
-    /// quarter turn that best lines the first frame up with the identity, vertex by vertex
-    /// (exact for bodies of one template whatever their poses); an `auto` identity facing is the
-    /// one found earlier, else the convention (+z): the result faces the identity's way.
+    /// quarter turn that lines the first frame up with the identity vertex by vertex clearly better
+    /// than the convention (+z) does ([`pose_facing_by_order`]: a pose whose body is itself yawed
+    /// keeps its yaw). An `auto` identity facing is the one found earlier, else the convention.
     fn by_order(
         &mut self,
         pose_up: UpAxis,
@@ -380,8 +424,11 @@ impl Pipeline {
             opts.identity_facing = f;
         }
         if let (None, Some(first)) = (self.settings.pose_facing.known(), frames.first()) {
+            let t = Instant::now();
             opts.pose_facing = pose_facing_by_order(&self.identity, first, &opts);
+            self.times.facing_s += t.elapsed().as_secs_f64();
         }
+        let t = Instant::now();
         let rt = match &mut self.rotation {
             Some(rt) => rt,
             slot @ None => slot.insert(
@@ -396,12 +443,10 @@ impl Pipeline {
                 .map(|f| pose_in_identity_frame(&self.identity, f, &opts))
                 .collect::<Result<_, _>>()?;
             let refs: Vec<&[Vec3]> = targets.iter().map(Vec::as_slice).collect();
-            out.extend(
-                rt.transfer_many(&refs)
-                    .map_err(PipelineError::Rotation)?,
-            );
+            out.extend(rt.transfer_many(&refs).map_err(PipelineError::Rotation)?);
             done(chunk.len());
         }
+        self.times.solve_s += t.elapsed().as_secs_f64();
         Ok(self.finished(out, None, Route::VertexOrder, &opts))
     }
 
@@ -410,18 +455,22 @@ impl Pipeline {
         backend: &mut dyn Backend,
         pose_up: UpAxis,
         frames: &[Vec<Vec3>],
+        pose_triangles: &[[u32; 3]],
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
         let mut opts = self.settings.options(pose_up);
         if let Some(first) = frames.first() {
-            self.resolve_facing(backend, &mut opts, first)?;
+            self.resolve_facing(backend, &mut opts, first, pose_triangles)?;
         }
         let mut out = Vec::with_capacity(frames.len());
         let mut distortions = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.settings.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
+            let t = Instant::now();
             let raw = transfer_with(backend, &self.identity, &refs, &opts)?;
+            self.times.network_s += t.elapsed().as_secs_f64();
             distortions.extend(raw.iter().map(|r| self.edge_distortion(r)));
+            let t = Instant::now();
             match &self.refiner {
                 // The chunk's frames in parallel, on the one factored system.
                 Some(refiner) => {
@@ -430,6 +479,7 @@ impl Pipeline {
                 }
                 None => out.extend(raw),
             }
+            self.times.solve_s += t.elapsed().as_secs_f64();
             done(chunk.len());
         }
         Ok(self.finished(out, Some(distortions), Route::Network, &opts))
@@ -443,13 +493,15 @@ impl Pipeline {
         engines: &mut Engines,
         pose_up: UpAxis,
         frames: &[Vec<Vec3>],
+        pose_triangles: &[[u32; 3]],
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
         let mut opts = self.settings.options(pose_up);
         let Some(first) = frames.first() else {
             return Ok(self.finished(Vec::new(), None, Route::Learned, &opts));
         };
-        self.resolve_facing(engines.backend.as_mut(), &mut opts, first)?;
+        self.resolve_facing(engines.backend.as_mut(), &mut opts, first, pose_triangles)?;
+        let t = Instant::now();
         let corr = engines.corr()?;
         let lt = match &mut self.learned {
             Some(lt) => lt,
@@ -458,16 +510,19 @@ impl Pipeline {
                 &self.identity,
                 &self.triangles,
                 &opts,
-                RotationOptions::default(),
+                npt_deform::learned::rotation_options(),
             )?),
         };
         let matched = lt.match_pose(corr, first, &opts)?;
+        self.times.correspondence_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
         let mut out = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.settings.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
             out.extend(lt.transfer_many(&matched, &refs, &opts, None)?);
             done(chunk.len());
         }
+        self.times.solve_s += t.elapsed().as_secs_f64();
         Ok(self.finished(out, None, Route::Learned, &opts))
     }
 
@@ -488,6 +543,7 @@ impl Pipeline {
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
             edge_distortions,
+            times: self.times,
         }
     }
 }

@@ -100,6 +100,8 @@ pub struct Animation {
     pub results: Vec<Option<Posed>>,
     /// Id of the batch job whose frames are accepted.
     pub batch: Option<u64>,
+    /// The route the batch's results took.
+    pub route: Option<npt_runtime::Route>,
 }
 
 impl Animation {
@@ -112,6 +114,7 @@ impl Animation {
             clock: Duration::ZERO,
             results: vec![None; n],
             batch: None,
+            route: None,
         }
     }
 
@@ -152,6 +155,7 @@ impl Animation {
     pub fn clear_results(&mut self) {
         self.results.iter_mut().for_each(|r| *r = None);
         self.batch = None;
+        self.route = None;
     }
 }
 

@@ -1,6 +1,7 @@
 //! `npt-viewer`: the desktop viewer.
 
 use clap::Parser;
+use npt_core::correspondence::Correspondence;
 use npt_viewer::{SampleChoice, Settings, ViewerApp, ViewerOptions, WorkerConfig};
 use std::path::PathBuf;
 
@@ -39,6 +40,14 @@ struct Args {
     /// GPU adapter for the network, by a substring of its name.
     #[arg(long, env = "NPT_ADAPTER")]
     adapter: Option<String>,
+    /// Where the identity's vertices are on the pose mesh, as `npt transfer --correspondence`:
+    /// auto, index, learned or none (also in the side panel).
+    #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
+    correspondence: Correspondence,
+    /// Correspondence network for the learned route (safetensors); default: the shipped one
+    /// (`assets/weights/npt-corr.safetensors`).
+    #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
+    corr_weights: Option<PathBuf>,
     /// Start with the error heat map on (kit pairs).
     #[arg(long)]
     heat_map: bool,
@@ -54,6 +63,10 @@ struct Args {
     /// Window size in points, WIDTHxHEIGHT.
     #[arg(long, default_value = "1440x820", value_parser = parse_size)]
     size: [f32; 2],
+}
+
+fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
+    Correspondence::parse(s).ok_or_else(|| format!("{s:?} is not auto, index, learned or none"))
 }
 
 fn parse_size(s: &str) -> Result<[f32; 2], String> {
@@ -82,6 +95,7 @@ fn main() -> Result<(), eframe::Error> {
             backend: args.backend,
             adapter: args.adapter,
             weights: args.weights,
+            corr_weights: args.corr_weights,
         },
         screenshot: args.screenshot,
         seed: args.seed,
@@ -89,6 +103,7 @@ fn main() -> Result<(), eframe::Error> {
             heat_map: args.heat_map,
             color_by_index: args.color_by_index,
             wireframe: args.wireframe,
+            correspondence: args.correspondence,
             ..Settings::default()
         },
     };

@@ -1,17 +1,25 @@
-//! The transfer worker: one thread owns the network backend, so the UI thread never waits on it.
+//! The transfer worker: one thread owns the networks, so the UI thread never waits on them.
 //!
 //! The UI sends jobs tagged with an increasing id; the worker always runs the newest single
 //! transfer first (it is what the user is looking at) and works through an animation batch a few
 //! frames at a time in between, dropping any job that a newer one of its kind has replaced.
+//!
+//! Every transfer runs through the apps' shared pipeline ([`npt_runtime::Pipeline`]: the route
+//! per pose source, facings, refinement), the same code as `npt transfer`. The worker keeps one
+//! pipeline for the current identity and settings, so a new pose (a dragged kit pose, an
+//! animation frame) reuses the identity's factored systems and its facing once found.
 
 use glam::Vec3;
-use npt_core::facing::{detect_facing, Facing, FacingChoice};
-use npt_core::metrics::edge_distortion;
-use npt_core::transfer::{transfer_with, TransferOptions};
-use npt_core::Backend;
-use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
-use npt_runtime::{load_weights, open_backend, BackendKind};
+use npt_core::correspondence::Correspondence;
+use npt_core::facing::{Facing, FacingChoice};
+use npt_core::transfer::{TransferOptions, UpAxis};
+use npt_deform::refine::DEFAULT_SMOOTHING;
+use npt_runtime::{
+    load_weights, open_backend, BackendKind, Engines, Pipeline, PipelineError, Route, Settings,
+    Transferred,
+};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -25,23 +33,95 @@ pub struct WorkerConfig {
     pub backend: BackendKind,
     pub adapter: Option<String>,
     pub weights: Option<PathBuf>,
+    /// The correspondence network for the learned route (`None`: the shipped file); opened on
+    /// the first learned transfer.
+    pub corr_weights: Option<PathBuf>,
 }
 
-/// The facings a job asks for, and whether its results are refined onto the identity's surface
-/// (`npt_deform::refine`, as `npt transfer` does unless `--no-refine`); `auto` facings are found on
-/// the worker (as `npt transfer` does: [`detect_facing`] on the first pose). Both need the
-/// identity's triangles.
-#[derive(Debug, Clone)]
-pub struct FacingRequest {
-    pub identity: FacingChoice,
-    pub pose: FacingChoice,
-    pub triangles: Arc<Vec<[u32; 3]>>,
+/// How a job places and transfers its meshes: the viewer's controls, resolved for its inputs.
+/// The worker builds a new pipeline when these or the identity mesh change, and only then.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JobSettings {
+    pub identity_up: UpAxis,
+    pub pose_up: UpAxis,
+    /// The user's choices; `auto` sides are found on the worker as `npt transfer` finds them.
+    pub identity_facing: FacingChoice,
+    pub pose_facing: FacingChoice,
+    /// Refine the network's results onto the identity's surface (as `npt transfer` unless
+    /// `--no-refine`).
     pub refine: bool,
+    pub correspondence: Correspondence,
 }
 
-/// One result: the positions to show (refined when asked), and the edge distortion of the
-/// network's own result against the identity, the plausibility figure (taken before the
-/// refinement, which would hide a wrong facing or a mesh that is not a body).
+impl Default for JobSettings {
+    fn default() -> Self {
+        Self {
+            identity_up: UpAxis::Z,
+            pose_up: UpAxis::Z,
+            identity_facing: FacingChoice::Auto,
+            pose_facing: FacingChoice::Auto,
+            refine: true,
+            correspondence: Correspondence::Auto,
+        }
+    }
+}
+
+impl JobSettings {
+    /// The pipeline's settings: npt's default scale, welding and smoothing, as `npt transfer`.
+    fn pipeline(&self) -> Settings {
+        let defaults = TransferOptions::default();
+        Settings {
+            identity_up: self.identity_up,
+            // The viewer resolves the pose's axis itself and passes it with each transfer.
+            pose_up: None,
+            identity_facing: self.identity_facing,
+            pose_facing: self.pose_facing,
+            scale: defaults.scale,
+            weld: defaults.weld,
+            refine: self.refine.then_some(DEFAULT_SMOOTHING),
+            correspondence: self.correspondence,
+            // One piece per batch chunk, with room for the learned route's extra first frame.
+            batch: BATCH_CHUNK + 1,
+        }
+    }
+}
+
+/// How an earlier job on the same inputs placed the meshes, and on which route: `auto` facings
+/// reuse it on that route, so detection runs once per input pair (another route places the
+/// meshes its own way, so it finds them again).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Placement {
+    pub route: Route,
+    pub identity: Facing,
+    pub pose: Facing,
+}
+
+impl Placement {
+    fn of(t: &Transferred) -> Self {
+        Self {
+            route: t.route,
+            identity: t.identity_facing,
+            pose: t.pose_facing,
+        }
+    }
+}
+
+/// What every job carries besides its poses.
+#[derive(Debug, Clone)]
+pub struct Request {
+    pub identity: Arc<Vec<Vec3>>,
+    pub identity_triangles: Arc<Vec<[u32; 3]>>,
+    /// The pose mesh's triangles (every frame of an animation shares them): with the identity's,
+    /// they decide the route.
+    pub pose_triangles: Arc<Vec<[u32; 3]>>,
+    pub settings: JobSettings,
+    /// What an earlier job found for these inputs, if any.
+    pub placed: Option<Placement>,
+}
+
+/// One result: the positions to show, and the plausibility figure (edge-length distortion against
+/// the identity; on the network route taken before the refinement, which would hide a wrong
+/// facing or a mesh that is not a body).
 #[derive(Debug, Clone)]
 pub struct Posed {
     pub positions: Vec<Vec3>,
@@ -52,18 +132,14 @@ pub enum Job {
     /// One pose onto the identity.
     Single {
         id: u64,
-        identity: Arc<Vec<Vec3>>,
+        request: Request,
         pose: Arc<Vec<Vec3>>,
-        options: TransferOptions,
-        facing: FacingRequest,
     },
     /// Every frame of an animation onto the identity, reported frame by frame.
     Batch {
         id: u64,
-        identity: Arc<Vec<Vec3>>,
+        request: Request,
         frames: Arc<Vec<Vec<Vec3>>>,
-        options: TransferOptions,
-        facing: FacingRequest,
     },
     /// Drops the running batch (the animation was closed).
     CancelBatch,
@@ -87,12 +163,14 @@ pub enum Reply {
         elapsed: Duration,
         /// How the meshes were placed: identity, pose.
         facing: (Facing, Facing),
+        route: Route,
     },
     Frames {
         id: u64,
         first: usize,
         results: Vec<Posed>,
         elapsed: Duration,
+        route: Route,
     },
     Failed {
         id: u64,
@@ -104,6 +182,7 @@ pub enum Reply {
 pub struct Worker {
     jobs: Sender<Job>,
     replies: Receiver<Reply>,
+    built: Arc<AtomicUsize>,
 }
 
 impl Worker {
@@ -112,18 +191,28 @@ impl Worker {
     pub fn spawn(config: WorkerConfig, wake: impl Fn() + Send + 'static) -> Self {
         let (jobs, job_rx) = mpsc::channel();
         let (reply_tx, replies) = mpsc::channel();
+        let built = Arc::new(AtomicUsize::new(0));
+        let counter = built.clone();
         let spawned = std::thread::Builder::new()
             .name("npt-transfer".into())
-            .spawn(move || run(config, job_rx, reply_tx, wake));
+            .spawn(move || run(config, job_rx, reply_tx, wake, counter));
         if let Err(e) = spawned {
             // The channel is still open on our side; the UI shows the reason.
             let (tx, rx) = mpsc::channel();
             let _ = tx.send(Reply::Unavailable(format!(
                 "cannot start the transfer thread: {e}"
             )));
-            return Self { jobs, replies: rx };
+            return Self {
+                jobs,
+                replies: rx,
+                built,
+            };
         }
-        Self { jobs, replies }
+        Self {
+            jobs,
+            replies,
+            built,
+        }
     }
 
     pub fn send(&self, job: Job) -> bool {
@@ -137,56 +226,28 @@ impl Worker {
     pub fn recv_timeout(&self, timeout: Duration) -> Option<Reply> {
         self.replies.recv_timeout(timeout).ok()
     }
+
+    /// How many pipelines the worker has built so far (one per identity and settings; tests
+    /// check that a new pose alone builds none).
+    pub fn pipelines_built(&self) -> usize {
+        self.built.load(Ordering::Relaxed)
+    }
+}
+
+struct SingleJob {
+    id: u64,
+    request: Request,
+    pose: Arc<Vec<Vec3>>,
 }
 
 struct BatchState {
     id: u64,
-    identity: Arc<Vec<Vec3>>,
+    request: Request,
     frames: Arc<Vec<Vec<Vec3>>>,
-    options: TransferOptions,
-    /// Taken (and resolved into `options`) before the first chunk.
-    facing: Option<FacingRequest>,
-    /// Made with the first chunk when the batch refines, used for every chunk.
-    refiner: Option<Refiner>,
-    /// The identity's triangles, kept from the request for the raw edge distortion.
-    triangles: Option<Arc<Vec<[u32; 3]>>>,
+    /// How the meshes are placed: the app's earlier finding at first, then the first chunk's, so
+    /// every later chunk is placed the same way (nothing searched again).
+    placed: Option<Placement>,
     next: usize,
-}
-
-type SingleJob = (
-    u64,
-    Arc<Vec<Vec3>>,
-    Arc<Vec<Vec3>>,
-    TransferOptions,
-    FacingRequest,
-);
-
-/// Puts the requested facings into `options`, finding `auto` ones with the first pose.
-fn place(
-    backend: &mut dyn Backend,
-    identity: &[Vec3],
-    pose: &[Vec3],
-    options: &mut TransferOptions,
-    req: &FacingRequest,
-) -> Result<(), String> {
-    if let (Some(i), Some(p)) = (req.identity.known(), req.pose.known()) {
-        options.identity_facing = i;
-        options.pose_facing = p;
-        return Ok(());
-    }
-    let found = detect_facing(
-        backend,
-        identity,
-        &req.triangles,
-        pose,
-        options,
-        req.identity,
-        req.pose,
-    )
-    .map_err(|e| chain(&e))?;
-    options.identity_facing = found.identity;
-    options.pose_facing = found.pose;
-    Ok(())
 }
 
 /// What the worker has to do: the newest single transfer, and the animation batch in progress.
@@ -204,28 +265,19 @@ impl Pending {
     /// Newer jobs replace older ones of their kind.
     fn take(&mut self, job: Job) {
         match job {
-            Job::Single {
-                id,
-                identity,
-                pose,
-                options,
-                facing,
-            } => self.single = Some((id, identity, pose, options, facing)),
+            Job::Single { id, request, pose } => {
+                self.single = Some(SingleJob { id, request, pose })
+            }
             Job::Batch {
                 id,
-                identity,
+                request,
                 frames,
-                options,
-                facing,
             } => {
                 self.batch = Some(BatchState {
                     id,
-                    identity,
+                    placed: request.placed,
+                    request,
                     frames,
-                    options,
-                    facing: Some(facing),
-                    refiner: None,
-                    triangles: None,
                     next: 0,
                 })
             }
@@ -250,119 +302,233 @@ fn collect(jobs: &Receiver<Job>, block: bool) -> Option<Vec<Job>> {
     }
 }
 
-/// The refinement a request asks for, onto `identity`.
-fn refiner_for(identity: &[Vec3], req: &FacingRequest) -> Result<Option<Refiner>, String> {
-    req.refine
-        .then(|| Refiner::new(identity, &req.triangles, DEFAULT_SMOOTHING))
-        .transpose()
-        .map_err(|e| e.to_string())
+/// The pipeline and what it was built for.
+struct Built {
+    identity: Arc<Vec<Vec3>>,
+    triangles: Arc<Vec<[u32; 3]>>,
+    settings: JobSettings,
+    pipeline: Pipeline,
 }
 
-/// The network's results as shown: refined when asked, each with its raw edge distortion.
-fn posed(
-    raw: Vec<Vec<Vec3>>,
-    identity: &[Vec3],
-    triangles: &[[u32; 3]],
-    refiner: Option<&Refiner>,
-) -> Result<Vec<Posed>, String> {
-    raw.into_iter()
-        .map(|r| {
-            let raw_edge_distortion = edge_distortion(triangles, &r, identity);
-            let positions = match refiner {
-                Some(f) => f.refine(&r).map_err(|e| e.to_string())?,
-                None => r,
+/// Same data: the app sends a fresh copy of an unchanged identity whenever an input is redone
+/// (a new pose), so the pointer alone would rebuild too often; comparing is cheap next to a
+/// transfer.
+fn same<T: PartialEq>(a: &Arc<Vec<T>>, b: &Arc<Vec<T>>) -> bool {
+    Arc::ptr_eq(a, b) || a == b
+}
+
+/// The current identity's pipeline, and how many have been built.
+struct Pipelines {
+    current: Option<Built>,
+    built: Arc<AtomicUsize>,
+}
+
+impl Pipelines {
+    /// The pipeline for `req`: the current one unless the identity or the settings changed.
+    fn get(&mut self, req: &Request) -> Result<&mut Pipeline, String> {
+        let reusable = |b: &Built| {
+            b.settings == req.settings
+                && same(&b.identity, &req.identity)
+                && same(&b.triangles, &req.identity_triangles)
+        };
+        let built = match self.current.take() {
+            Some(b) if reusable(&b) => self.current.insert(b),
+            // The old pipeline is dropped before the new one is factored (they can be large).
+            _ => {
+                let pipeline = Pipeline::new(
+                    req.identity.to_vec(),
+                    req.identity_triangles.to_vec(),
+                    req.settings.pipeline(),
+                )
+                .map_err(|e| describe(&e))?;
+                self.built.fetch_add(1, Ordering::Relaxed);
+                self.current.insert(Built {
+                    identity: req.identity.clone(),
+                    triangles: req.identity_triangles.clone(),
+                    settings: req.settings,
+                    pipeline,
+                })
+            }
+        };
+        Ok(&mut built.pipeline)
+    }
+}
+
+/// The networks and the pipeline they run in.
+struct Transfers {
+    engines: Engines,
+    pipelines: Pipelines,
+}
+
+impl Transfers {
+    /// `frames` (one pose source) onto `req`'s identity; `placed` is reused for `auto` facings
+    /// when this transfer takes the route it was found on.
+    fn transfer(
+        &mut self,
+        req: &Request,
+        frames: &[Vec<Vec3>],
+        placed: Option<Placement>,
+    ) -> Result<Transferred, String> {
+        let pipeline = self.pipelines.get(req)?;
+        if let Some(first) = frames.first() {
+            let route = pipeline
+                .route(first.len(), &req.pose_triangles)
+                .map_err(|e| describe(&e))?;
+            let hint = placed.filter(|p| p.route == route);
+            let pick = |choice: FacingChoice, found: Option<Facing>| match (choice, found) {
+                (FacingChoice::Auto, Some(f)) => FacingChoice::Fixed(f),
+                (c, _) => c,
             };
-            Ok(Posed {
-                positions,
-                raw_edge_distortion,
-            })
+            // Only the facings change per job: they are read at each transfer, so the pipeline
+            // (and what it has factored) stays.
+            pipeline.settings.identity_facing =
+                pick(req.settings.identity_facing, hint.map(|p| p.identity));
+            pipeline.settings.pose_facing = pick(req.settings.pose_facing, hint.map(|p| p.pose));
+        }
+        pipeline
+            .transfer(
+                &mut self.engines,
+                req.settings.pose_up,
+                frames,
+                &req.pose_triangles,
+                |_| {},
+            )
+            .map_err(|e| describe(&e))
+    }
+
+    fn run_single(&mut self, job: SingleJob) -> Reply {
+        let SingleJob { id, request, pose } = job;
+        let t = Instant::now();
+        let result = self.transfer(&request, std::slice::from_ref(&*pose), request.placed);
+        match result {
+            Ok(done) => {
+                let facing = (done.identity_facing, done.pose_facing);
+                let route = done.route;
+                match posed(done).into_iter().next() {
+                    Some(result) => Reply::Single {
+                        id,
+                        result,
+                        elapsed: t.elapsed(),
+                        facing,
+                        route,
+                    },
+                    None => Reply::Failed {
+                        id,
+                        message: "the transfer returned no result".into(),
+                    },
+                }
+            }
+            Err(message) => Reply::Failed { id, message },
+        }
+    }
+
+    /// The batch's next chunk of frames (placed as the first chunk was); true when it is finished.
+    fn run_chunk(&mut self, b: &mut BatchState) -> (Reply, bool) {
+        let end = (b.next + BATCH_CHUNK).min(b.frames.len());
+        let chunk = &b.frames[b.next..end];
+        let t = Instant::now();
+        // The learned route matches the meshes on the first frame it is given: later chunks lead
+        // with the source's first frame so that every frame uses one match (as `npt transfer`),
+        // and its result is dropped.
+        let lead = b.next > 0 && b.placed.is_some_and(|p| p.route == Route::Learned);
+        let result = if lead {
+            let frames: Vec<Vec<Vec3>> = b.frames[..1].iter().chain(chunk).cloned().collect();
+            self.transfer(&b.request, &frames, b.placed)
+                .map(|mut done| {
+                    done.frames.drain(..done.frames.len().min(1));
+                    done.edge_distortions
+                        .drain(..done.edge_distortions.len().min(1));
+                    done
+                })
+        } else {
+            self.transfer(&b.request, chunk, b.placed)
+        };
+        let reply = match result {
+            Ok(done) => {
+                b.placed = Some(Placement::of(&done));
+                let route = done.route;
+                Reply::Frames {
+                    id: b.id,
+                    first: b.next,
+                    results: posed(done),
+                    elapsed: t.elapsed(),
+                    route,
+                }
+            }
+            Err(message) => Reply::Failed { id: b.id, message },
+        };
+        b.next = end;
+        let done = matches!(reply, Reply::Failed { .. }) || b.next >= b.frames.len();
+        (reply, done)
+    }
+}
+
+/// The pipeline's results as the UI keeps them.
+fn posed(t: Transferred) -> Vec<Posed> {
+    let figures = t
+        .edge_distortions
+        .into_iter()
+        .chain(std::iter::repeat(None));
+    t.frames
+        .into_iter()
+        .zip(figures)
+        .map(|(positions, raw_edge_distortion)| Posed {
+            positions,
+            raw_edge_distortion,
         })
         .collect()
 }
 
-fn run_single(backend: &mut dyn Backend, job: SingleJob) -> Reply {
-    let (id, identity, pose, mut options, facing) = job;
-    let t = Instant::now();
-    let result = place(backend, &identity, &pose, &mut options, &facing).and_then(|()| {
-        let raw = transfer_with(backend, &identity, &[pose.as_slice()], &options)
-            .map_err(|e| e.to_string())?;
-        let refiner = refiner_for(&identity, &facing)?;
-        posed(raw, &identity, &facing.triangles, refiner.as_ref())
-    });
-    match result {
-        Ok(mut out) if !out.is_empty() => Reply::Single {
-            id,
-            result: out.swap_remove(0),
-            elapsed: t.elapsed(),
-            facing: (options.identity_facing, options.pose_facing),
-        },
-        Ok(_) => Reply::Failed {
-            id,
-            message: "the backend returned no result".into(),
-        },
-        Err(message) => Reply::Failed { id, message },
+/// A pipeline error for the status line.
+fn describe(e: &PipelineError) -> String {
+    match e {
+        // The pipeline's own words name the CLI's flag; here it is the panel's control.
+        PipelineError::NoSharedTopology(why) => format!(
+            "correspondence \"index\" needs meshes that share a topology, but {why} (choose auto \
+             or none)"
+        ),
+        e => chain(e),
     }
 }
 
-/// The batch's next chunk of frames (its facings found on the first); true when it is finished.
-fn run_chunk(backend: &mut dyn Backend, b: &mut BatchState) -> (Reply, bool) {
-    let end = (b.next + BATCH_CHUNK).min(b.frames.len());
-    let chunk: Vec<&[Vec3]> = b.frames[b.next..end].iter().map(Vec::as_slice).collect();
-    let t = Instant::now();
-    let placed = match (b.facing.take(), chunk.first()) {
-        (Some(req), Some(first)) => place(backend, &b.identity, first, &mut b.options, &req)
-            .and_then(|()| {
-                b.refiner = refiner_for(&b.identity, &req)?;
-                b.triangles = Some(req.triangles);
-                Ok(())
-            }),
-        _ => Ok(()),
-    };
-    let result = placed.and_then(|()| {
-        let raw =
-            transfer_with(backend, &b.identity, &chunk, &b.options).map_err(|e| e.to_string())?;
-        let triangles = b.triangles.as_deref().map_or(&[][..], Vec::as_slice);
-        posed(raw, &b.identity, triangles, b.refiner.as_ref())
-    });
-    let reply = match result {
-        Ok(out) => Reply::Frames {
-            id: b.id,
-            first: b.next,
-            results: out,
-            elapsed: t.elapsed(),
-        },
-        Err(message) => Reply::Failed { id: b.id, message },
-    };
-    b.next = end;
-    let done = matches!(reply, Reply::Failed { .. }) || b.next >= b.frames.len();
-    (reply, done)
-}
-
-fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: impl Fn()) {
+fn run(
+    config: WorkerConfig,
+    jobs: Receiver<Job>,
+    replies: Sender<Reply>,
+    wake: impl Fn(),
+    built: Arc<AtomicUsize>,
+) {
     let send = |r: Reply| {
         let ok = replies.send(r).is_ok();
         wake();
         ok
     };
-    let mut backend = match open(&config) {
-        Ok((b, weights, note)) => {
+    let engines = match open(&config) {
+        Ok((engines, weights, note)) => {
             send(Reply::Ready {
-                backend: b.describe(),
+                backend: engines.backend.describe(),
                 weights,
                 note,
             });
-            b
+            engines
         }
         Err(message) => {
             send(Reply::Unavailable(message));
             return;
         }
     };
+    let mut transfers = Transfers {
+        engines,
+        pipelines: Pipelines {
+            current: None,
+            built,
+        },
+    };
     let mut pending = Pending::default();
-    let mut described = backend.describe();
+    let mut described = transfers.engines.backend.describe();
     loop {
         // `auto` moves to the CPU when a GPU fails mid-job: tell the UI once it has happened.
-        let now = backend.describe();
+        let now = transfers.engines.backend.describe();
         if now != described {
             described = now.clone();
             if !send(Reply::BackendChanged(now)) {
@@ -377,9 +543,9 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
         }
         // The single transfer first: it is what the user is looking at.
         let reply = if let Some(job) = pending.single.take() {
-            run_single(backend.as_mut(), job)
+            transfers.run_single(job)
         } else if let Some(b) = pending.batch.as_mut() {
-            let (reply, done) = run_chunk(backend.as_mut(), b);
+            let (reply, done) = transfers.run_chunk(b);
             if done {
                 pending.batch = None;
             }
@@ -393,7 +559,7 @@ fn run(config: WorkerConfig, jobs: Receiver<Job>, replies: Sender<Reply>, wake: 
     }
 }
 
-type Opened = (Box<dyn Backend + Send>, String, Option<String>);
+type Opened = (Engines, String, Option<String>);
 
 fn open(config: &WorkerConfig) -> Result<Opened, String> {
     let loaded = load_weights(config.weights.as_deref(), None).map_err(|e| chain(&e))?;
@@ -405,13 +571,21 @@ fn open(config: &WorkerConfig) -> Result<Opened, String> {
         None,
     )
     .map_err(|e| chain(&e))?;
+    // The correspondence network opens on the same choice of engine, on first use.
+    let engines = Engines::new(
+        backend,
+        config.backend,
+        config.adapter.clone(),
+        config.corr_weights.clone(),
+    )
+    .with_corr_notice(|m| eprintln!("npt-viewer warning: {m}"));
     // The file name and variant: a full path would push the panel wide and differ per machine.
     let name = loaded.path.file_name().map_or_else(
         || loaded.path.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
     let label = format!("{name} ({})", loaded.weights.config().variant);
-    Ok((backend, label, loaded.note))
+    Ok((engines, label, loaded.note))
 }
 
 /// An error with its causes, "a: b: c", for the status line.

@@ -1,11 +1,16 @@
 //! The viewer rendered headless (egui_kittest + wgpu on lavapipe, paint callbacks included): a kit
 //! pair is loaded, transferred on the worker, and the rendered image is checked.
+//!
+//! Kit bodies share one topology, so by default (`correspondence: auto`) they take the
+//! vertex-order route; the tests of the network's behaviour (its snapshots, refinement, facing
+//! search, permutation invariance) pin `none`, the network's route.
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use image::RgbaImage;
-use npt_runtime::BackendKind;
-use npt_viewer::{SampleChoice, ViewerApp, ViewerOptions, WorkerConfig};
+use npt_core::correspondence::Correspondence;
+use npt_runtime::{BackendKind, Route};
+use npt_viewer::{SampleChoice, Settings, ViewerApp, ViewerOptions, WorkerConfig};
 use std::time::Duration;
 
 /// Transfer on the CPU backend of a 2-core machine takes about a second; a cold start of the
@@ -14,6 +19,15 @@ const WAIT: Duration = Duration::from_secs(180);
 const SIZE: egui::Vec2 = egui::Vec2::new(1180.0, 620.0);
 
 fn harness(sample: usize) -> Harness<'static, ViewerApp> {
+    harness_with(sample, Correspondence::Auto)
+}
+
+/// The network's route whatever the meshes.
+fn network_harness(sample: usize) -> Harness<'static, ViewerApp> {
+    harness_with(sample, Correspondence::None)
+}
+
+fn harness_with(sample: usize, correspondence: Correspondence) -> Harness<'static, ViewerApp> {
     let options = ViewerOptions {
         sample: Some(SampleChoice::Benchmark(sample)),
         // The native CPU backend everywhere (a GPU machine would pick its GPU): same numbers
@@ -21,6 +35,10 @@ fn harness(sample: usize) -> Harness<'static, ViewerApp> {
         worker: WorkerConfig {
             backend: BackendKind::Cpu,
             ..Default::default()
+        },
+        settings: Settings {
+            correspondence,
+            ..Settings::default()
         },
         ..Default::default()
     };
@@ -81,7 +99,7 @@ fn mean_diff(a: &RgbaImage, b: &RgbaImage) -> f64 {
 
 #[test]
 fn kit_pair_transfer_renders_the_result() {
-    let mut h = harness(0);
+    let mut h = network_harness(0);
     let app = h.state();
     let result = app.result().expect("a result after the transfer");
     let identity = app.network_identity().expect("identity loaded");
@@ -121,7 +139,7 @@ fn kit_pair_transfer_renders_the_result() {
 
 #[test]
 fn refine_toggle_switches_between_the_refined_and_the_raw_network_result() {
-    let mut h = harness(0);
+    let mut h = network_harness(0);
     let refined = h.state().result().expect("result").clone();
     let raw_figure = refined.edge_distortion.expect("edge distortion");
     let shown = refined
@@ -153,7 +171,7 @@ fn refine_toggle_switches_between_the_refined_and_the_raw_network_result() {
 
 #[test]
 fn colour_by_vertex_index_toggle_changes_the_image() {
-    let mut h = harness(1);
+    let mut h = network_harness(1);
     let before = h.render().expect("render");
     assert!(!h.state().settings().color_by_index);
 
@@ -184,7 +202,9 @@ fn colour_by_vertex_index_toggle_changes_the_image() {
 
 #[test]
 fn shuffling_the_identity_order_keeps_the_result_shape() {
-    let mut h = harness(2);
+    // The network's property: shuffled, the identity no longer shares the pose's topology, so
+    // `auto` would compare two routes.
+    let mut h = network_harness(2);
     let plain = h.state().result().expect("result").mesh.positions.clone();
     let identity = h
         .state()
@@ -408,7 +428,9 @@ fn pose_noise_perturbs_the_pose_by_the_chosen_sigma_and_reruns_the_transfer() {
 fn auto_facing_is_found_once_and_a_forced_wrong_one_reads_as_implausible() {
     use npt_core::facing::{Facing, FacingChoice};
     use npt_viewer::app::{Level, IDENTITY};
-    let mut h = harness(2);
+    // The network's facing search (by vertex order the pose is lined up with the identity
+    // whichever way the identity is said to face).
+    let mut h = network_harness(2);
     let app = h.state();
     // Kit bodies face +z (the glTF front): `auto` finds that for both.
     assert_eq!(app.placed(), Some((Facing::PlusZ, Facing::PlusZ)));
@@ -440,4 +462,75 @@ fn auto_facing_is_found_once_and_a_forced_wrong_one_reads_as_implausible() {
         .messages()
         .iter()
         .any(|(l, m)| *l == Level::Error && m.contains("looks implausible")));
+}
+
+#[test]
+fn kit_pairs_take_the_vertex_order_route_by_default_and_the_control_switches_it() {
+    use npt_viewer::app::Level;
+    use npt_viewer::inputs::{KitBody, Slot};
+    let mut h = harness(0);
+    let app = h.state();
+    let result = app.result().expect("result");
+    assert_eq!(result.route, Some(Route::VertexOrder));
+    let _ = h.get_by_label("route: vertex order");
+    assert_eq!(app.pipelines_built(), 1);
+    let layout = app.layout();
+    h.mask(layout.status.expand(2.0));
+    h.mask(layout.backend.expand(2.0));
+    h.snapshot_options(
+        "kit_pair_0_vertex_order",
+        &SnapshotOptions::new().threshold(0.6).max_failed_pixels(400),
+    );
+
+    // Another kit pose onto the same identity (as when dragging through poses): nothing is
+    // built again.
+    let pose = KitBody {
+        identity: 5,
+        pose: Some(npt_body::PoseRef::new(npt_body::PoseSet::Unseen, 3)),
+    };
+    h.state_mut().set_kit_body(Slot::Pose, pose);
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    let by_order = app.result().expect("result").clone();
+    assert_eq!(by_order.route, Some(Route::VertexOrder));
+    assert_eq!(app.pipelines_built(), 1, "a new pose rebuilt the pipeline");
+
+    // `none` in the panel: the network, on a new pipeline; by vertex order the result is closer
+    // to the ground truth (about 2x on the kit benchmark).
+    h.get_by_role_and_label(egui::accesskit::Role::ComboBox, "correspondence")
+        .click();
+    h.run();
+    h.get_by_label("none").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    let network = app.result().expect("result").clone();
+    assert_eq!(network.route, Some(Route::Network));
+    assert_eq!(app.pipelines_built(), 2);
+    let _ = h.get_by_label("route: network");
+    let (p_order, p_network) = (by_order.pmd.expect("kit"), network.pmd.expect("kit"));
+    assert!(
+        p_order < p_network,
+        "vertex order {p_order}, network {p_network}"
+    );
+
+    // `index` with an identity of another topology: an error in the status line, no result.
+    h.state_mut().set_correspondence(Correspondence::Index);
+    let remeshed = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../assets/samples/identity_remeshed.obj"
+    );
+    let input = npt_viewer::inputs::load_input(std::path::Path::new(remeshed)).expect("sample");
+    let n = input.mesh.vertex_count();
+    h.state_mut().set_input(Slot::Identity, input);
+    h.run_steps(2);
+    settle(&mut h);
+    let app = h.state();
+    let (level, text) = app.messages().last().expect("a message");
+    assert_eq!(*level, Level::Error, "{text}");
+    assert!(
+        text.contains("index") && text.contains(&format!("identity has {n} vertices")),
+        "{text}"
+    );
 }

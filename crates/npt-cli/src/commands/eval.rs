@@ -11,8 +11,8 @@ use npt_core::mesh::save_mesh;
 use npt_core::perturb::{add_noise, normal_field, permute_points, unpermute_points};
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
-use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_deform::learned::LearnedTransfer;
+use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -71,6 +71,12 @@ pub struct Args {
     /// falling to 0 at three times it).
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_SURE)]
     pub corr_sure: f32,
+    /// Rotation neighbourhood (rings) of the learned rows' rotation transfer.
+    #[arg(long, default_value_t = npt_deform::learned::rotation_options().rings)]
+    pub corr_rings: usize,
+    /// Smoothing length of the learned rows' rotation transfer (fraction of sqrt(area)).
+    #[arg(long, default_value_t = npt_deform::learned::rotation_options().smoothing)]
+    pub corr_smoothing: f64,
     /// Rounds of joint (position + canonical) re-matching after the first learned transfer.
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_ROUNDS)]
     pub corr_rounds: usize,
@@ -214,7 +220,17 @@ impl Scorer<'_> {
             row.add_edge(self.triangles, &shared, &m.identity.positions);
         }
         if let Some(corr) = self.corr.as_deref_mut() {
-            learned_rows(rows, corr, self.args, set, m, self.triangles, &pose_pts, &output, &mut rng)?;
+            learned_rows(
+                rows,
+                corr,
+                self.args,
+                set,
+                m,
+                self.triangles,
+                &pose_pts,
+                &output,
+                &mut rng,
+            )?;
         }
         rows.truth
             .at(set)
@@ -295,19 +311,36 @@ fn learned_rows(
     let identity = &m.identity.positions;
     let opts = TransferOptions::reference();
     let pose_s = permute_points(pose_pts, &rng.permutation(pose_pts.len()));
-    let mut lt = LearnedTransfer::new(corr, identity, triangles, &opts, RotationOptions::default())
+    let rotation = RotationOptions {
+        rings: args.corr_rings,
+        smoothing: args.corr_smoothing,
+        ..RotationOptions::default()
+    };
+    let mut lt = LearnedTransfer::new(corr, identity, triangles, &opts, rotation)
         .context("learned correspondence")?;
     lt.sure = args.corr_sure;
-    let matched = lt.match_pose(corr, &pose_s, &opts).context("learned correspondence")?;
+    let matched = lt
+        .match_pose(corr, &pose_s, &opts)
+        .context("learned correspondence")?;
     let from_network = lt
-        .sharpen_from(matched.clone(), Some(network), &pose_s, &opts, args.corr_rounds.max(1), args.corr_weight)
+        .sharpen_from(
+            matched.clone(),
+            Some(network),
+            &pose_s,
+            &opts,
+            args.corr_rounds.max(1),
+            args.corr_weight,
+        )
         .context("learned correspondence")?;
     let matched = lt
         .sharpen(matched, &pose_s, &opts, args.corr_rounds, args.corr_weight)
         .context("learned correspondence")?;
     rows.learned_sure.0 += matched.sure_share();
     rows.learned_sure.1 += 1;
-    for (row, m) in [(&mut rows.learned, &matched), (&mut rows.learned_network_guess, &from_network)] {
+    for (row, m) in [
+        (&mut rows.learned, &matched),
+        (&mut rows.learned_network_guess, &from_network),
+    ] {
         let out = lt
             .transfer_many(m, &[&pose_s], &opts, None)
             .context("learned correspondence")?

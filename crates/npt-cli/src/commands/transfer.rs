@@ -36,15 +36,23 @@ pub struct Args {
     /// File type of `--split` frames.
     #[arg(long, default_value = "glb", value_parser = ["obj", "glb", "gltf"])]
     pub format: String,
+    /// Print where the time went: reading, setup (weights, backend, the identity's solver),
+    /// facing, networks, deformation solves, writing.
+    #[arg(long)]
+    pub timings: bool,
     #[command(flatten)]
     pub job: JobArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let started = Instant::now();
     a.job.source.check_pose_source(&a.pose)?;
     let seq = load_pose_sequence(&a.pose, &a.job.source.sequence_options())
         .context("cannot read the pose source")?;
+    let read_pose_s = started.elapsed().as_secs_f64();
+    let t = Instant::now();
     let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
+    let open_s = t.elapsed().as_secs_f64();
     let bar = if seq.len() > 1 {
         ProgressBar::new(seq.len() as u64).with_style(
             ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
@@ -68,7 +76,10 @@ pub fn run(a: Args) -> Result<()> {
     crate::convert::clean_leftovers(layout.key().parent().map(std::path::Path::to_path_buf));
     let placed = done.describe();
     let warning = done.warning();
+    let times = done.times;
+    let t_write = Instant::now();
     let written = conv.write(done.frames, &seq, &layout)?;
+    let write_s = t_write.elapsed().as_secs_f64();
     let size = crate::convert::human_bytes(crate::convert::bytes_of(&written));
     let target = if a.split {
         format!("{} ({} files, {size})", a.output.display(), written.len())
@@ -94,6 +105,21 @@ pub fn run(a: Args) -> Result<()> {
     );
     if let Some(corr) = conv.corr_description() {
         println!("correspondence network {corr}");
+    }
+    if a.timings {
+        let ms = |s: f64| format!("{:.0} ms", s * 1e3);
+        println!(
+            "timings: read pose {}, open (identity, weights, backend, solver) {}, facing {}, \
+             network {}, correspondence {}, solve {}, write {}; total {}",
+            ms(read_pose_s),
+            ms(open_s),
+            ms(times.facing_s),
+            ms(times.network_s),
+            ms(times.correspondence_s),
+            ms(times.solve_s),
+            ms(write_s),
+            ms(started.elapsed().as_secs_f64())
+        );
     }
     Ok(())
 }

@@ -223,7 +223,13 @@ pub fn score_facings(
     let mut scored = Vec::with_capacity(16);
     for idf in candidates(identity_choice) {
         let id_net = finite_in_network(id_place.facing(idf).to_network(&id_points), "identity")?;
-        let identity_self = self_transfer_error(backend, &id_net)?;
+        // A given identity facing is not chosen, so its self-transfer (one network call) is not
+        // needed; 0 keeps every identity score equal.
+        let identity_self = if identity_choice.known().is_some() {
+            0.0
+        } else {
+            self_transfer_error(backend, &id_net)?
+        };
         let outs = backend.forward(&id_net, &refs)?;
         for (((&pf, out), pose_net), &pose_self) in pose_facings
             .iter()

@@ -4,12 +4,11 @@
 use super::{UpChoice, ViewerApp, IDENTITY, POSE};
 use crate::camera::UpAxis;
 use crate::samples::KitSelection;
-use crate::worker::{FacingRequest, Posed};
+use crate::worker::{JobSettings, Posed, Request};
 use glam::Vec3;
-use npt_core::facing::{Facing, FacingChoice};
+use npt_core::facing::FacingChoice;
 use npt_core::perturb::{add_noise, normal_field, permute_mesh, permute_points, unpermute_points};
 use npt_core::resample::SplitMix64;
-use npt_core::transfer::TransferOptions;
 use npt_core::Mesh;
 use std::sync::Arc;
 
@@ -45,29 +44,33 @@ impl ViewerApp {
         }
     }
 
-    /// How both meshes go into the network's frame: their up axes, npt's default scale and
-    /// welding (the same as `npt transfer`).
-    pub(super) fn transfer_options(&self) -> TransferOptions {
-        TransferOptions {
+    /// How the next job places and transfers the meshes: their up axes as shown, the facing,
+    /// refinement and correspondence controls (npt's default scale and welding, as
+    /// `npt transfer`).
+    pub(super) fn job_settings(&self) -> JobSettings {
+        JobSettings {
             identity_up: self.up_of(IDENTITY),
             pose_up: self.up_of(POSE),
-            ..TransferOptions::default()
+            identity_facing: self.settings.identity_facing,
+            pose_facing: self.settings.pose_facing,
+            refine: self.settings.refine,
+            correspondence: self.settings.correspondence,
         }
     }
 
-    /// The facings for the next job: the settings, with `auto` replaced by what detection found
-    /// for these inputs when it already ran.
-    pub(super) fn facing_request(&self, identity: &Mesh) -> FacingRequest {
-        let pick = |choice: FacingChoice, found: Option<Facing>| match (choice, found) {
-            (FacingChoice::Auto, Some(f)) => FacingChoice::Fixed(f),
-            (c, _) => c,
-        };
-        FacingRequest {
-            identity: pick(self.settings.identity_facing, self.placed.map(|p| p.0)),
-            pose: pick(self.settings.pose_facing, self.placed.map(|p| p.1)),
-            triangles: Arc::new(identity.triangles.clone()),
-            refine: self.settings.refine,
-        }
+    /// What the next job carries besides its poses: the identity, the pose mesh's triangles
+    /// (they decide the route; an animation's frames share the current frame's) and how an
+    /// earlier job on these inputs placed the meshes, so `auto` facings are found once.
+    pub(super) fn request(&self) -> Option<Request> {
+        let identity = self.derived.identity.as_ref()?;
+        let pose = self.derived.pose.as_ref()?;
+        Some(Request {
+            identity: Arc::new(identity.positions.clone()),
+            identity_triangles: Arc::new(identity.triangles.clone()),
+            pose_triangles: Arc::new(pose.triangles.clone()),
+            settings: self.job_settings(),
+            placed: self.placed,
+        })
     }
 
     /// The facing control of the pose (`slot` POSE) or identity: re-runs the transfer and
@@ -234,6 +237,7 @@ impl ViewerApp {
                         raw_edge_distortion,
                     },
                     r.elapsed,
+                    r.route,
                 );
             }
         }

@@ -17,10 +17,9 @@ impl eframe::App for ViewerApp {
             .default_size(290.0)
             .resizable(true)
             .show(ui, |ui| panels::controls::show(self, ui));
-        egui::Panel::bottom("status").show(ui, |ui| {
-            let r = panels::status::show(self, ui);
-            self.layout.status = r;
-        });
+        // The whole bar, not just its text: tests mask it, and its text changes length.
+        let status = egui::Panel::bottom("status").show(ui, |ui| panels::status::show(self, ui));
+        self.layout.status = status.response.rect;
         egui::CentralPanel::default().show(ui, |ui| panels::viewports::show(self, ui));
 
         if self.result.is_some() {

@@ -23,7 +23,7 @@ use crate::inputs::{Input, Loader, Slot};
 use crate::render::ViewerRenderer;
 use crate::samples::Samples;
 use crate::screenshot::Screenshots;
-use crate::worker::Worker;
+use crate::worker::{Placement, Worker};
 use derive::Derived;
 use npt_core::facing::Facing;
 use npt_core::resample::SplitMix64;
@@ -65,9 +65,10 @@ pub struct ViewerApp {
     pub(crate) screenshots: Screenshots,
     layout: Layout,
     frames_since_result: u32,
-    /// Facings (identity, pose) the worker used for the current inputs: `auto` runs detection
-    /// once per input pair, later jobs reuse its answer. Cleared when an input or facing changes.
-    pub(crate) placed: Option<(Facing, Facing)>,
+    /// Facings the worker used for the current inputs, and on which route: `auto` runs detection
+    /// once per input pair (and route), later jobs reuse its answer. Cleared when an input, a
+    /// facing or the correspondence changes.
+    pub(crate) placed: Option<Placement>,
 }
 
 impl ViewerApp {
@@ -167,7 +168,12 @@ impl ViewerApp {
 
     /// Facings (identity, pose) the current result was made with, once the worker answered.
     pub fn placed(&self) -> Option<(Facing, Facing)> {
-        self.placed
+        self.placed.map(|p| (p.identity, p.pose))
+    }
+
+    /// How many transfer pipelines the worker has built (one per identity and settings).
+    pub fn pipelines_built(&self) -> usize {
+        self.worker.pipelines_built()
     }
 
     /// The identity as the network sees it (after the optional shuffle).

@@ -3,6 +3,7 @@
 
 use crate::camera::UpAxis;
 use crate::worker::WorkerConfig;
+use npt_core::correspondence::Correspondence;
 use npt_core::facing::FacingChoice;
 use std::path::PathBuf;
 
@@ -89,6 +90,9 @@ pub struct Settings {
     /// Which way each body faces; `auto` finds it as `npt transfer --facing auto` does.
     pub pose_facing: FacingChoice,
     pub identity_facing: FacingChoice,
+    /// Where the identity's vertices are on the pose mesh (`npt transfer --correspondence`): it
+    /// picks the route of each transfer.
+    pub correspondence: Correspondence,
 }
 
 impl Default for Settings {
@@ -108,6 +112,7 @@ impl Default for Settings {
             identity_up: UpChoice::Auto,
             pose_facing: FacingChoice::Auto,
             identity_facing: FacingChoice::Auto,
+            correspondence: Correspondence::Auto,
         }
     }
 }

@@ -182,7 +182,8 @@ impl ViewerApp {
         match cached {
             Some(posed) => {
                 let elapsed = self.result.as_ref().map_or(Duration::ZERO, |r| r.elapsed);
-                self.show_result(posed, elapsed);
+                let route = self.animation.as_ref().and_then(|a| a.route);
+                self.show_result(posed, elapsed, route);
             }
             None => self.submit_single(),
         }

@@ -3,9 +3,11 @@
 
 use super::{BackendStatus, Level, TransferResult, ViewerApp, RESULT};
 use crate::insight;
-use crate::worker::{Job, Posed, Reply};
+use crate::worker::{Job, Placement, Posed, Reply};
 use glam::Vec3;
+use npt_core::correspondence::Correspondence;
 use npt_core::Mesh;
+use npt_runtime::Route;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -35,18 +37,26 @@ impl ViewerApp {
         }
     }
 
+    /// The correspondence control: another route for every result, so the meshes' placement is
+    /// found again and every result redone.
+    pub fn set_correspondence(&mut self, correspondence: Correspondence) {
+        if self.settings.correspondence != correspondence {
+            self.settings.correspondence = correspondence;
+            self.placed = None;
+            self.refresh_pose_settings();
+        }
+    }
+
     pub(super) fn submit_single(&mut self) {
-        let (Some(identity), Some(pose)) = (&self.derived.identity, &self.derived.pose) else {
+        let (Some(request), Some(pose)) = (self.request(), &self.derived.pose) else {
             return;
         };
         let id = self.next_job;
         self.next_job += 1;
         let sent = self.worker.send(Job::Single {
             id,
-            identity: Arc::new(identity.positions.clone()),
+            request,
             pose: Arc::new(pose.positions.clone()),
-            options: self.transfer_options(),
-            facing: self.facing_request(identity),
         });
         if sent {
             self.pending = Some(id);
@@ -54,7 +64,7 @@ impl ViewerApp {
     }
 
     fn submit_batch(&mut self) {
-        let Some(identity) = &self.derived.identity else {
+        let Some(request) = self.request() else {
             return;
         };
         let Some(a) = self.animation.as_ref() else {
@@ -70,10 +80,8 @@ impl ViewerApp {
         self.next_job += 1;
         let job = Job::Batch {
             id,
-            identity: Arc::new(identity.positions.clone()),
+            request,
             frames: Arc::new(frames),
-            options: self.transfer_options(),
-            facing: self.facing_request(identity),
         };
         if self.worker.send(job) {
             if let Some(a) = self.animation.as_mut() {
@@ -82,7 +90,7 @@ impl ViewerApp {
         }
     }
 
-    pub(super) fn show_result(&mut self, posed: Posed, elapsed: Duration) {
+    pub(super) fn show_result(&mut self, posed: Posed, elapsed: Duration, route: Option<Route>) {
         let Some(identity) = &self.derived.identity else {
             return;
         };
@@ -114,6 +122,7 @@ impl ViewerApp {
             error_scale,
             edge_distortion: raw_edge_distortion,
             shown_edge_distortion,
+            route,
         });
         self.views[RESULT].dirty = true;
         self.frames_since_result = 0;
@@ -155,6 +164,7 @@ impl ViewerApp {
                 result,
                 elapsed,
                 facing,
+                route,
             } => {
                 if self.pending == Some(id) {
                     self.pending = None;
@@ -163,9 +173,15 @@ impl ViewerApp {
                 // newer is on screen (it is still closer to the inputs than what is).
                 if id > self.shown_job {
                     self.shown_job = id;
-                    self.show_result(result, elapsed);
-                    let found = self.placed.is_none();
-                    self.placed = Some(facing);
+                    self.show_result(result, elapsed, Some(route));
+                    // A new route (e.g. the pose shuffled out of a shared topology) placed the
+                    // meshes anew: report it as for a new pair.
+                    let found = self.placed.is_none_or(|p| p.route != route);
+                    self.placed = Some(Placement {
+                        route,
+                        identity: facing.0,
+                        pose: facing.1,
+                    });
                     if found {
                         self.report_placement();
                     }
@@ -176,6 +192,7 @@ impl ViewerApp {
                 first,
                 results,
                 elapsed,
+                route,
             } => {
                 let per_frame = elapsed / results.len().max(1) as u32;
                 let Some(a) = self.animation.as_mut() else {
@@ -184,6 +201,7 @@ impl ViewerApp {
                 if a.batch != Some(id) {
                     return;
                 }
+                a.route = Some(route);
                 let current = a.frame;
                 let mut show = None;
                 for (k, p) in results.into_iter().enumerate() {
@@ -198,7 +216,7 @@ impl ViewerApp {
                     a.batch = None;
                 }
                 if let (Some(p), None) = (show, self.pending) {
-                    self.show_result(p, per_frame);
+                    self.show_result(p, per_frame, Some(route));
                 }
             }
             Reply::Failed { id, message } => {
@@ -217,7 +235,7 @@ impl ViewerApp {
 
     /// Once per input pair: the facings used and, when the result looks implausible, why.
     fn report_placement(&mut self) {
-        let Some((identity, pose)) = self.placed else {
+        let Some(Placement { identity, pose, .. }) = self.placed else {
             return;
         };
         let auto =

@@ -5,7 +5,9 @@ use crate::app::{BackendStatus, UpChoice, ViewerApp};
 use crate::inputs::{KitBody, Slot};
 use crate::samples::Samples;
 use npt_body::{PoseRef, PoseSet};
+use npt_core::correspondence::Correspondence;
 use npt_core::facing::{Facing, FacingChoice};
+use npt_runtime::Route;
 use std::path::PathBuf;
 
 pub fn show(app: &mut ViewerApp, ui: &mut egui::Ui) {
@@ -227,8 +229,9 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
         if ui
             .checkbox(&mut refine, "refine")
             .on_hover_text(
-                "Give the result the identity's surface back (as rigid as possible onto the \
-                 identity's edges): the network alone leaves it ragged edge by edge",
+                "Give the network's result the identity's surface back (as rigid as possible onto \
+                 the identity's edges): the network alone leaves it ragged edge by edge. The \
+                 vertex-order and learned routes keep the identity's surface by construction",
             )
             .changed()
         {
@@ -238,6 +241,7 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ui.spinner();
         }
     });
+    correspondence(app, ui);
     let r = ui.vertical(|ui| match app.backend() {
         BackendStatus::Starting => {
             ui.weak("starting the network…");
@@ -259,6 +263,58 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
     });
     app.set_backend_rect(r.response.rect);
     // Time per transfer and vertex counts are in the status bar.
+}
+
+/// The correspondence control (`npt transfer --correspondence`): it picks each transfer's route.
+fn correspondence(app: &mut ViewerApp, ui: &mut egui::Ui) {
+    const CHOICES: [(Correspondence, &str); 4] = [
+        (
+            Correspondence::Auto,
+            "vertex order when both meshes share a topology (same vertex count and triangles, \
+             e.g. two kit bodies), else the network",
+        ),
+        (
+            Correspondence::Index,
+            "vertex order; an error if the meshes do not share a topology",
+        ),
+        (
+            Correspondence::Learned,
+            "the correspondence network matches the meshes whatever their topologies (not yet \
+             more accurate than the network)",
+        ),
+        (
+            Correspondence::None,
+            "the network (with refinement) whatever the meshes",
+        ),
+    ];
+    let current = app.settings().correspondence;
+    let mut value = current;
+    let hover = std::iter::once(
+        "Where the identity's vertices are on the pose mesh; with one, the identity's own surface \
+         is turned patch by patch to follow the pose (rotation transfer), its shape kept exactly."
+            .to_string(),
+    )
+    .chain(CHOICES.iter().map(|(c, text)| format!("{c}: {text}")))
+    .collect::<Vec<_>>()
+    .join("\n");
+    // A combo box: a row of four buttons would widen the panel.
+    ui.horizontal(|ui| {
+        ui.label("correspondence");
+        egui::ComboBox::from_id_salt("correspondence")
+            .selected_text(current.as_str())
+            .show_ui(ui, |ui| {
+                for (c, text) in CHOICES {
+                    ui.selectable_value(&mut value, c, c.as_str())
+                        .on_hover_text(text);
+                }
+            })
+            .response
+            .on_hover_text(hover)
+            .accessible_name("correspondence");
+    });
+    if value != current {
+        app.set_correspondence(value);
+    }
 }
 
 fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
@@ -317,8 +373,10 @@ fn insight(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ));
         }
         if let Some(d) = r.edge_distortion {
+            // Only the network route refines (and its figure is the raw result's).
+            let refined = app.settings().refine && r.route.is_none_or(|x| x == Route::Network);
             let shown = match r.shown_edge_distortion {
-                Some(s) if app.settings().refine => format!(", refined {s:.3}"),
+                Some(s) if refined => format!(", refined {s:.3}"),
                 _ => String::new(),
             };
             let text = format!("edge distortion {d:.3}{shown} (against the identity)");
@@ -401,7 +459,10 @@ fn view(app: &mut ViewerApp, ui: &mut egui::Ui) {
                     _ => "auto".to_string(),
                 };
                 ui.selectable_value(&mut value, FacingChoice::Auto, auto)
-                    .on_hover_text("Found by trying each turn (glTF: +z is the front)");
+                    .on_hover_text(
+                        "Found by trying each turn, or on the vertex-order route by lining the \
+                         meshes up (glTF: +z is the front)",
+                    );
                 for f in Facing::ALL {
                     ui.selectable_value(&mut value, FacingChoice::Fixed(f), f.to_string());
                 }

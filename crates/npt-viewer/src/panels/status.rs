@@ -1,9 +1,9 @@
-//! The status bar: what runs the network, how long the last transfer took, vertex counts, and the
-//! newest message.
+//! The status bar: what runs the network, how long the last transfer took and the route it took,
+//! vertex counts, and the newest message.
 
 use crate::app::{BackendStatus, Level, ViewerApp};
 
-pub fn show(app: &ViewerApp, ui: &mut egui::Ui) -> egui::Rect {
+pub fn show(app: &ViewerApp, ui: &mut egui::Ui) {
     ui.horizontal_wrapped(|ui| {
         match app.backend() {
             BackendStatus::Starting => {
@@ -30,14 +30,30 @@ pub fn show(app: &ViewerApp, ui: &mut egui::Ui) -> egui::Rect {
             count(app.derived.identity.as_ref()),
             count(app.result().map(|r| &r.mesh)),
         ));
-        if let Some((level, text)) = app.messages().last() {
-            ui.separator();
-            match level {
-                Level::Error => ui.colored_label(ui.visuals().error_fg_color, text),
-                Level::Info => ui.weak(text),
-            };
+    });
+    // The route and the newest message on a line of their own: a long error wraps there, and
+    // the line above keeps room for long backend names.
+    let route = app.result().and_then(|r| r.route);
+    let message = app.messages().last();
+    if route.is_none() && message.is_none() {
+        return;
+    }
+    ui.horizontal_wrapped(|ui| {
+        if let Some(route) = route {
+            ui.label(format!("route: {}", route.short()))
+                .on_hover_text(route.describe());
+            if message.is_some() {
+                ui.separator();
+            }
         }
-    })
-    .response
-    .rect
+        match message {
+            Some((Level::Error, text)) => {
+                ui.colored_label(ui.visuals().error_fg_color, text);
+            }
+            Some((Level::Info, text)) => {
+                ui.weak(text);
+            }
+            None => {}
+        }
+    });
 }
