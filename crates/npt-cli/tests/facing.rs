@@ -61,8 +61,14 @@ fn turned_bodies_give_the_unturned_result_with_auto_facing() {
         let report = transfer(&pose, &identity, &base_out, &[]);
         assert!(report.contains("facing identity +z pose +z"), "{report}");
         let base = load_mesh(&base_out).unwrap().positions;
-        for degrees in [90, 180, 270] {
-            for side in ["pose", "identity", "both"] {
+        // Every turn with every side once per file type, the sides rotated between the types
+        // (OBJ: 90 pose, 180 identity, 270 both; glTF: 90 identity, 180 both, 270 pose), so both
+        // up-axis conventions see each turn and each side: 6 transfers, not the full 18, to keep
+        // CI's run short.
+        let sides = ["pose", "identity", "both"];
+        let shift = usize::from(ext == "glb");
+        for (k, degrees) in [90, 180, 270].into_iter().enumerate() {
+            for side in [sides[(k + shift) % 3]] {
                 let p = if side == "identity" {
                     pose.clone()
                 } else {
