@@ -2,7 +2,6 @@
 //! by the Khronos validator), batches that survive bad inputs, skip what exists, and shard.
 
 use glam::Vec3;
-use npt_core::mesh::density::subdivide;
 use npt_core::mesh::{load_mesh, save_mesh, Image, Material, Surface};
 use npt_core::metrics::mean_vertex_distance;
 use npt_core::transfer::UpAxis;
@@ -62,9 +61,10 @@ fn glb_json(path: &Path) -> Value {
 fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     let tmp = tmpdir("anim");
     let dir = tmp.path();
-    let identity = subdivide(&load_mesh(&root().join("assets/samples/identity.obj")).unwrap());
-    let id_path = dir.join("identity_subdivided.obj");
-    save_mesh(&identity, &id_path).unwrap();
+    // The remeshed sample: the kit body with other vertices and triangles than the animation's
+    // (6,177 vertices; a subdivided 55k-vertex identity took minutes of CI for the same checks).
+    let id_path = root().join("assets/samples/identity_remeshed.obj");
+    let identity = load_mesh(&id_path).unwrap();
     // The sample animation's first 2 s at 2 fps onto `id_path`, into a validated `name`.
     let transfer = |name: &str, extra: &[&str]| {
         let out = dir.join(name);
