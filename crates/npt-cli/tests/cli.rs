@@ -293,3 +293,17 @@ fn eval_oracle_is_zero_and_noop_is_not() {
     }
     assert_eq!(cpu["pipeline"], "network + refinement");
 }
+
+#[test]
+fn info_describes_the_shipped_correspondence_network() {
+    let o = npt(&["info", "assets/weights/npt-corr.safetensors", "--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["network"], "correspondence", "{v}");
+    assert!(v["config"]["architecture"]
+        .as_str()
+        .unwrap()
+        .starts_with("corr-v"));
+    assert!(v["parameters"].as_u64().unwrap() > 100_000, "{v}");
+    assert_eq!(v["provenance"]["trainer"], "npt_train.corr_train", "{v}");
+}

@@ -27,6 +27,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     let file = TensorFile::read(&a.weights)
         .with_context(|| format!("cannot read {}", a.weights.display()))?;
+    if npt_core::corr::network_kind(&file).ok() == Some(npt_core::corr::NetworkKind::Corr) {
+        return corr_info(&a, file);
+    }
     // Validates every tensor's name and shape.
     let weights = npt_core::Weights::from_file(file, None)
         .with_context(|| format!("{} is not a valid NPT model", a.weights.display()))?;
@@ -158,6 +161,54 @@ fn mesh_info(a: &Args) -> Result<()> {
             x.end,
             x.channels
         );
+    }
+    Ok(())
+}
+
+/// A correspondence network's file (`--correspondence learned`).
+fn corr_info(a: &Args, file: TensorFile) -> Result<()> {
+    let w = npt_core::corr::CorrWeights::from_file(file).with_context(|| {
+        format!(
+            "{} is not a valid correspondence network",
+            a.weights.display()
+        )
+    })?;
+    let c = *w.config();
+    if a.json {
+        let v = serde_json::json!({
+            "file": a.weights,
+            "network": "correspondence",
+            "config": serde_json::from_str::<serde_json::Value>(&c.to_json())?,
+            "config_source": if w.config_from_metadata { "metadata" } else { "inferred from shapes" },
+            "parameters": c.parameter_count(),
+            "macs_per_vertex": c.macs_per_vertex(),
+            "provenance": w.provenance(),
+            "unexpected_tensors": w.unexpected,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("file:        {}", a.weights.display());
+    println!(
+        "network:     correspondence ({}), widths {:?}",
+        c.architecture, c.widths
+    );
+    println!(
+        "parameters:  {} ({:.1} MiB f32)",
+        c.parameter_count(),
+        c.parameter_count() as f64 * 4.0 / (1 << 20) as f64
+    );
+    println!(
+        "cost:        {:.2} M multiply-adds per vertex",
+        c.macs_per_vertex() as f64 / 1e6
+    );
+    if let Some(obj) = w.provenance().as_object() {
+        for (k, v) in obj {
+            println!("{:<12} {}", format!("{k}:"), v);
+        }
+    }
+    if !w.unexpected.is_empty() {
+        println!("unexpected tensors (ignored): {}", w.unexpected.join(", "));
     }
     Ok(())
 }
