@@ -78,6 +78,10 @@ def parse_args(argv=None):
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--val-seed", type=int, default=2000)
+    p.add_argument("--init", default=None,
+                   help="start a new run from another run's checkpoint.pt (warm restart: its architecture, "
+                        "widths and weights; fresh optimizer and schedule; provenance records the parent's "
+                        "steps and time)")
     p.add_argument("--export", type=Path, metavar="OUT", help="write the checkpoint's weights to OUT and exit")
     p.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     return p.parse_args(argv)
@@ -242,8 +246,13 @@ def main(argv=None):
     template = canonical_template(kit)
     ckpt_path = run / "checkpoint.pt"
     ck = torch.load(ckpt_path, map_location=device, weights_only=False) if ckpt_path.exists() else None
+    pk = None
+    if ck is None and args.init:
+        pk = torch.load(args.init, map_location=device, weights_only=False)
     if ck is not None:
         config = config_of_state(ck["model"])  # a resumed run keeps its own architecture and widths
+    elif pk is not None:
+        config = config_of_state(pk["model"])  # a warm restart keeps its parent's
     else:
         config = CorrConfig(json.loads(args.widths) if args.widths else CorrConfig().widths, args.architecture)
     args.architecture = config.architecture
@@ -253,7 +262,17 @@ def main(argv=None):
     val_pairs = validation_set(kit, args.val_pairs, args.val_seed, sampler)
 
     step, elapsed, best = 0, 0.0, float("inf")
+    parent = {}
+    if pk is not None:
+        model.load_state_dict(pk["model"])
+        grand = pk.get("parent", {})
+        parent = {"init_from": str(args.init), "init_steps": pk["step"] + grand.get("init_steps", 0),
+                  "init_wall_time_s": round(pk["elapsed"] + grand.get("init_wall_time_s", 0))}
+        print(f"initialized from {args.init} (step {pk['step']})", flush=True)
     if ck is not None:
+        parent = ck.get("parent", {})
+        if args.init is None and "init_from" in parent:
+            args.init = parent["init_from"]  # a resumed warm restart keeps its --init in args.json
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         sampler.set_state(ck["sampler_rng"])
@@ -266,14 +285,14 @@ def main(argv=None):
         tmp = ckpt_path.with_suffix(".tmp")
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "sampler_rng": sampler.state(),
                     "step": step, "elapsed": elapsed, "best": best, "args": vars(args),
-                    "config": config.to_json()}, tmp)
+                    "config": config.to_json(), "parent": parent}, tmp)
         os.replace(tmp, ckpt_path)
 
     def provenance(val: dict) -> dict:
         return {"data": f"Anny body kit ({args.kit}): identities {IDS}, poses {POSES}, stylized share "
                         f"{args.stylize}", "steps": step, "batch": args.batch, "subset_vertices": args.subset,
                 "lr": args.lr, "hardware": hardware, "wall_time_s": round(elapsed), "trainer": "npt_train.corr_train",
-                "seed": args.seed, "val": val}
+                "seed": args.seed, "val": val, **parent}
 
     if args.export:
         v, _ = validate(model, val_pairs, template, device)
