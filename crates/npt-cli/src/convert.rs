@@ -44,8 +44,11 @@ pub struct JobArgs {
     /// meshes share a topology (same vertex count and triangle list: two bodies of one template,
     /// such as two kit bodies or a character and its own animation), else the network; `index`:
     /// by vertex order, an error if the topologies differ; `learned`: the correspondence network
-    /// (`--corr-weights`) matches the meshes whatever their topologies; `none`: the network (with
-    /// refinement) whatever the meshes. With a correspondence the identity's own surface is turned
+    /// (`--corr-weights`) matches the meshes whatever their topologies; `best`: vertex order when
+    /// the topologies match, else the network unless a learned result (plain, or re-matched from
+    /// the network's) lies more than 1.3x closer to the pose mesh's surface on the source's first
+    /// frame (three results computed; the report lists their distances); `none`: the network
+    /// (with refinement) whatever the meshes. With a correspondence the identity's own surface is turned
     /// patch by patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its
     /// shape is kept exactly; with vertex order the kit benchmark's error falls about 2x, while the
     /// shipped correspondence network is not yet accurate enough to beat the network, so `auto`
@@ -53,7 +56,7 @@ pub struct JobArgs {
     #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
     pub correspondence: Correspondence,
     /// Correspondence network for `--correspondence learned` (safetensors); default: the shipped
-    /// one (`assets/weights/npt-corr.safetensors`).
+    /// one (`assets/weights/npt-corr.safetensors`, built into the binary).
     #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
     pub corr_weights: Option<PathBuf>,
     #[command(flatten)]
@@ -67,7 +70,8 @@ pub struct JobArgs {
 }
 
 fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
-    Correspondence::parse(s).ok_or_else(|| format!("{s:?} is not auto, index, learned or none"))
+    Correspondence::parse(s)
+        .ok_or_else(|| format!("{s:?} is not auto, index, learned, best or none"))
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -190,7 +194,11 @@ impl Converter {
         let identity = job.source.load_identity(identity_path)?;
         let (weights, path) = job.model.load()?;
         let backend = crate::backend::open(&job.backend, &weights.network)?;
-        let model = format!("{} ({})", path.display(), weights.config().variant);
+        let model = format!(
+            "{} ({})",
+            npt_runtime::describe_weights(&path),
+            weights.config().variant
+        );
         let identity_up = job.frame.identity_axis(UpAxis::of_file(identity_path));
         let f = &job.frame;
         let settings = Settings {
@@ -243,10 +251,10 @@ impl Converter {
         self.engines.corr_description()
     }
 
-    /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
-    /// may frames of different sources share one network batch.
-    pub fn pose_facing_is_fixed(&self) -> bool {
-        self.pipeline.pose_facing_is_fixed()
+    /// Whether single-frame pose sources may share one network call
+    /// ([`npt_runtime::pipeline::Pipeline::sources_share_calls`]).
+    pub fn sources_share_calls(&self) -> bool {
+        self.pipeline.sources_share_calls()
     }
 
     /// Transfers every frame onto the identity ([`Pipeline::transfer`]); `done(n)` after each

@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 /// `--weights` and `--variant`, for every command that runs the network.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ModelArgs {
-    /// Weights file (safetensors); default: the shipped model.
+    /// Weights file (safetensors); default: the shipped model (assets/weights/npt-mid-maxpool.safetensors,
+    /// built into the binary).
     #[arg(long, env = "NPT_WEIGHTS")]
     pub weights: Option<PathBuf>,
     /// Override the network variant of the weights (instance-norm or maxpool).

@@ -108,7 +108,7 @@ fn index_correspondence_needs_a_shared_topology() {
     );
     assert!(!bad.status.success());
     assert!(
-        text(&bad).contains("not auto, index, learned or none"),
+        text(&bad).contains("not auto, index, learned, best or none"),
         "{}",
         text(&bad)
     );
@@ -176,5 +176,80 @@ fn learned_correspondence_places_a_body_that_shares_nothing() {
         assert!(!o.status.success());
         assert!(text(&o).contains(needle), "{}", text(&o));
         assert!(!dir.join("bad.obj").exists());
+    }
+}
+
+#[test]
+fn best_fit_leaves_the_network_only_for_a_clearly_closer_learned_result() {
+    let tmp = tmpdir("corr-best");
+    let dir = tmp.path();
+    let r = root();
+    let (pose, identity) = (
+        r.join("assets/samples/pose.obj"),
+        r.join("assets/samples/identity_remeshed.obj"),
+    );
+    let out = dir.join("best.obj");
+    let report = ok(transfer(
+        &pose,
+        &identity,
+        &out,
+        &["--correspondence", "best", "--facing", "+z"],
+    ));
+    // "(distance to the pose mesh: network 72.3 mm, learned 71.0 mm, learned from network 70.2 mm)"
+    let list = report
+        .split("distance to the pose mesh: ")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .unwrap_or_else(|| panic!("no candidate list: {report}"));
+    let fits: Vec<(String, f64)> = list
+        .split(", ")
+        .map(|c| {
+            let (name, mm) = c
+                .rsplit_once(' ')
+                .and_then(|(n, _)| n.rsplit_once(' '))
+                .unwrap();
+            (name.to_string(), mm.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(fits.len(), 3, "{list}");
+    assert_eq!(
+        fits.iter().map(|f| f.0.as_str()).collect::<Vec<_>>(),
+        ["network", "learned", "learned from network"]
+    );
+    // npt_runtime::pipeline::BEST_FIT_MARGIN: the network unless 1.3x further than the closer.
+    let closer = if fits[2].1 < fits[1].1 {
+        &fits[2]
+    } else {
+        &fits[1]
+    };
+    let best = if fits[0].1 > 1.3 * closer.1 {
+        closer
+    } else {
+        &fits[0]
+    };
+    let (flag, described) = match best.0.as_str() {
+        "network" => (Some("none"), "network (no correspondence)"),
+        "learned" => (
+            Some("learned"),
+            "learned (correspondence network), rotation",
+        ),
+        _ => (None, "re-matched from the network's result"),
+    };
+    assert!(
+        report.contains(described),
+        "{best:?} is the closest: {report}"
+    );
+    let result = load_mesh(&out).unwrap().positions;
+    assert_eq!(result.len(), load_mesh(&identity).unwrap().positions.len());
+    // The chosen route's own output, byte for byte.
+    if let Some(flag) = flag {
+        let alone = dir.join("alone.obj");
+        ok(transfer(
+            &pose,
+            &identity,
+            &alone,
+            &["--correspondence", flag, "--facing", "+z"],
+        ));
+        assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&alone).unwrap());
     }
 }

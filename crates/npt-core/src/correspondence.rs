@@ -29,10 +29,19 @@ pub enum Correspondence {
     None,
     /// The correspondence network's canonical coordinates, matched by nearest neighbours.
     Learned,
+    /// By vertex order when the meshes share a topology, else whichever of the network's and
+    /// the learned routes' results lies closest to the pose mesh's surface.
+    Best,
 }
 
 impl Correspondence {
-    pub const ALL: [Correspondence; 4] = [Self::Auto, Self::Index, Self::None, Self::Learned];
+    pub const ALL: [Correspondence; 5] = [
+        Self::Auto,
+        Self::Index,
+        Self::None,
+        Self::Learned,
+        Self::Best,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -40,6 +49,7 @@ impl Correspondence {
             Self::Index => "index",
             Self::None => "none",
             Self::Learned => "learned",
+            Self::Best => "best",
         }
     }
 

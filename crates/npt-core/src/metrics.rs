@@ -74,6 +74,87 @@ pub fn edge_distortion(triangles: &[[u32; 3]], result: &[Vec3], identity: &[Vec3
     (count > 0).then(|| sum / count as f64)
 }
 
+/// How far a result lies from the pose mesh's surface, needing no ground truth or
+/// correspondence: the symmetric mean nearest-vertex distance between the two point sets after
+/// centring both on their bounding-box centres (half of each direction's mean). A limb left in
+/// the wrong place adds its whole offset; a different body shape (girth, proportions) adds about
+/// the same to every candidate, so the figure ranks candidate results for one pair. `None` when
+/// a side is empty or holds a non-finite point.
+pub fn surface_fit(result: &[Vec3], pose: &[Vec3]) -> Option<f64> {
+    let finite = |p: &[Vec3]| !p.is_empty() && p.iter().all(|v| v.is_finite());
+    if !finite(result) || !finite(pose) {
+        return None;
+    }
+    let (r, _) = centered(result);
+    let (p, _) = centered(pose);
+    Some(0.5 * (mean_nearest(&r, &p) + mean_nearest(&p, &r)))
+}
+
+/// How well a result's body parts lie on the same parts of the pose mesh, needing no ground
+/// truth: each point of one mesh is paired with the nearest point of the other (after centring
+/// both on their bounding-box centres, as [`surface_fit`]) and the pair's canonical body
+/// coordinates (the correspondence network's, one per vertex of each mesh) are compared; the
+/// symmetric mean of those distances. A body of another shape in the right pose pairs points of
+/// the same part (small); a limb in the wrong place pairs a hand with a hip (large). `None` when
+/// a side is empty, non-finite, or its coordinates do not match its points.
+pub fn semantic_fit(
+    result: &[Vec3],
+    result_canonical: &[Vec3],
+    pose: &[Vec3],
+    pose_canonical: &[Vec3],
+) -> Option<f64> {
+    let finite = |p: &[Vec3]| !p.is_empty() && p.iter().all(|v| v.is_finite());
+    if !finite(result) || !finite(pose) || result.len() != result_canonical.len() {
+        return None;
+    }
+    if pose.len() != pose_canonical.len() {
+        return None;
+    }
+    let (r, _) = centered(result);
+    let (p, _) = centered(pose);
+    let one_way = |from: &[Vec3], from_c: &[Vec3], to: &[Vec3], to_c: &[Vec3]| {
+        let sum: f64 = nearest_indices(from, to)
+            .iter()
+            .zip(from_c)
+            .map(|(&j, c)| f64::from(c.distance(to_c[j as usize])))
+            .sum();
+        sum / from.len() as f64
+    };
+    Some(
+        0.5 * (one_way(&r, result_canonical, &p, pose_canonical)
+            + one_way(&p, pose_canonical, &r, result_canonical)),
+    )
+}
+
+/// The index of the nearest of `points` to each of `queries` (a kiddo KD-tree).
+fn nearest_indices(queries: &[Vec3], points: &[Vec3]) -> Vec<u32> {
+    use kiddo::immutable::float::kdtree::ImmutableKdTree;
+    let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
+    let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&pts);
+    queries
+        .iter()
+        .map(|q| {
+            tree.nearest_one::<kiddo::SquaredEuclidean>(&q.to_array())
+                .item
+        })
+        .collect()
+}
+
+/// Mean distance from each of `queries` to the nearest of `points` (a kiddo KD-tree).
+fn mean_nearest(queries: &[Vec3], points: &[Vec3]) -> f64 {
+    use kiddo::immutable::float::kdtree::ImmutableKdTree;
+    let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
+    let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&pts);
+    let sum: f64 = queries
+        .iter()
+        .map(|q| {
+            let n = tree.nearest_one::<kiddo::SquaredEuclidean>(&q.to_array());
+            f64::from(n.distance).sqrt()
+        })
+        .sum();
+    sum / queries.len() as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -103,6 +184,32 @@ mod tests {
         assert!(d > 0.0 && d < 1.0, "{d}");
         assert!(edge_distortion(&t, &v[..3], &v).is_none());
         assert!(edge_distortion(&[], &v, &v).is_none());
+    }
+
+    #[test]
+    fn surface_fit_ignores_order_and_translation_and_sees_a_moved_part() {
+        // A 10 x 10 grid of points 0.1 apart.
+        let grid: Vec<Vec3> = (0..100)
+            .map(|k| Vec3::new((k % 10) as f32 * 0.1, (k / 10) as f32 * 0.1, 0.0))
+            .collect();
+        let shuffled: Vec<Vec3> = grid.iter().rev().map(|p| *p + Vec3::splat(2.0)).collect();
+        assert!(surface_fit(&shuffled, &grid).unwrap() < 1e-6);
+        // The middle row lifted off the plane by 0.5, alternately up and down (the bounding
+        // box stays centred): its 10 points lie 0.5 from the grid, and the grid's row 0.1 from
+        // the neighbouring rows, so (10 x 0.5 / 100 + 10 x 0.1 / 100) / 2 = 0.03.
+        let moved: Vec<Vec3> = grid
+            .iter()
+            .enumerate()
+            .map(|(k, p)| match (k / 10 == 5, k % 2 == 0) {
+                (true, true) => *p + Vec3::Z * 0.5,
+                (true, false) => *p - Vec3::Z * 0.5,
+                _ => *p,
+            })
+            .collect();
+        let f = surface_fit(&moved, &grid).unwrap();
+        assert!((f - 0.03).abs() < 1e-6, "{f}");
+        assert!(surface_fit(&[], &grid).is_none());
+        assert!(surface_fit(&[Vec3::NAN], &grid).is_none());
     }
 
     #[test]

@@ -4,18 +4,23 @@
 
 use crate::backend::{BackendKind, RuntimeError};
 use crate::fallback::{CorrFallbackToCpu, Notice};
+use crate::weights::read_tensors;
 use npt_core::corr::{CorrBackend, CorrNetwork, CorrReference, CorrWeights};
 use npt_cpu::{CpuCorrEngine, CpuOptions};
 use npt_gpu::{EngineOptions, GpuContext, GpuCorrEngine};
 use std::path::Path;
 
-/// Loads a correspondence network's weights file; an NPT file is an error that says so
-/// ([`npt_core::WeightsError::WrongNetwork`]), with the path.
+/// Loads a correspondence network's weights file, or the embedded copy `path` names
+/// (`embedded:npt-corr.safetensors`, what [`crate::resolve_corr_weights`] gives when none is
+/// named); an NPT file is an error that says so ([`npt_core::WeightsError::WrongNetwork`]), with
+/// the path.
 pub fn load_corr_weights(path: &Path) -> Result<CorrWeights, RuntimeError> {
-    CorrWeights::load(path).map_err(|source| RuntimeError::Weights {
-        path: path.to_path_buf(),
-        source,
-    })
+    read_tensors(path)
+        .and_then(CorrWeights::from_file)
+        .map_err(|source| RuntimeError::Weights {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 pub(crate) fn cpu(network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {

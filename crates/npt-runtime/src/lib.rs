@@ -1,19 +1,24 @@
 //! What the npt front ends (CLI, viewer) share: which backend runs the network, which weights
-//! file is loaded when the user names none, the same choice for the correspondence network
-//! ([`open_corr_backend`]), and the transfer pipeline itself ([`pipeline`]: routes, facings,
-//! refinement). One copy, so the apps cannot drift apart.
+//! are loaded when the user names none (copies built into the binary: [`EMBEDDED_WEIGHTS`],
+//! [`EMBEDDED_CORR_WEIGHTS`]), the same choice for the correspondence network
+//! ([`open_corr_backend`]), where the body kit is looked for ([`locate_kit`]), and the transfer
+//! pipeline itself ([`pipeline`]: routes, facings, refinement). One copy, so the apps cannot
+//! drift apart.
 
 mod backend;
 mod corr;
 mod fallback;
+mod kit;
 pub mod pipeline;
 mod weights;
 
 pub use backend::{adapters, open_backend, Adapter, BackendKind, RuntimeError};
 pub use corr::{load_corr_weights, open_corr_backend};
 pub use fallback::{FallbackToCpu, Notice};
+pub use kit::{locate_kit, KitNotFound, KitPlace, KIT_FILE_NAME, KIT_IN_CHECKOUT};
 pub use pipeline::{Engines, Pipeline, PipelineError, Route, Settings, StageTimes, Transferred};
 pub use weights::{
-    distortion_warning, load_weights, resolve_corr_weights, resolve_weights, LoadedWeights,
-    DEFAULT_CORR_WEIGHTS, DEFAULT_WEIGHTS, DISTORTION_WARNING,
+    describe_weights, distortion_warning, embedded, load_weights, resolve_corr_weights,
+    resolve_weights, Embedded, LoadedWeights, DEFAULT_CORR_WEIGHTS, DEFAULT_WEIGHTS,
+    DISTORTION_WARNING, EMBEDDED_CORR_WEIGHTS, EMBEDDED_PREFIX, EMBEDDED_WEIGHTS,
 };

@@ -24,10 +24,10 @@ use npt_core::correspondence::{
     pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
 };
 use npt_core::facing::{detect_facing, facing_from_shape, Facing, FacingChoice};
-use npt_core::metrics::edge_distortion;
+use npt_core::metrics::{edge_distortion, surface_fit};
 use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions, UpAxis};
 use npt_core::{Backend, BackendError};
-use npt_deform::learned::{LearnedError, LearnedTransfer};
+use npt_deform::learned::{LearnedError, LearnedTransfer, PoseMatch, DEFAULT_JOINT_WEIGHT};
 use npt_deform::refine::Refiner;
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use npt_deform::DeformError;
@@ -59,6 +59,13 @@ pub enum Route {
     VertexOrder,
     /// Rotation transfer with the correspondence network's matches.
     Learned,
+    /// Rotation transfer with the correspondence network's matches, re-matched in position and
+    /// canonical space from the network's refined result ([`LearnedTransfer::sharpen_from`]).
+    LearnedFromNetwork,
+    /// [`Route::Network`], unless on a source's first frame its result lies clearly further from
+    /// the pose mesh's surface than [`Route::Learned`]'s or [`Route::LearnedFromNetwork`]'s
+    /// ([`choose_by_fit`]); [`Transferred::route`] names the one taken.
+    BestFit,
 }
 
 impl Route {
@@ -67,6 +74,10 @@ impl Route {
             Route::Network => "network (no correspondence)",
             Route::VertexOrder => "vertex order (shared topology), rotation transfer",
             Route::Learned => "learned (correspondence network), rotation transfer",
+            Route::LearnedFromNetwork => {
+                "learned (correspondence network, re-matched from the network's result), rotation transfer"
+            }
+            Route::BestFit => "network, or learned where its surface fit is clearly better",
         }
     }
 
@@ -76,6 +87,8 @@ impl Route {
             Route::Network => "network",
             Route::VertexOrder => "vertex order",
             Route::Learned => "learned",
+            Route::LearnedFromNetwork => "learned from network",
+            Route::BestFit => "best fit",
         }
     }
 }
@@ -86,6 +99,9 @@ pub struct Transferred {
     pub frames: Vec<Vec<Vec3>>,
     /// How the frames were made.
     pub route: Route,
+    /// On the best-fit route, each candidate's surface fit on the first frame (metres, lower is
+    /// closer to the pose mesh); empty on the others.
+    pub candidates: Vec<(Route, f64)>,
     pub identity_facing: Facing,
     pub pose_facing: Facing,
     /// Edge-length distortion of each result against the identity mesh (a plausibility figure
@@ -119,8 +135,18 @@ impl Transferred {
 
     /// One line for reports: the route, facings and the plausibility figure.
     pub fn describe(&self) -> String {
+        let chosen = if self.candidates.is_empty() {
+            String::new()
+        } else {
+            let fits: Vec<String> = self
+                .candidates
+                .iter()
+                .map(|(r, f)| format!("{} {:.1} mm", r.short(), f * 1e3))
+                .collect();
+            format!(" (distance to the pose mesh: {})", fits.join(", "))
+        };
         format!(
-            "correspondence: {}; facing identity {} pose {}, edge distortion {}",
+            "correspondence: {}{chosen}; facing identity {} pose {}, edge distortion {}",
             self.route.describe(),
             self.identity_facing,
             self.pose_facing,
@@ -235,9 +261,33 @@ impl Engines {
         let corr = self.corr.as_ref()?;
         Some(format!(
             "{}, backend {}",
-            self.corr_path().display(),
+            crate::describe_weights(&self.corr_path()),
             corr.describe()
         ))
+    }
+}
+
+/// How much further from the pose mesh's surface ([`surface_fit`]) the network's result must lie
+/// than the closer learned one before the best-fit route leaves the network: 1.3. The figure
+/// is dominated by the two bodies' shapes (about 70 mm on kit pairs), so only a clear gap
+/// means a misplaced part. On the whole kit benchmark (216 pairs, corr-r2;
+/// `npt eval --no-density --per-pair FILE`, rules compared on its lines), PMD x1e-4 seen /
+/// unseen / wide: network 13.16 / 12.78 / 46.72, margin 1.0 (the closest always) 15.29 / 15.17 /
+/// 39.22, 1.2 13.06 / 14.06 / 39.30, **1.3 12.78 / 13.05 / 40.78**, 1.5 13.25 / 12.63 / 41.47,
+/// 2.0 13.16 / 12.78 / 42.76; the best of the three per pair by ground truth 11.57 / 11.03 / 34.56.
+pub const BEST_FIT_MARGIN: f64 = 1.3;
+
+/// Which of three candidate results the best-fit route takes, from their surface fits (network,
+/// learned, learned from the network's result): the network unless it lies more than
+/// [`BEST_FIT_MARGIN`] times further from the pose mesh than the closer learned one. A fit that
+/// is not a number counts as infinitely far.
+pub fn choose_by_fit(fits: [f64; 3]) -> usize {
+    let f = fits.map(|f| if f.is_nan() { f64::INFINITY } else { f });
+    let learned = if f[2] < f[1] { 2 } else { 1 };
+    if f[0] > BEST_FIT_MARGIN * f[learned] {
+        learned
+    } else {
+        0
     }
 }
 
@@ -293,10 +343,15 @@ impl Pipeline {
         edge_distortion(&self.triangles, result, &self.identity)
     }
 
-    /// Whether every pose source is placed the same way (no `auto` facing for poses): only then
-    /// may frames of different sources share one network batch.
-    pub fn pose_facing_is_fixed(&self) -> bool {
+    /// Whether single-frame pose sources may share one network call: only when every source is
+    /// placed the same way (no `auto` pose facing) and the route is not decided or matched per
+    /// source (learned and best-fit routes match, and choose, on each source's first frame).
+    pub fn sources_share_calls(&self) -> bool {
         self.settings.pose_facing.known().is_some()
+            && !matches!(
+                self.settings.correspondence,
+                Correspondence::Learned | Correspondence::Best
+            )
     }
 
     /// The route for frames of `vertices` vertices and `pose_triangles` (all frames of a source
@@ -318,6 +373,10 @@ impl Pipeline {
         Ok(match self.settings.correspondence {
             Correspondence::None => Route::Network,
             Correspondence::Learned => Route::Learned,
+            Correspondence::Best => match mismatch() {
+                None => Route::VertexOrder,
+                Some(_) => Route::BestFit,
+            },
             Correspondence::Auto => match mismatch() {
                 None => Route::VertexOrder,
                 Some(_) => Route::Network,
@@ -345,16 +404,20 @@ impl Pipeline {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
         };
+        if route == Route::VertexOrder {
+            return self.by_order(pose_up, frames, done);
+        }
+        let mut opts = self.settings.options(pose_up);
+        let Some(first) = frames.first() else {
+            return Ok(self.finished(Vec::new(), None, route, &opts));
+        };
+        self.resolve_facing(engines.backend.as_mut(), &mut opts, first, pose_triangles)?;
         match route {
-            Route::VertexOrder => self.by_order(pose_up, frames, done),
-            Route::Network => self.by_network(
-                engines.backend.as_mut(),
-                pose_up,
-                frames,
-                pose_triangles,
-                done,
-            ),
-            Route::Learned => self.by_learned(engines, pose_up, frames, pose_triangles, done),
+            Route::Network => self.by_network(engines.backend.as_mut(), &opts, frames, done),
+            Route::Learned | Route::LearnedFromNetwork => {
+                self.by_learned(engines, &opts, frames, route, done)
+            }
+            Route::BestFit | Route::VertexOrder => self.by_best_fit(engines, &opts, frames, done),
         }
     }
 
@@ -450,24 +513,20 @@ impl Pipeline {
         Ok(self.finished(out, None, Route::VertexOrder, &opts))
     }
 
+    /// The network route on frames placed as `opts` says (facings resolved).
     fn by_network(
         &mut self,
         backend: &mut dyn Backend,
-        pose_up: UpAxis,
+        opts: &TransferOptions,
         frames: &[Vec<Vec3>],
-        pose_triangles: &[[u32; 3]],
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
-        let mut opts = self.settings.options(pose_up);
-        if let Some(first) = frames.first() {
-            self.resolve_facing(backend, &mut opts, first, pose_triangles)?;
-        }
         let mut out = Vec::with_capacity(frames.len());
         let mut distortions = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.settings.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
             let t = Instant::now();
-            let raw = transfer_with(backend, &self.identity, &refs, &opts)?;
+            let raw = transfer_with(backend, &self.identity, &refs, opts)?;
             self.times.network_s += t.elapsed().as_secs_f64();
             distortions.extend(raw.iter().map(|r| self.edge_distortion(r)));
             let t = Instant::now();
@@ -482,25 +541,18 @@ impl Pipeline {
             self.times.solve_s += t.elapsed().as_secs_f64();
             done(chunk.len());
         }
-        Ok(self.finished(out, Some(distortions), Route::Network, &opts))
+        Ok(self.finished(out, Some(distortions), Route::Network, opts))
     }
 
-    /// The learned route: facings as on the network route, the correspondence network run on the
-    /// identity once per pipeline and on the first frame of each source (its match holds for every
-    /// frame, which share its vertices), then rotation transfer of the identity's surface.
-    fn by_learned(
+    /// The identity's learned transfer (built on first use) and the match of a source's first
+    /// frame; with `guess` (the network's result on that frame), re-matched from it.
+    fn learned_match(
         &mut self,
         engines: &mut Engines,
-        pose_up: UpAxis,
-        frames: &[Vec<Vec3>],
-        pose_triangles: &[[u32; 3]],
-        mut done: impl FnMut(usize),
-    ) -> Result<Transferred, PipelineError> {
-        let mut opts = self.settings.options(pose_up);
-        let Some(first) = frames.first() else {
-            return Ok(self.finished(Vec::new(), None, Route::Learned, &opts));
-        };
-        self.resolve_facing(engines.backend.as_mut(), &mut opts, first, pose_triangles)?;
+        opts: &TransferOptions,
+        first: &[Vec3],
+        guess: Option<&[Vec3]>,
+    ) -> Result<PoseMatch, PipelineError> {
         let t = Instant::now();
         let corr = engines.corr()?;
         let lt = match &mut self.learned {
@@ -509,21 +561,126 @@ impl Pipeline {
                 corr,
                 &self.identity,
                 &self.triangles,
-                &opts,
+                opts,
                 npt_deform::learned::rotation_options(),
             )?),
         };
-        let matched = lt.match_pose(corr, first, &opts)?;
+        let mut matched = lt.match_pose(corr, first, opts)?;
+        if let Some(g) = guess {
+            matched = lt.sharpen_from(matched, Some(g), first, opts, 1, DEFAULT_JOINT_WEIGHT)?;
+        }
         self.times.correspondence_s += t.elapsed().as_secs_f64();
+        Ok(matched)
+    }
+
+    /// Rotation transfer of every frame through `matched`.
+    fn learned_frames(
+        &mut self,
+        matched: &PoseMatch,
+        opts: &TransferOptions,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Vec<Vec<Vec3>>, PipelineError> {
         let t = Instant::now();
+        let Some(lt) = &self.learned else {
+            return Ok(Vec::new());
+        };
         let mut out = Vec::with_capacity(frames.len());
         for chunk in frames.chunks(self.settings.batch.max(1)) {
             let refs: Vec<&[Vec3]> = chunk.iter().map(Vec::as_slice).collect();
-            out.extend(lt.transfer_many(&matched, &refs, &opts, None)?);
+            out.extend(lt.transfer_many(matched, &refs, opts, None)?);
             done(chunk.len());
         }
         self.times.solve_s += t.elapsed().as_secs_f64();
-        Ok(self.finished(out, None, Route::Learned, &opts))
+        Ok(out)
+    }
+
+    /// The learned routes: the correspondence network run on the identity once per pipeline and
+    /// on the first frame of each source (its match holds for every frame, which share its
+    /// vertices; from the network's result on that frame for [`Route::LearnedFromNetwork`]), then
+    /// rotation transfer of the identity's surface.
+    fn by_learned(
+        &mut self,
+        engines: &mut Engines,
+        opts: &TransferOptions,
+        frames: &[Vec<Vec3>],
+        route: Route,
+        done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let first = &frames[..frames.len().min(1)];
+        let guess = match route {
+            Route::LearnedFromNetwork => {
+                let net = self.by_network(engines.backend.as_mut(), opts, first, |_| {})?;
+                net.frames.into_iter().next()
+            }
+            _ => None,
+        };
+        let Some(first) = first.first() else {
+            return Ok(self.finished(Vec::new(), None, route, opts));
+        };
+        let matched = self.learned_match(engines, opts, first, guess.as_deref())?;
+        let out = self.learned_frames(&matched, opts, frames, done)?;
+        Ok(self.finished(out, None, route, opts))
+    }
+
+    /// The best-fit route: on a source's first frame the network's result, the learned one and
+    /// the learned one re-matched from the network's, each scored by how close it lies to the
+    /// pose mesh's surface ([`surface_fit`], which needs no ground truth), one taken by
+    /// [`choose_by_fit`]; the rest of the source's frames go its way, so an animation keeps one
+    /// route.
+    fn by_best_fit(
+        &mut self,
+        engines: &mut Engines,
+        opts: &TransferOptions,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let (first, rest) = frames.split_at(frames.len().min(1));
+        let Some(first_frame) = first.first() else {
+            return Ok(self.finished(Vec::new(), None, Route::BestFit, opts));
+        };
+        let network = self.by_network(engines.backend.as_mut(), opts, first, |_| {})?;
+        let net_first = network.frames.first().cloned().unwrap_or_default();
+        let plain = self.learned_match(engines, opts, first_frame, None)?;
+        let from_net = self.learned_match(engines, opts, first_frame, Some(&net_first))?;
+        let mut learned = self.learned_frames(&plain, opts, first, |_| {})?;
+        let mut guessed = self.learned_frames(&from_net, opts, first, |_| {})?;
+        let pose = pose_in_identity_frame(&self.identity, first_frame, opts)?;
+        let fit = |r: Option<&Vec<Vec3>>| {
+            r.and_then(|r| surface_fit(r, &pose))
+                .unwrap_or(f64::INFINITY)
+        };
+        let candidates = vec![
+            (Route::Network, fit(network.frames.first())),
+            (Route::Learned, fit(learned.first())),
+            (Route::LearnedFromNetwork, fit(guessed.first())),
+        ];
+        let fits = [candidates[0].1, candidates[1].1, candidates[2].1];
+        let best = candidates[choose_by_fit(fits)].0;
+        done(1);
+        let mut out = match best {
+            Route::Learned => self.learned_frames(&plain, opts, rest, &mut done)?,
+            Route::LearnedFromNetwork => self.learned_frames(&from_net, opts, rest, &mut done)?,
+            _ => {
+                self.by_network(engines.backend.as_mut(), opts, rest, &mut done)?
+                    .frames
+            }
+        };
+        let head = match best {
+            Route::Learned => learned.remove(0),
+            Route::LearnedFromNetwork => guessed.remove(0),
+            _ => net_first,
+        };
+        out.insert(0, head);
+        let raw = (best == Route::Network).then(|| {
+            // The network's raw figure of the first frame; the rest's own.
+            let mut d = network.edge_distortions.clone();
+            d.extend(out[1..].iter().map(|r| self.edge_distortion(r)));
+            d
+        });
+        let mut result = self.finished(out, raw, best, opts);
+        result.candidates = candidates;
+        Ok(result)
     }
 
     /// The results with their plausibility figures (`raw` ones from the network route, else the
@@ -540,10 +697,25 @@ impl Pipeline {
         Transferred {
             frames,
             route,
+            candidates: Vec::new(),
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
             edge_distortions,
             times: self.times,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_network_stays_unless_a_learned_result_fits_clearly_better() {
+        assert_eq!(choose_by_fit([0.070, 0.060, 0.065]), 0);
+        assert_eq!(choose_by_fit([0.100, 0.060, 0.070]), 1);
+        assert_eq!(choose_by_fit([0.100, 0.070, 0.060]), 2);
+        assert_eq!(choose_by_fit([f64::NAN, 0.070, 0.060]), 2);
+        assert_eq!(choose_by_fit([0.070, f64::NAN, f64::INFINITY]), 0);
     }
 }

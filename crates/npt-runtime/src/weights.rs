@@ -1,7 +1,10 @@
-//! Which weights file to load when none is given.
+//! Which weights to load when none is given: the shipped files, built into the binary.
 
 use crate::RuntimeError;
+use npt_core::tensors::TensorFile;
+use npt_core::weights::WeightsError;
 use npt_core::{Variant, Weights};
+use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
 /// The shipped model the tools use by default (the best one in `assets/weights/`).
@@ -32,36 +35,95 @@ pub fn distortion_warning(edge_distortion: f64) -> Option<String> {
 /// pose-transfer model.
 pub const DEFAULT_CORR_WEIGHTS: &str = "npt-corr.safetensors";
 
-/// `explicit`, else `$NPT_WEIGHTS`, else the default model in `./assets/weights/`, else the one in
-/// the source tree this binary was built from.
+/// A shipped weights file built into the binary, so an installed `npt` needs no source tree.
+/// Paths name it as `embedded:NAME` ([`Embedded::path`]): the apps pass weights around as paths
+/// (reports, JSON, `--weights`), and that name is what they show.
+#[derive(Debug)]
+pub struct Embedded {
+    /// The file name in `assets/weights/`.
+    pub name: &'static str,
+    pub bytes: &'static [u8],
+}
+
+/// What a path starts with when it names an [`Embedded`] copy.
+pub const EMBEDDED_PREFIX: &str = "embedded:";
+
+/// The default pose-transfer model ([`DEFAULT_WEIGHTS`]), as built.
+pub static EMBEDDED_WEIGHTS: Embedded = Embedded {
+    name: DEFAULT_WEIGHTS,
+    bytes: include_bytes!("../../../assets/weights/npt-mid-maxpool.safetensors"),
+};
+
+/// The default correspondence network ([`DEFAULT_CORR_WEIGHTS`]), as built.
+pub static EMBEDDED_CORR_WEIGHTS: Embedded = Embedded {
+    name: DEFAULT_CORR_WEIGHTS,
+    bytes: include_bytes!("../../../assets/weights/npt-corr.safetensors"),
+};
+
+impl Embedded {
+    /// `embedded:NAME`, the path that names this copy.
+    pub fn path(&self) -> PathBuf {
+        PathBuf::from(format!("{EMBEDDED_PREFIX}{}", self.name))
+    }
+}
+
+/// The embedded copy `path` names (`embedded:npt-mid-maxpool.safetensors`), if any. Exact
+/// names only: anything else is a file.
+pub fn embedded(path: &Path) -> Option<&'static Embedded> {
+    let name = path.to_str()?.strip_prefix(EMBEDDED_PREFIX)?;
+    [&EMBEDDED_WEIGHTS, &EMBEDDED_CORR_WEIGHTS]
+        .into_iter()
+        .find(|e| e.name == name)
+}
+
+/// How the apps name a weights location to a person: the file's path, or "embedded copy of NAME".
+pub fn describe_weights(path: &Path) -> String {
+    match embedded(path) {
+        Some(e) => format!("embedded copy of {}", e.name),
+        None => path.display().to_string(),
+    }
+}
+
+/// The model to load: `explicit`, else `$NPT_WEIGHTS`, else the copy of [`DEFAULT_WEIGHTS`]
+/// built into the binary ([`EMBEDDED_WEIGHTS`], named `embedded:npt-mid-maxpool.safetensors`).
+/// A file in `./assets/weights/` does not take its place: the binary's model stays the one it was
+/// built with wherever it runs (cargo rebuilds it when the file in the checkout changes), and
+/// another model is always named.
 pub fn resolve_weights(explicit: Option<&Path>) -> PathBuf {
-    resolve(explicit, "NPT_WEIGHTS", DEFAULT_WEIGHTS)
+    resolve(explicit, std::env::var_os("NPT_WEIGHTS"), &EMBEDDED_WEIGHTS)
 }
 
-/// The correspondence network's file: `explicit`, else `$NPT_CORR_WEIGHTS`, else
-/// [`DEFAULT_CORR_WEIGHTS`] where [`resolve_weights`] looks.
+/// The correspondence network's file: `explicit`, else `$NPT_CORR_WEIGHTS`, else the embedded
+/// copy of [`DEFAULT_CORR_WEIGHTS`] ([`EMBEDDED_CORR_WEIGHTS`]), as [`resolve_weights`] does.
 pub fn resolve_corr_weights(explicit: Option<&Path>) -> PathBuf {
-    resolve(explicit, "NPT_CORR_WEIGHTS", DEFAULT_CORR_WEIGHTS)
+    resolve(
+        explicit,
+        std::env::var_os("NPT_CORR_WEIGHTS"),
+        &EMBEDDED_CORR_WEIGHTS,
+    )
 }
 
-fn resolve(explicit: Option<&Path>, var: &str, default: &str) -> PathBuf {
+fn resolve(explicit: Option<&Path>, var: Option<OsString>, default: &Embedded) -> PathBuf {
     if let Some(p) = explicit {
         return p.to_path_buf();
     }
-    if let Some(p) = std::env::var_os(var).filter(|p| !p.is_empty()) {
-        return PathBuf::from(p);
+    match var.filter(|p| !p.is_empty()) {
+        Some(p) => PathBuf::from(p),
+        None => default.path(),
     }
-    let local = Path::new("assets/weights").join(default);
-    if local.exists() {
-        return local;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../assets/weights")
-        .join(default)
+}
+
+/// Reads the weights tensors at `path`: the embedded copy it names, or the file.
+pub(crate) fn read_tensors(path: &Path) -> Result<TensorFile, WeightsError> {
+    Ok(match embedded(path) {
+        Some(e) => TensorFile::from_bytes(e.bytes)?,
+        None => TensorFile::read(path)?,
+    })
 }
 
 pub struct LoadedWeights {
     pub weights: Weights,
+    /// The file, or the embedded copy's `embedded:NAME` ([`describe_weights`] names it).
     pub path: PathBuf,
     /// Set when the file had no architecture metadata and the variant was assumed: the apps show it.
     pub note: Option<String>,
@@ -72,14 +134,16 @@ pub fn load_weights(
     variant: Option<Variant>,
 ) -> Result<LoadedWeights, RuntimeError> {
     let path = resolve_weights(explicit);
-    let weights = Weights::load(&path, variant).map_err(|source| RuntimeError::Weights {
-        path: path.clone(),
-        source,
-    })?;
+    let weights = read_tensors(&path)
+        .and_then(|file| Weights::from_file(file, variant))
+        .map_err(|source| RuntimeError::Weights {
+            path: path.clone(),
+            source,
+        })?;
     let note = (!weights.config_from_metadata && variant.is_none()).then(|| {
         format!(
             "{} has no architecture metadata; assuming the {} variant (override with --variant)",
-            path.display(),
+            describe_weights(&path),
             weights.config().variant
         )
     });
@@ -88,4 +152,70 @@ pub fn load_weights(
         path,
         note,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_named_file_then_the_variable_then_the_embedded_copy() {
+        let var = || Some(OsString::from("from-env.safetensors"));
+        let named = Path::new("named.safetensors");
+        assert_eq!(
+            resolve(Some(named), var(), &EMBEDDED_WEIGHTS),
+            PathBuf::from("named.safetensors")
+        );
+        assert_eq!(
+            resolve(None, var(), &EMBEDDED_WEIGHTS),
+            PathBuf::from("from-env.safetensors")
+        );
+        for unset in [None, Some(OsString::new())] {
+            assert_eq!(
+                resolve(None, unset, &EMBEDDED_CORR_WEIGHTS),
+                PathBuf::from("embedded:npt-corr.safetensors")
+            );
+        }
+    }
+
+    #[test]
+    fn embedded_names_are_exact() {
+        let e = |s: &str| embedded(Path::new(s)).map(|e| e.name);
+        assert_eq!(
+            e("embedded:npt-mid-maxpool.safetensors"),
+            Some(DEFAULT_WEIGHTS)
+        );
+        assert_eq!(
+            e("embedded:npt-corr.safetensors"),
+            Some(DEFAULT_CORR_WEIGHTS)
+        );
+        for other in [
+            "npt-mid-maxpool.safetensors",
+            "assets/weights/npt-mid-maxpool.safetensors",
+            "embedded:npt-tiny-maxpool.safetensors",
+            "embedded:",
+        ] {
+            assert_eq!(e(other), None, "{other}");
+        }
+        assert_eq!(
+            describe_weights(&EMBEDDED_WEIGHTS.path()),
+            "embedded copy of npt-mid-maxpool.safetensors"
+        );
+        assert_eq!(
+            describe_weights(Path::new("a/b.safetensors")),
+            "a/b.safetensors"
+        );
+    }
+
+    #[test]
+    fn the_embedded_copies_load() {
+        let loaded = load_weights(Some(&EMBEDDED_WEIGHTS.path()), None).unwrap();
+        assert!(loaded.weights.config_from_metadata && loaded.note.is_none());
+        assert_eq!(loaded.path, EMBEDDED_WEIGHTS.path());
+        let corr = crate::load_corr_weights(&EMBEDDED_CORR_WEIGHTS.path()).unwrap();
+        assert!(corr.config_from_metadata);
+        // Each is the network it is named for: the other loader refuses it.
+        assert!(crate::load_corr_weights(&EMBEDDED_WEIGHTS.path()).is_err());
+        assert!(load_weights(Some(&EMBEDDED_CORR_WEIGHTS.path()), None).is_err());
+    }
 }

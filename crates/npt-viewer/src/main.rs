@@ -28,10 +28,11 @@ struct Args {
     /// Seed of "random pair".
     #[arg(long, default_value_t = 2020)]
     seed: u64,
-    /// Body kit file (default: assets/kit/anny_kit.safetensors).
+    /// Body kit file; default: the first found of $NPT_KIT, $NPT_HOME/anny_kit.safetensors,
+    /// beside the executable, the data folder (`npt info` names it), ./assets/kit/.
     #[arg(long)]
     kit: Option<PathBuf>,
-    /// Weights file (default: the shipped model).
+    /// Weights file (default: the shipped model, built into the binary).
     #[arg(long, env = "NPT_WEIGHTS")]
     weights: Option<PathBuf>,
     /// What runs the network.
@@ -41,11 +42,11 @@ struct Args {
     #[arg(long, env = "NPT_ADAPTER")]
     adapter: Option<String>,
     /// Where the identity's vertices are on the pose mesh, as `npt transfer --correspondence`:
-    /// auto, index, learned or none (also in the side panel).
+    /// auto, index, learned, best or none (also in the side panel).
     #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
     correspondence: Correspondence,
     /// Correspondence network for the learned route (safetensors); default: the shipped one
-    /// (`assets/weights/npt-corr.safetensors`).
+    /// (`assets/weights/npt-corr.safetensors`, built into the binary).
     #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
     corr_weights: Option<PathBuf>,
     /// Start with the error heat map on (kit pairs).
@@ -66,7 +67,8 @@ struct Args {
 }
 
 fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
-    Correspondence::parse(s).ok_or_else(|| format!("{s:?} is not auto, index, learned or none"))
+    Correspondence::parse(s)
+        .ok_or_else(|| format!("{s:?} is not auto, index, learned, best or none"))
 }
 
 fn parse_size(s: &str) -> Result<[f32; 2], String> {

@@ -6,22 +6,6 @@ use npt_body::{Kit, KitError, PoseRef, PoseSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-pub const KIT_FILE: &str = "assets/kit/anny_kit.safetensors";
-
-/// `explicit`, else the kit in `./assets/kit/`, else the one in the source tree this was built from.
-pub fn resolve_kit(explicit: Option<&Path>) -> PathBuf {
-    if let Some(p) = explicit {
-        return p.to_path_buf();
-    }
-    let local = PathBuf::from(KIT_FILE);
-    if local.exists() {
-        return local;
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .join(KIT_FILE)
-}
-
 /// What the kit lists in the UI pick: the identity body (and its own pose), and the body that
 /// shows the pose.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,8 +35,9 @@ pub struct Samples {
 }
 
 impl Samples {
+    /// Loads `explicit`, else the kit found where `npt` finds it ([`npt_runtime::locate_kit`]).
     pub fn load(explicit: Option<&Path>) -> Result<Self, String> {
-        let path = resolve_kit(explicit);
+        let path = npt_runtime::locate_kit(explicit).map_err(|e| e.to_string())?;
         let kit = Kit::load(&path)
             .map_err(|e| format!("body kit {}: {}", path.display(), crate::worker::chain(&e)))?;
         Ok(Self {

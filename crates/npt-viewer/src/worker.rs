@@ -99,7 +99,12 @@ pub struct Placement {
 impl Placement {
     fn of(t: &Transferred) -> Self {
         Self {
-            route: t.route,
+            // The route asked for: a best-fit choice is made again (the same way) on every call.
+            route: if t.candidates.is_empty() {
+                t.route
+            } else {
+                Route::BestFit
+            },
             identity: t.identity_facing,
             pose: t.pose_facing,
         }
@@ -427,10 +432,16 @@ impl Transfers {
         let end = (b.next + BATCH_CHUNK).min(b.frames.len());
         let chunk = &b.frames[b.next..end];
         let t = Instant::now();
-        // The learned route matches the meshes on the first frame it is given: later chunks lead
-        // with the source's first frame so that every frame uses one match (as `npt transfer`),
-        // and its result is dropped.
-        let lead = b.next > 0 && b.placed.is_some_and(|p| p.route == Route::Learned);
+        // The learned and best-fit routes match (and choose) on the first frame they are given:
+        // later chunks lead with the source's first frame so that every frame uses one match and
+        // one route (as `npt transfer`), and its result is dropped.
+        let lead = b.next > 0
+            && b.placed.is_some_and(|p| {
+                matches!(
+                    p.route,
+                    Route::Learned | Route::LearnedFromNetwork | Route::BestFit
+                )
+            });
         let result = if lead {
             let frames: Vec<Vec<Vec3>> = b.frames[..1].iter().chain(chunk).cloned().collect();
             self.transfer(&b.request, &frames, b.placed)
@@ -580,10 +591,14 @@ fn open(config: &WorkerConfig) -> Result<Opened, String> {
     )
     .with_corr_notice(|m| eprintln!("npt-viewer warning: {m}"));
     // The file name and variant: a full path would push the panel wide and differ per machine.
-    let name = loaded.path.file_name().map_or_else(
-        || loaded.path.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
+    // The embedded copy shows as the file it was built from.
+    let name = match npt_runtime::embedded(&loaded.path) {
+        Some(e) => e.name.to_string(),
+        None => loaded.path.file_name().map_or_else(
+            || loaded.path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        ),
+    };
     let label = format!("{name} ({})", loaded.weights.config().variant);
     Ok((engines, label, loaded.note))
 }

@@ -624,9 +624,9 @@ impl Job<'_> {
             Err(e) => return self.finish(k, Outcome::Failed(e), t.elapsed().as_secs_f64()),
         };
         let load_secs = t.elapsed().as_secs_f64();
-        // Sources of one network batch share a placement: with `auto` pose facing each source
-        // needs its own, so they run one by one.
-        let batchable = seq.len() == 1 && !self.args.split && self.conv.pose_facing_is_fixed();
+        // Sources of one network batch share a placement and a route: with `auto` pose facing,
+        // or a route chosen or matched per source, each runs alone.
+        let batchable = seq.len() == 1 && !self.args.split && self.conv.sources_share_calls();
         let fits = self.group.first().is_none_or(|g| {
             g.1.frames[0].len() == seq.frames[0].len()
                 && g.1.up == seq.up

@@ -33,6 +33,10 @@ use std::path::{Path, PathBuf};
 /// network's canonical coordinates of both meshes (the pose shuffled), matched by nearest
 /// neighbours (then `--corr-rounds` of re-matching in position + canonical space), then rotation
 /// transfer; `learned_network_guess` re-matches from the tools' network result instead.
+/// `selected` is `--correspondence best`: per pair, the refined network result unless a learned
+/// one (plain or from the network's guess) lies clearly closer to the pose mesh's surface (no
+/// ground truth); `best_candidate` the one of lowest PMD (reads the ground truth: a bound on
+/// any such choice, not a tool).
 #[derive(clap::Args, Debug)]
 #[command(
     after_help = "Examples:\n  npt eval --json\n  npt eval --weights my.safetensors --noise 0.01\n  npt eval --limit 8   # quick look: 8 pairs per set"
@@ -40,9 +44,9 @@ use std::path::{Path, PathBuf};
 pub struct Args {
     #[command(flatten)]
     pub model: crate::weights::ModelArgs,
-    /// Body kit (safetensors) holding the benchmark manifest.
-    #[arg(long, default_value = "assets/kit/anny_kit.safetensors")]
-    pub kit: PathBuf,
+    /// Body kit (safetensors) holding the benchmark manifest; default: found as `npt kit` finds it.
+    #[arg(long)]
+    pub kit: Option<PathBuf>,
     /// Gaussian noise on the pose mesh, as a fraction of its bounding-box diagonal (paper Fig. 12).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f64,
@@ -83,6 +87,11 @@ pub struct Args {
     /// Weight of the canonical coordinate against position in joint re-matching.
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_JOINT_WEIGHT)]
     pub corr_weight: f32,
+    /// Write one JSON line per pair into this file: its set and index, and each candidate of the
+    /// `selected` row (refined, learned, learned_network_guess) with its PMD, surface fit and
+    /// edge distortion (for studying choice rules).
+    #[arg(long, value_name = "FILE")]
+    pub per_pair: Option<PathBuf>,
     /// Use the ground truth as the prediction (sanity check: must give exactly 0).
     #[arg(long)]
     pub oracle: bool,
@@ -112,6 +121,16 @@ struct Rows {
     learned: SetScores,
     /// The same, re-matched in position + canonical space from the network's result.
     learned_network_guess: SetScores,
+    /// Per pair, what `--correspondence best` takes of the network's refined result and the two
+    /// learned results ([`npt_runtime::pipeline::choose_by_fit`] of their surface fits).
+    selected: SetScores,
+    /// How often `selected` took each candidate (refined, learned, learned_network_guess).
+    selected_counts: [usize; 3],
+    /// Per pair, whichever of those three has the lowest PMD: a bound on any choice among them
+    /// (it reads the ground truth, so no tool can do it).
+    best_candidate: SetScores,
+    /// `--per-pair` lines, in pair order.
+    per_pair: Vec<serde_json::Value>,
     /// Share of identity vertices matched with full confidence, summed over pairs, and the pairs.
     learned_sure: (f64, usize),
     noop: SetScores,
@@ -220,7 +239,7 @@ impl Scorer<'_> {
             row.add_edge(self.triangles, &shared, &m.identity.positions);
         }
         if let Some(corr) = self.corr.as_deref_mut() {
-            learned_rows(
+            let (learned, semantic) = learned_rows(
                 rows,
                 corr,
                 self.args,
@@ -231,6 +250,16 @@ impl Scorer<'_> {
                 &output,
                 &mut rng,
             )?;
+            if !self.args.no_refine {
+                choose(
+                    rows,
+                    (set, index),
+                    m,
+                    &pose_pts,
+                    &semantic,
+                    [&output, &learned[0], &learned[1]],
+                )?;
+            }
         }
         rows.truth
             .at(set)
@@ -295,6 +324,8 @@ impl Scorer<'_> {
 /// The learned-correspondence rows of one pair: the pose in a shuffled vertex order, matched to
 /// the identity through the correspondence network, then rotation transfer; once re-matched from
 /// its own transfers, once from `network` (the tools' network result) as the first guess.
+/// Returns both results (identity order and frame) and what the choice rules read: the
+/// identity's canonical coordinates, the shuffled pose and its canonical coordinates.
 #[allow(clippy::too_many_arguments)]
 fn learned_rows(
     rows: &mut Rows,
@@ -306,7 +337,7 @@ fn learned_rows(
     pose_pts: &[Vec3],
     network: &[Vec3],
     rng: &mut SplitMix64,
-) -> Result<()> {
+) -> Result<([Vec<Vec3>; 2], Semantic)> {
     let gt = &m.ground_truth.positions;
     let identity = &m.identity.positions;
     let opts = TransferOptions::reference();
@@ -337,6 +368,7 @@ fn learned_rows(
         .context("learned correspondence")?;
     rows.learned_sure.0 += matched.sure_share();
     rows.learned_sure.1 += 1;
+    let mut outs = Vec::with_capacity(2);
     for (row, m) in [
         (&mut rows.learned, &matched),
         (&mut rows.learned_network_guess, &from_network),
@@ -348,6 +380,71 @@ fn learned_rows(
         let score = row.at(set);
         score.add(&out, gt)?;
         score.add_edge(triangles, &out, identity);
+        outs.push(out);
+    }
+    let guess = outs.pop().unwrap_or_default();
+    let learned = outs.pop().unwrap_or_default();
+    let semantic = Semantic {
+        identity_canonical: lt.identity_canonical().to_vec(),
+        pose: pose_s,
+        pose_canonical: matched.pose_canonical,
+    };
+    Ok(([learned, guess], semantic))
+}
+
+/// Canonical coordinates of a pair's meshes, for [`npt_core::metrics::semantic_fit`].
+struct Semantic {
+    identity_canonical: Vec<Vec3>,
+    /// The pose mesh in the order the coordinates are in (shuffled).
+    pose: Vec<Vec3>,
+    pose_canonical: Vec<Vec3>,
+}
+
+/// The `selected` and `best_candidate` rows of one pair from its candidate results (refined
+/// network, learned, learned from the network's guess).
+fn choose(
+    rows: &mut Rows,
+    (set, index): (BenchmarkSet, usize),
+    m: &PairMeshes,
+    pose_pts: &[Vec3],
+    semantic: &Semantic,
+    candidates: [&[Vec3]; 3],
+) -> Result<()> {
+    let gt = &m.ground_truth.positions;
+    let identity = &m.identity.positions;
+    let pose = pose_in_identity_frame(identity, pose_pts, &TransferOptions::reference())?;
+    let shuffled = pose_in_identity_frame(identity, &semantic.pose, &TransferOptions::reference())?;
+    let score = |c: &[Vec3], f: &dyn Fn(&[Vec3]) -> Option<f64>| f(c).unwrap_or(f64::INFINITY);
+    let argmin = |f: &dyn Fn(&[Vec3]) -> Option<f64>| {
+        (0..candidates.len())
+            .min_by(|&a, &b| score(candidates[a], f).total_cmp(&score(candidates[b], f)))
+            .unwrap_or(0)
+    };
+    let fits =
+        candidates.map(|c| npt_core::metrics::surface_fit(c, &pose).unwrap_or(f64::INFINITY));
+    let by_fit = npt_runtime::pipeline::choose_by_fit(fits);
+    let by_truth = argmin(&|c| npt_core::metrics::pmd(c, gt));
+    rows.selected_counts[by_fit] += 1;
+    let figures: Vec<serde_json::Value> = candidates
+        .iter()
+        .zip(["refined", "learned", "learned_network_guess"])
+        .map(|(c, name)| {
+            json!({"candidate": name, "pmd_e4": npt_core::metrics::pmd(c, gt).map(|p| p * 1e4),
+                "fit_m": npt_core::metrics::surface_fit(c, &pose),
+                "semantic_fit_m": npt_core::metrics::semantic_fit(c, &semantic.identity_canonical,
+                    &shuffled, &semantic.pose_canonical),
+                "edge_distortion": npt_core::metrics::edge_distortion(&m.identity.triangles, c, identity)})
+        })
+        .collect();
+    rows.per_pair
+        .push(json!({"set": set.as_str(), "index": index, "candidates": figures}));
+    for (row, k) in [
+        (&mut rows.selected, by_fit),
+        (&mut rows.best_candidate, by_truth),
+    ] {
+        let score = row.at(set);
+        score.add(candidates[k], gt)?;
+        score.add_edge(&m.identity.triangles, candidates[k], identity);
     }
     Ok(())
 }
@@ -424,8 +521,9 @@ fn dump(dir: &Path, tag: &str, m: &PairMeshes, pred: &[Vec3]) -> Result<()> {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let kit =
-        Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
+    let kit_path = npt_runtime::locate_kit(a.kit.as_deref())?;
+    let kit = Kit::load(&kit_path)
+        .with_context(|| format!("cannot load body kit {}", kit_path.display()))?;
     let (weights, wpath) = a.model.load()?;
     let mut be = backend::open(&a.backend, &weights.network)?;
     let corr_path = npt_runtime::resolve_corr_weights(a.corr_weights.as_deref());
@@ -470,6 +568,11 @@ pub fn run(a: Args) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if let Some(path) = &a.per_pair {
+        let lines: Vec<String> = rows.per_pair.iter().map(|v| v.to_string()).collect();
+        std::fs::write(path, lines.join("\n") + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
     let report = Report {
         args: &a,
         rows: &rows,
@@ -566,6 +669,13 @@ impl Report<'_> {
             v["learned"] = Self::row(&r.learned);
             v["learned_network_guess"] = Self::row(&r.learned_network_guess);
             v["learned_sure_share"] = json!(r.learned_sure.0 / r.learned_sure.1.max(1) as f64);
+            if !a.no_refine {
+                v["selected"] = Self::row(&r.selected);
+                let [refined, learned, guess] = r.selected_counts;
+                v["selected_counts"] = json!({"refined": refined, "learned": learned,
+                    "learned_network_guess": guess});
+                v["best_candidate"] = Self::row(&r.best_candidate);
+            }
             v["corr_sure_m"] = json!(a.corr_sure);
             v["corr_backend"] = json!(engine);
             v["corr_weights"] = json!(path);
@@ -642,6 +752,10 @@ impl Report<'_> {
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
             rows.push(("learned, network guess", &r.learned_network_guess));
+            if !a.no_refine {
+                rows.push(("best fit (--corr. best)", &r.selected));
+                rows.push(("best candidate (by GT)", &r.best_candidate));
+            }
         }
         rows.extend([("no-op (identity mesh)", &r.noop), ("pose copy", &r.copy)]);
         if a.baseline.is_some() {
@@ -664,6 +778,9 @@ impl Report<'_> {
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
             rows.push(("learned, network guess", &r.learned_network_guess));
+            if !a.no_refine {
+                rows.push(("best fit (--corr. best)", &r.selected));
+            }
         }
         rows.push(("ground truth", &r.truth));
         if !a.no_density {

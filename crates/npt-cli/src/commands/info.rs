@@ -1,34 +1,134 @@
-//! `npt info`: what a weights file or a mesh file holds.
+//! `npt info`: which files the tools use, or what a weights file or a mesh file holds.
 
 use anyhow::{Context, Result};
 use npt_core::tensors::TensorFile;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
-/// Print a weights file's architecture, parameter count and metadata, or a mesh file's meshes,
-/// materials and animations (the names `--mesh` and `--animation` take).
+/// Without a file: the model, correspondence network and body kit the other commands use when
+/// none is named (after $NPT_WEIGHTS, $NPT_CORR_WEIGHTS, $NPT_KIT, $NPT_HOME). With one: a weights
+/// file's architecture, parameter count and metadata, or a mesh file's meshes, materials and
+/// animations (the names `--mesh` and `--animation` take).
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt info assets/samples/pose_animation.glb"
+    after_help = "Examples:\n  npt info   # the files the tools use\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt info embedded:npt-mid-maxpool.safetensors   # the copy built into npt\n  npt info assets/samples/pose_animation.glb"
 )]
 pub struct Args {
-    /// Weights file (safetensors), or a mesh file (.obj, .gltf, .glb).
-    pub weights: PathBuf,
+    /// Weights file (safetensors; `embedded:NAME` for a copy built into npt), or a mesh file
+    /// (.obj, .gltf, .glb).
+    pub weights: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let Some(path) = a.weights.clone() else {
+        return uses(a.json);
+    };
+    file_info(&File {
+        weights: path,
+        json: a.json,
+    })
+}
+
+/// One file to describe.
+struct File {
+    weights: PathBuf,
+    json: bool,
+}
+
+/// What one default file is: where it is and what loading it says.
+fn model_entry(path: &Path, what: Result<String>) -> (String, serde_json::Value) {
+    let mut text = npt_runtime::describe_weights(path);
+    let mut json = serde_json::json!({
+        "file": path,
+        "embedded": npt_runtime::embedded(path).is_some(),
+    });
+    match what {
+        Ok(s) => {
+            text.push_str(&format!(" ({s})"));
+            json["summary"] = s.into();
+        }
+        Err(e) => {
+            text.push_str(&format!(" (cannot load: {e:#})"));
+            json["error"] = format!("{e:#}").into();
+        }
+    }
+    (text, json)
+}
+
+/// `npt info` alone: the files every command uses when none is named.
+fn uses(json: bool) -> Result<()> {
+    let model_path = npt_runtime::resolve_weights(None);
+    let model = model_entry(
+        &model_path,
+        npt_runtime::load_weights(None, None)
+            .map(|w| {
+                let c = w.weights.config();
+                format!(
+                    "{}, {:.2} M multiply-adds per vertex",
+                    c.variant,
+                    c.macs_per_vertex() as f64 / 1e6
+                )
+            })
+            .map_err(Into::into),
+    );
+    let corr_path = npt_runtime::resolve_corr_weights(None);
+    let corr = model_entry(
+        &corr_path,
+        npt_runtime::load_corr_weights(&corr_path)
+            .map(|w| w.config().architecture.to_string())
+            .map_err(Into::into),
+    );
+    let kit = npt_runtime::locate_kit(None);
+    if json {
+        let kit = match &kit {
+            Ok(p) => serde_json::json!({"file": p, "exists": p.is_file()}),
+            Err(e) => serde_json::json!({
+                "file": null,
+                "looked_in": e.looked.iter().map(|p| serde_json::json!({
+                    "place": p.what, "file": p.path})).collect::<Vec<_>>(),
+                "error": e.to_string(),
+            }),
+        };
+        let v = serde_json::json!({
+            "model": model.1,
+            "correspondence_network": corr.1,
+            "kit": kit,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("model:                  {}", model.0);
+    println!("correspondence network: {}", corr.0);
+    match kit {
+        Ok(p) if p.is_file() => println!("body kit:               {}", p.display()),
+        Ok(p) => println!("body kit:               {} (no such file)", p.display()),
+        Err(e) => {
+            println!("body kit:               not found; looked in, in order:");
+            for p in &e.looked {
+                println!("  {p}");
+            }
+            println!("{}", e.help());
+        }
+    }
+    Ok(())
+}
+
+fn file_info(a: &File) -> Result<()> {
     if matches!(
         npt_core::mesh::extension_of(&a.weights).as_str(),
         "obj" | "gltf" | "glb"
     ) {
-        return mesh_info(&a);
+        return mesh_info(a);
     }
-    let file = TensorFile::read(&a.weights)
-        .with_context(|| format!("cannot read {}", a.weights.display()))?;
+    let file = match npt_runtime::embedded(&a.weights) {
+        Some(e) => TensorFile::from_bytes(e.bytes),
+        None => TensorFile::read(&a.weights),
+    }
+    .with_context(|| format!("cannot read {}", a.weights.display()))?;
     if npt_core::corr::network_kind(&file).ok() == Some(npt_core::corr::NetworkKind::Corr) {
-        return corr_info(&a, file);
+        return corr_info(a, file);
     }
     // Validates every tensor's name and shape.
     let weights = npt_core::Weights::from_file(file, None)
@@ -50,7 +150,7 @@ pub fn run(a: Args) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    println!("file:        {}", a.weights.display());
+    println!("file:        {}", npt_runtime::describe_weights(&a.weights));
     println!(
         "variant:     {}{}",
         config.variant,
@@ -87,7 +187,7 @@ pub fn run(a: Args) -> Result<()> {
     Ok(())
 }
 
-fn mesh_info(a: &Args) -> Result<()> {
+fn mesh_info(a: &File) -> Result<()> {
     let path = &a.weights;
     let ext = npt_core::mesh::extension_of(path);
     let (meshes, animations) = if ext == "obj" {
@@ -166,7 +266,7 @@ fn mesh_info(a: &Args) -> Result<()> {
 }
 
 /// A correspondence network's file (`--correspondence learned`).
-fn corr_info(a: &Args, file: TensorFile) -> Result<()> {
+fn corr_info(a: &File, file: TensorFile) -> Result<()> {
     let w = npt_core::corr::CorrWeights::from_file(file).with_context(|| {
         format!(
             "{} is not a valid correspondence network",
@@ -188,7 +288,7 @@ fn corr_info(a: &Args, file: TensorFile) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    println!("file:        {}", a.weights.display());
+    println!("file:        {}", npt_runtime::describe_weights(&a.weights));
     println!(
         "network:     correspondence ({}), widths {:?}",
         c.architecture, c.widths

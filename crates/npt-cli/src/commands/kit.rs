@@ -15,9 +15,10 @@ use std::path::PathBuf;
 pub struct Args {
     #[command(subcommand)]
     pub command: KitCommand,
-    /// Body kit file.
-    #[arg(long, global = true, default_value = "assets/kit/anny_kit.safetensors")]
-    pub kit: PathBuf,
+    /// Body kit file; default: the first found of $NPT_KIT, $NPT_HOME/anny_kit.safetensors,
+    /// beside the executable, the data folder (npt info names it), ./assets/kit/.
+    #[arg(long, global = true)]
+    pub kit: Option<PathBuf>,
 }
 
 #[derive(clap::Subcommand, Debug)]
@@ -62,13 +63,14 @@ pub fn parse_pose(s: &str) -> Result<PoseRef> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let path = npt_runtime::locate_kit(a.kit.as_deref())?;
     let kit =
-        Kit::load(&a.kit).with_context(|| format!("cannot load body kit {}", a.kit.display()))?;
+        Kit::load(&path).with_context(|| format!("cannot load body kit {}", path.display()))?;
     match a.command {
         KitCommand::Info => {
             println!(
                 "{}: {} vertices, {} triangles, {} bones, {} identities",
-                a.kit.display(),
+                path.display(),
                 kit.vertex_count(),
                 kit.triangles().len(),
                 kit.bone_count(),

@@ -267,7 +267,7 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
 
 /// The correspondence control (`npt transfer --correspondence`): it picks each transfer's route.
 fn correspondence(app: &mut ViewerApp, ui: &mut egui::Ui) {
-    const CHOICES: [(Correspondence, &str); 4] = [
+    const CHOICES: [(Correspondence, &str); 5] = [
         (
             Correspondence::Auto,
             "vertex order when both meshes share a topology (same vertex count and triangles, \
@@ -281,6 +281,11 @@ fn correspondence(app: &mut ViewerApp, ui: &mut egui::Ui) {
             Correspondence::Learned,
             "the correspondence network matches the meshes whatever their topologies (not yet \
              more accurate than the network)",
+        ),
+        (
+            Correspondence::Best,
+            "vertex order when the meshes share a topology, else whichever of the network's and \
+             the correspondence network's results lies closest to the pose mesh's surface",
         ),
         (
             Correspondence::None,
