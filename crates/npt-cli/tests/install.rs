@@ -82,22 +82,22 @@ fn place_kit(link: &Path) {
     std::fs::copy(kit(), link).unwrap();
 }
 
+/// Poses kit body 25 in unseen pose 7 into `pose.obj` (needs the kit).
+const KIT_POSE: [&str; 8] = [
+    "kit",
+    "pose",
+    "--identity",
+    "25",
+    "--pose",
+    "unseen:7",
+    "-o",
+    "pose.obj",
+];
+
 #[test]
 fn without_a_kit_the_error_names_every_place_and_how_to_get_it() {
     let inst = Installed::new("nokit");
-    let o = inst.run(
-        &[
-            "kit",
-            "pose",
-            "--identity",
-            "25",
-            "--pose",
-            "unseen:7",
-            "-o",
-            "pose.obj",
-        ],
-        &[],
-    );
+    let o = inst.run(&KIT_POSE, &[]);
     assert!(!o.status.success());
     let msg = text(&o);
     let bin = inst.bin.path().canonicalize().unwrap();
@@ -191,19 +191,7 @@ fn a_copied_binary_poses_a_kit_body_and_transfers_with_its_built_in_model() {
     let home = common::tmpdir("install-transfer-home");
     place_kit(&home.path().join("anny_kit.safetensors"));
     let env = [("NPT_HOME", home.path())];
-    let report = inst.ok(
-        &[
-            "kit",
-            "pose",
-            "--identity",
-            "25",
-            "--pose",
-            "unseen:7",
-            "-o",
-            "pose.obj",
-        ],
-        &env,
-    );
+    let report = inst.ok(&KIT_POSE, &env);
     assert!(report.contains("wrote pose.obj"), "{report}");
     assert!(inst.work.path().join("pose.obj").is_file());
 

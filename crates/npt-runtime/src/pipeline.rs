@@ -9,6 +9,9 @@
 //!   neighbours, then rotation transfer ([`npt_deform::learned`]);
 //! - **network**: the pose-transfer network, refined onto the identity's surface unless refinement
 //!   is off ([`npt_deform::refine`]).
+//! - **best fit** (`best`): the network's result and two learned ones on a source's first frame,
+//!   the network kept unless a learned one lies clearly closer to the pose mesh's surface
+//!   ([`choose_by_fit`]); the source's other frames go the chosen way.
 //!
 //! Everything that depends only on the identity (its refinement and rotation-transfer systems,
 //! its canonical coordinates, its facing once found) is built on first use and kept for every
