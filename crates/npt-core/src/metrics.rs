@@ -81,13 +81,11 @@ pub fn edge_distortion(triangles: &[[u32; 3]], result: &[Vec3], identity: &[Vec3
 /// the same to every candidate, so the figure ranks candidate results for one pair. `None` when
 /// a side is empty or holds a non-finite point.
 pub fn surface_fit(result: &[Vec3], pose: &[Vec3]) -> Option<f64> {
-    let finite = |p: &[Vec3]| !p.is_empty() && p.iter().all(|v| v.is_finite());
-    if !finite(result) || !finite(pose) {
-        return None;
-    }
-    let (r, _) = centered(result);
-    let (p, _) = centered(pose);
-    Some(0.5 * (mean_nearest(&r, &p) + mean_nearest(&p, &r)))
+    let (r, p) = centred_pair(result, pose)?;
+    let mean = |from: &[Vec3], to: &[Vec3]| {
+        nearest(from, to).iter().map(|n| n.1).sum::<f64>() / from.len() as f64
+    };
+    Some(0.5 * (mean(&r, &p) + mean(&p, &r)))
 }
 
 /// How well a result's body parts lie on the same parts of the pose mesh, needing no ground
@@ -103,20 +101,15 @@ pub fn semantic_fit(
     pose: &[Vec3],
     pose_canonical: &[Vec3],
 ) -> Option<f64> {
-    let finite = |p: &[Vec3]| !p.is_empty() && p.iter().all(|v| v.is_finite());
-    if !finite(result) || !finite(pose) || result.len() != result_canonical.len() {
+    if result.len() != result_canonical.len() || pose.len() != pose_canonical.len() {
         return None;
     }
-    if pose.len() != pose_canonical.len() {
-        return None;
-    }
-    let (r, _) = centered(result);
-    let (p, _) = centered(pose);
+    let (r, p) = centred_pair(result, pose)?;
     let one_way = |from: &[Vec3], from_c: &[Vec3], to: &[Vec3], to_c: &[Vec3]| {
-        let sum: f64 = nearest_indices(from, to)
+        let sum: f64 = nearest(from, to)
             .iter()
             .zip(from_c)
-            .map(|(&j, c)| f64::from(c.distance(to_c[j as usize])))
+            .map(|(&(j, _), c)| f64::from(c.distance(to_c[j as usize])))
             .sum();
         sum / from.len() as f64
     };
@@ -126,33 +119,26 @@ pub fn semantic_fit(
     )
 }
 
-/// The index of the nearest of `points` to each of `queries` (a kiddo KD-tree).
-fn nearest_indices(queries: &[Vec3], points: &[Vec3]) -> Vec<u32> {
+/// The index of the nearest of `points` to each of `queries`, and its distance (a kiddo
+/// KD-tree).
+fn nearest(queries: &[Vec3], points: &[Vec3]) -> Vec<(u32, f64)> {
     use kiddo::immutable::float::kdtree::ImmutableKdTree;
     let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
     let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&pts);
     queries
         .iter()
         .map(|q| {
-            tree.nearest_one::<kiddo::SquaredEuclidean>(&q.to_array())
-                .item
+            let n = tree.nearest_one::<kiddo::SquaredEuclidean>(&q.to_array());
+            (n.item, f64::from(n.distance).sqrt())
         })
         .collect()
 }
 
-/// Mean distance from each of `queries` to the nearest of `points` (a kiddo KD-tree).
-fn mean_nearest(queries: &[Vec3], points: &[Vec3]) -> f64 {
-    use kiddo::immutable::float::kdtree::ImmutableKdTree;
-    let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
-    let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&pts);
-    let sum: f64 = queries
-        .iter()
-        .map(|q| {
-            let n = tree.nearest_one::<kiddo::SquaredEuclidean>(&q.to_array());
-            f64::from(n.distance).sqrt()
-        })
-        .sum();
-    sum / queries.len() as f64
+/// Both point sets centred on their bounding-box centres, `None` when either is empty or holds a
+/// non-finite point (what [`surface_fit`] and [`semantic_fit`] compare).
+fn centred_pair(a: &[Vec3], b: &[Vec3]) -> Option<(Vec<Vec3>, Vec<Vec3>)> {
+    let finite = |p: &[Vec3]| !p.is_empty() && p.iter().all(|v| v.is_finite());
+    (finite(a) && finite(b)).then(|| (centered(a).0, centered(b).0))
 }
 
 #[cfg(test)]

@@ -548,13 +548,12 @@ impl Pipeline {
     }
 
     /// The identity's learned transfer (built on first use) and the match of a source's first
-    /// frame; with `guess` (the network's result on that frame), re-matched from it.
+    /// frame.
     fn learned_match(
         &mut self,
         engines: &mut Engines,
         opts: &TransferOptions,
         first: &[Vec3],
-        guess: Option<&[Vec3]>,
     ) -> Result<PoseMatch, PipelineError> {
         let t = Instant::now();
         let corr = engines.corr()?;
@@ -568,12 +567,28 @@ impl Pipeline {
                 npt_deform::learned::rotation_options(),
             )?),
         };
-        let mut matched = lt.match_pose(corr, first, opts)?;
-        if let Some(g) = guess {
-            matched = lt.sharpen_from(matched, Some(g), first, opts, 1, DEFAULT_JOINT_WEIGHT)?;
-        }
+        let matched = lt.match_pose(corr, first, opts)?;
         self.times.correspondence_s += t.elapsed().as_secs_f64();
         Ok(matched)
+    }
+
+    /// `matched` re-matched once from `guess` (the network's result on `first`), in position
+    /// and canonical space ([`LearnedTransfer::sharpen_from`]); the correspondence network does
+    /// not run again.
+    fn rematch_from(
+        &mut self,
+        matched: PoseMatch,
+        opts: &TransferOptions,
+        first: &[Vec3],
+        guess: &[Vec3],
+    ) -> Result<PoseMatch, PipelineError> {
+        let t = Instant::now();
+        let Some(lt) = &self.learned else {
+            return Ok(matched);
+        };
+        let m = lt.sharpen_from(matched, Some(guess), first, opts, 1, DEFAULT_JOINT_WEIGHT)?;
+        self.times.correspondence_s += t.elapsed().as_secs_f64();
+        Ok(m)
     }
 
     /// Rotation transfer of every frame through `matched`.
@@ -621,7 +636,10 @@ impl Pipeline {
         let Some(first) = first.first() else {
             return Ok(self.finished(Vec::new(), None, route, opts));
         };
-        let matched = self.learned_match(engines, opts, first, guess.as_deref())?;
+        let mut matched = self.learned_match(engines, opts, first)?;
+        if let Some(g) = &guess {
+            matched = self.rematch_from(matched, opts, first, g)?;
+        }
         let out = self.learned_frames(&matched, opts, frames, done)?;
         Ok(self.finished(out, None, route, opts))
     }
@@ -643,11 +661,11 @@ impl Pipeline {
             return Ok(self.finished(Vec::new(), None, Route::BestFit, opts));
         };
         let network = self.by_network(engines.backend.as_mut(), opts, first, |_| {})?;
-        let net_first = network.frames.first().cloned().unwrap_or_default();
-        let plain = self.learned_match(engines, opts, first_frame, None)?;
-        let from_net = self.learned_match(engines, opts, first_frame, Some(&net_first))?;
-        let mut learned = self.learned_frames(&plain, opts, first, |_| {})?;
-        let mut guessed = self.learned_frames(&from_net, opts, first, |_| {})?;
+        let net_first = network.frames.first().map_or(&[][..], Vec::as_slice);
+        let plain = self.learned_match(engines, opts, first_frame)?;
+        let from_net = self.rematch_from(plain.clone(), opts, first_frame, net_first)?;
+        let learned = self.learned_frames(&plain, opts, first, |_| {})?;
+        let guessed = self.learned_frames(&from_net, opts, first, |_| {})?;
         let pose = pose_in_identity_frame(&self.identity, first_frame, opts)?;
         let fit = |r: Option<&Vec<Vec3>>| {
             r.and_then(|r| surface_fit(r, &pose))
@@ -658,30 +676,31 @@ impl Pipeline {
             (Route::Learned, fit(learned.first())),
             (Route::LearnedFromNetwork, fit(guessed.first())),
         ];
-        let fits = [candidates[0].1, candidates[1].1, candidates[2].1];
-        let best = candidates[choose_by_fit(fits)].0;
+        let best = candidates[choose_by_fit([candidates[0].1, candidates[1].1, candidates[2].1])].0;
         done(1);
-        let mut out = match best {
-            Route::Learned => self.learned_frames(&plain, opts, rest, &mut done)?,
-            Route::LearnedFromNetwork => self.learned_frames(&from_net, opts, rest, &mut done)?,
+        fn joined<T>(mut head: Vec<T>, tail: Vec<T>) -> Vec<T> {
+            head.extend(tail);
+            head
+        }
+        let (frames, raw) = match best {
+            Route::Learned => {
+                let more = self.learned_frames(&plain, opts, rest, &mut done)?;
+                (joined(learned, more), None)
+            }
+            Route::LearnedFromNetwork => {
+                let more = self.learned_frames(&from_net, opts, rest, &mut done)?;
+                (joined(guessed, more), None)
+            }
+            // As on the network route, every frame's figure is its raw result's.
             _ => {
-                self.by_network(engines.backend.as_mut(), opts, rest, &mut done)?
-                    .frames
+                let more = self.by_network(engines.backend.as_mut(), opts, rest, &mut done)?;
+                (
+                    joined(network.frames, more.frames),
+                    Some(joined(network.edge_distortions, more.edge_distortions)),
+                )
             }
         };
-        let head = match best {
-            Route::Learned => learned.remove(0),
-            Route::LearnedFromNetwork => guessed.remove(0),
-            _ => net_first,
-        };
-        out.insert(0, head);
-        let raw = (best == Route::Network).then(|| {
-            // The network's raw figure of the first frame; the rest's own.
-            let mut d = network.edge_distortions.clone();
-            d.extend(out[1..].iter().map(|r| self.edge_distortion(r)));
-            d
-        });
-        let mut result = self.finished(out, raw, best, opts);
+        let mut result = self.finished(frames, raw, best, opts);
         result.candidates = candidates;
         Ok(result)
     }

@@ -255,9 +255,9 @@ impl Scorer<'_> {
                     rows,
                     (set, index),
                     m,
-                    &pose_pts,
                     &semantic,
                     [&output, &learned[0], &learned[1]],
+                    self.args.per_pair.is_some(),
                 )?;
             }
         }
@@ -392,7 +392,8 @@ fn learned_rows(
     Ok(([learned, guess], semantic))
 }
 
-/// Canonical coordinates of a pair's meshes, for [`npt_core::metrics::semantic_fit`].
+/// What the choice figures of a pair read: the pose in its shuffled order, and both meshes' canonical
+/// coordinates ([`npt_core::metrics::semantic_fit`]).
 struct Semantic {
     identity_canonical: Vec<Vec3>,
     /// The pose mesh in the order the coordinates are in (shuffled).
@@ -406,38 +407,40 @@ fn choose(
     rows: &mut Rows,
     (set, index): (BenchmarkSet, usize),
     m: &PairMeshes,
-    pose_pts: &[Vec3],
     semantic: &Semantic,
     candidates: [&[Vec3]; 3],
+    per_pair: bool,
 ) -> Result<()> {
+    use npt_core::metrics::{edge_distortion, pmd, semantic_fit, surface_fit};
     let gt = &m.ground_truth.positions;
     let identity = &m.identity.positions;
-    let pose = pose_in_identity_frame(identity, pose_pts, &TransferOptions::reference())?;
-    let shuffled = pose_in_identity_frame(identity, &semantic.pose, &TransferOptions::reference())?;
-    let score = |c: &[Vec3], f: &dyn Fn(&[Vec3]) -> Option<f64>| f(c).unwrap_or(f64::INFINITY);
-    let argmin = |f: &dyn Fn(&[Vec3]) -> Option<f64>| {
-        (0..candidates.len())
-            .min_by(|&a, &b| score(candidates[a], f).total_cmp(&score(candidates[b], f)))
-            .unwrap_or(0)
-    };
-    let fits =
-        candidates.map(|c| npt_core::metrics::surface_fit(c, &pose).unwrap_or(f64::INFINITY));
-    let by_fit = npt_runtime::pipeline::choose_by_fit(fits);
-    let by_truth = argmin(&|c| npt_core::metrics::pmd(c, gt));
-    rows.selected_counts[by_fit] += 1;
-    let figures: Vec<serde_json::Value> = candidates
-        .iter()
-        .zip(["refined", "learned", "learned_network_guess"])
-        .map(|(c, name)| {
-            json!({"candidate": name, "pmd_e4": npt_core::metrics::pmd(c, gt).map(|p| p * 1e4),
-                "fit_m": npt_core::metrics::surface_fit(c, &pose),
-                "semantic_fit_m": npt_core::metrics::semantic_fit(c, &semantic.identity_canonical,
-                    &shuffled, &semantic.pose_canonical),
-                "edge_distortion": npt_core::metrics::edge_distortion(&m.identity.triangles, c, identity)})
+    // The surface fit reads no vertex order: the shuffled pose serves both figures.
+    let pose = pose_in_identity_frame(identity, &semantic.pose, &TransferOptions::reference())?;
+    let fits = candidates.map(|c| surface_fit(c, &pose));
+    let pmds = candidates.map(|c| pmd(c, gt));
+    let by_fit = npt_runtime::pipeline::choose_by_fit(fits.map(|f| f.unwrap_or(f64::INFINITY)));
+    let by_truth = (0..candidates.len())
+        .min_by(|&a, &b| {
+            let p = |k: usize| pmds[k].unwrap_or(f64::INFINITY);
+            p(a).total_cmp(&p(b))
         })
-        .collect();
-    rows.per_pair
-        .push(json!({"set": set.as_str(), "index": index, "candidates": figures}));
+        .unwrap_or(0);
+    rows.selected_counts[by_fit] += 1;
+    if per_pair {
+        let names = ["refined", "learned", "learned_network_guess"];
+        let figures: Vec<serde_json::Value> = (0..candidates.len())
+            .map(|k| {
+                let c = candidates[k];
+                json!({"candidate": names[k], "pmd_e4": pmds[k].map(|p| p * 1e4),
+                    "fit_m": fits[k],
+                    "semantic_fit_m": semantic_fit(c, &semantic.identity_canonical, &pose,
+                        &semantic.pose_canonical),
+                    "edge_distortion": edge_distortion(&m.identity.triangles, c, identity)})
+            })
+            .collect();
+        rows.per_pair
+            .push(json!({"set": set.as_str(), "index": index, "candidates": figures}));
+    }
     for (row, k) in [
         (&mut rows.selected, by_fit),
         (&mut rows.best_candidate, by_truth),

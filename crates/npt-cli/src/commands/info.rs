@@ -172,15 +172,7 @@ fn file_info(a: &File) -> Result<()> {
         config.tensor_shapes().len(),
         config.parameter_count() as f64 * 4.0 / (1 << 20) as f64
     );
-    println!(
-        "cost:        {:.2} M multiply-adds per vertex",
-        config.macs_per_vertex() as f64 / 1e6
-    );
-    if let Some(obj) = weights.provenance().as_object() {
-        for (k, v) in obj {
-            println!("{:<12} {}", format!("{k}:"), v);
-        }
-    }
+    print_cost_and_provenance(config.macs_per_vertex(), &weights.provenance());
     if !extra.is_empty() {
         println!("unused tensors: {}", extra.join(", "));
     }
@@ -298,17 +290,22 @@ fn corr_info(a: &File, file: TensorFile) -> Result<()> {
         c.parameter_count(),
         c.parameter_count() as f64 * 4.0 / (1 << 20) as f64
     );
-    println!(
-        "cost:        {:.2} M multiply-adds per vertex",
-        c.macs_per_vertex() as f64 / 1e6
-    );
-    if let Some(obj) = w.provenance().as_object() {
-        for (k, v) in obj {
-            println!("{:<12} {}", format!("{k}:"), v);
-        }
-    }
+    print_cost_and_provenance(c.macs_per_vertex(), &w.provenance());
     if !w.unexpected.is_empty() {
         println!("unexpected tensors (ignored): {}", w.unexpected.join(", "));
     }
     Ok(())
+}
+
+/// The lines every network's description ends with: its cost and the provenance its file records.
+fn print_cost_and_provenance(macs_per_vertex: usize, provenance: &serde_json::Value) {
+    println!(
+        "cost:        {:.2} M multiply-adds per vertex",
+        macs_per_vertex as f64 / 1e6
+    );
+    if let Some(obj) = provenance.as_object() {
+        for (k, v) in obj {
+            println!("{:<12} {}", format!("{k}:"), v);
+        }
+    }
 }
