@@ -8,7 +8,8 @@ body kit), from the repository root:
 It measures steps per second with a short probe run, sizes the cosine schedule so it ends inside the
 budget, trains (with the trainer's time limit as a safety net) and leaves the run folder
 (`checkpoint.pt`, `log.csv`, `best.safetensors` with provenance) and `npt-paper-maxpool.safetensors`
-in OUT. The run folder resumes like any other (`python -m npt_train.train --run OUT/run ...`).
+in OUT (the best validated weights; the latest checkpoint's when no validation pass fit the budget).
+The run folder resumes like any other (`python -m npt_train.train --run OUT/run ...`).
 """
 
 from __future__ import annotations
@@ -77,11 +78,18 @@ def main(argv=None) -> Path:
     train.main(trainer_args(a, run, steps, max(left - 5, 1)))
     best = run / "best.safetensors"
     shutil.rmtree(probe, ignore_errors=True)
-    if not best.exists():
-        # No validation pass finished inside the budget: say so, and exit non-zero.
-        print(f"no weights written: {best} does not exist after {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    if best.exists():
+        shutil.copy(best, out / a.name)
+    elif (run / "checkpoint.pt").exists():
+        # The budget ran out before the first validation pass (a slow or loaded machine): the trainer
+        # still left a checkpoint, so export its latest weights (validated once, like any export).
+        print("no validation pass inside the budget: exporting the latest checkpoint", flush=True)
+        train.main(["--run", str(run), "--export", str(out / a.name)])
+    if not (out / a.name).exists():
+        # Nothing trained at all: say so, and exit non-zero.
+        print(f"no weights written: {run} holds neither best.safetensors nor a checkpoint after "
+              f"{time.time() - t0:.0f} s", file=sys.stderr, flush=True)
         return None
-    shutil.copy(best, out / a.name)
     print(f"done in {time.time() - t0:.0f} s: {out / a.name}", flush=True)
     return out / a.name
 
