@@ -1,9 +1,14 @@
 //! `cargo xtask <chore>`: the project's chores in one place.
 //!
-//! - `ci`: format check, clippy with warnings denied, every Rust test, the Python tests;
+//! - `ci`: format check, every Rust test built with clippy's lints (warnings denied), the Python
+//!   tests; `build-tests` only builds and lints them;
 //! - `bench`: the side-by-side benchmark table (npt backends vs PyTorch, one run);
 //! - `screenshot`: the viewer under Xvfb on a kit pair, saved as a PNG (`docs/viewer.png`);
-//! - `fuzz`: one `cargo fuzz` run of the OBJ or glTF reader (`docs/FUZZING.md`);
+//! - `screenshots`: every picture of the shipped default model made again (`docs/viewer.png`,
+//!   `docs/pairs.png`) and `docs/figures.json` written, which records the inputs they were made
+//!   from (`crates/npt-runtime/tests/figures.rs` fails once those change);
+//! - `soak`: the kill-and-resume soak of `npt batch` with many kills (`crates/npt-cli/tests/soak.rs`);
+//! - `fuzz`: one `cargo fuzz` run of the OBJ, glTF or safetensors readers (`docs/FUZZING.md`);
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -64,16 +69,32 @@ fn cargo() -> Command {
     Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
 }
 
+/// `cargo test --workspace` with clippy's lints (warnings denied) run by the same compilation:
+/// clippy's driver compiles the workspace's own crates (`RUSTC_WORKSPACE_WRAPPER`, which is how
+/// `cargo clippy` runs it too, there under `cargo check`), while dependencies build once, as the
+/// tests need them. A separate `cargo clippy --all-targets` checks every dependency a second
+/// time: 7.7 min from cold on this project's 2-core machine, a fifth of a fresh CI run.
+/// Alternating with plain `cargo test` rebuilds the workspace's crates (not the dependencies).
+fn linted_tests() -> Command {
+    let mut c = cargo();
+    c.args(["test", "--workspace"])
+        .env("RUSTC_WORKSPACE_WRAPPER", "clippy-driver")
+        .env(
+            "CLIPPY_ARGS",
+            "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__",
+        );
+    c
+}
+
+/// `cargo xtask build-tests`: builds (and lints) what `ci` tests, without running anything (CI's
+/// set-up overlaps it with the downloads).
+fn build_tests() -> Result<()> {
+    run(linted_tests().arg("--no-run"))
+}
+
 fn ci() -> Result<()> {
     run(cargo().args(["fmt", "--all", "--check"]))?;
-    run(cargo().args([
-        "clippy",
-        "--workspace",
-        "--all-targets",
-        "--",
-        "-D",
-        "warnings",
-    ]))?;
+    build_tests()?;
     let validator = root().join("tools/gltf-validator");
     if !validator.join("node_modules/gltf-validator").exists() {
         // The glTF tests run the Khronos validator (npm package, pinned by package-lock.json).
@@ -82,7 +103,7 @@ fn ci() -> Result<()> {
             .arg(&validator))
         .context("installing the glTF validator needs Node.js and npm")?;
     }
-    run(cargo().args(["test", "--workspace"]))?;
+    run(&mut linted_tests())?;
     if !python().exists() {
         bail!(
             "training/.venv is missing: create it with `python3 -m venv training/.venv && \
@@ -90,6 +111,9 @@ fn ci() -> Result<()> {
         );
     }
     run(Command::new(python()).args(["-m", "pytest", "-q", "training/tests"]))?;
+    // The Blender add-on's tests: the in-Blender ones run where `blender` is on the PATH (CI does
+    // not install it: 224 MB, 82 s) and say so when skipped (-rs); the plain-Python ones always.
+    run(Command::new(python()).args(["-m", "pytest", "-q", "-rs", "blender/tests"]))?;
     Ok(())
 }
 
@@ -196,13 +220,116 @@ fn screenshot() -> Result<()> {
     Ok(())
 }
 
-/// `cargo xtask fuzz TARGET [SECONDS]`: one libFuzzer run of a reader (nightly + cargo-fuzz), from
+/// The pictures `cargo xtask screenshots` makes, and what they are made from: the shipped default
+/// models and the body kit. `docs/figures.json` records each file's SHA-256.
+const FIGURES: [&str; 2] = ["docs/viewer.png", "docs/pairs.png"];
+const FIGURE_INPUTS: [&str; 3] = [
+    "assets/weights/npt-mid-maxpool.safetensors",
+    "assets/weights/npt-corr.safetensors",
+    "assets/kit/anny_kit.safetensors",
+];
+
+fn sha256_hex(path: &Path) -> Result<String> {
+    use sha2::{Digest, Sha256};
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
+/// `cargo xtask screenshots`: the pictures made from the shipped default model, made again from
+/// it: the viewer on benchmark pair 0 with its heat map (`docs/viewer.png`, the README's) and two
+/// benchmark pairs of each set, pose | identity | result | ground truth (`docs/pairs.png`, the
+/// model card's; `npt eval --dump` then `python -m npt_train.figure`). Then `docs/figures.json`
+/// records the SHA-256 of every picture and of every input, which the staleness test checks.
+fn screenshots() -> Result<()> {
+    if Command::new("xvfb-run").arg("--help").output().is_err() {
+        bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");
+    }
+    if !python().exists() {
+        bail!("training/.venv is missing (the pairs figure is drawn by npt_train.figure): run .ci/run or see README");
+    }
+    // The test profile's build (what `cargo test` leaves), so a checkout that ran its tests
+    // rebuilds little; the pictures do not depend on the build's optimization.
+    run(cargo().args(["build", "-p", "npt-viewer", "-p", "npt-cli"]))?;
+    let bin = target_dir().join("debug");
+    let viewer = root().join(FIGURES[0]);
+    run(Command::new("xvfb-run")
+        .args(["-a", "-s", "-screen 0 1600x1000x24"])
+        .arg(bin.join("npt-viewer"))
+        .arg("--screenshot")
+        .arg(&viewer)
+        .args(["--sample", "0", "--heat-map"]))?;
+    if !viewer.exists() {
+        bail!("the viewer exited without writing {}", viewer.display());
+    }
+    let dump = std::env::temp_dir().join(format!("npt-screenshots-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dump);
+    run(Command::new(bin.join("npt"))
+        .args(["eval", "--backend", "cpu", "--no-density", "--no-learned"])
+        .args(["--limit", "2", "--dump-count", "2", "--dump"])
+        .arg(&dump))?;
+    let drawn = run(Command::new(python())
+        .args(["-m", "npt_train.figure"])
+        .arg(&dump)
+        .arg(root().join(FIGURES[1]))
+        .env("PYTHONPATH", root().join("training")));
+    let _ = std::fs::remove_dir_all(&dump);
+    drawn?;
+    let mut figures = serde_json::Map::new();
+    for f in FIGURES {
+        figures.insert(f.into(), sha256_hex(&root().join(f))?.into());
+    }
+    let mut inputs = serde_json::Map::new();
+    for f in FIGURE_INPUTS {
+        inputs.insert(f.into(), sha256_hex(&root().join(f))?.into());
+    }
+    let manifest = serde_json::json!({
+        "made_by": "cargo xtask screenshots",
+        "checked_by": "crates/npt-runtime/tests/figures.rs",
+        "figures": figures,
+        "inputs": inputs,
+    });
+    let path = root().join("docs/figures.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&manifest)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    eprintln!(
+        "wrote {}, {} and {}",
+        FIGURES[0],
+        FIGURES[1],
+        path.display()
+    );
+    Ok(())
+}
+
+/// `cargo xtask soak [KILLS]`: the soak test of the suite (`crates/npt-cli/tests/soak.rs`, 20
+/// kills there) with KILLS kills (default 200), its figures printed.
+fn soak() -> Result<()> {
+    let kills: usize = match std::env::args().nth(2) {
+        Some(s) => s.parse().context("KILLS must be a whole number")?,
+        None => 200,
+    };
+    run(cargo()
+        .args([
+            "test",
+            "-p",
+            "npt-cli",
+            "--test",
+            "soak",
+            "--",
+            "--nocapture",
+        ])
+        .env("NPT_SOAK_KILLS", kills.to_string()))
+}
+
+/// `cargo xtask fuzz TARGET [SECONDS]`: one libFuzzer run of a reader (obj, gltf, safetensors) (nightly + cargo-fuzz), from
 /// the committed seeds plus the local corpus; crashes land in `fuzz/artifacts/TARGET/`.
 fn fuzz() -> Result<()> {
     let target = std::env::args()
         .nth(2)
-        .filter(|t| t == "obj" || t == "gltf")
-        .context("usage: cargo xtask fuzz <obj|gltf> [SECONDS]")?;
+        .filter(|t| ["obj", "gltf", "safetensors"].contains(&t.as_str()))
+        .context("usage: cargo xtask fuzz <obj|gltf|safetensors> [SECONDS]")?;
     let seconds: u64 = match std::env::args().nth(3) {
         Some(s) => s.parse().context("SECONDS must be a whole number")?,
         None => 1800,
@@ -229,12 +356,15 @@ fn fuzz() -> Result<()> {
 fn main() -> Result<()> {
     match std::env::args().nth(1).as_deref() {
         Some("ci") => ci(),
+        Some("build-tests") => build_tests(),
         Some("bench") => bench(),
         Some("screenshot") => screenshot(),
+        Some("screenshots") => screenshots(),
+        Some("soak") => soak(),
         Some("fuzz") => fuzz(),
         _ => {
             eprintln!(
-                "usage: cargo xtask <ci | bench [BACKEND...] | screenshot [PATH] [VIEWER ARGS...] | fuzz <obj|gltf> [SECONDS]>"
+                "usage: cargo xtask <ci | build-tests | bench [BACKEND...] | screenshot [PATH] [VIEWER ARGS...] | screenshots | soak [KILLS] | fuzz <obj|gltf|safetensors> [SECONDS]>"
             );
             std::process::exit(2);
         }

@@ -37,10 +37,30 @@ pub const DEFAULT_ROUNDS: usize = 0;
 /// 22.0 / 13.1 / 133 (smoothing 5; smoothing 0.5 was worse on seen at every ring count).
 pub fn rotation_options() -> RotationOptions {
     RotationOptions {
-        rings: crate::rotation::MAX_RINGS,
+        rings: DEFAULT_RINGS,
         ..RotationOptions::default()
     }
 }
+
+/// The learned route's rotation neighbourhood, in rings (see [`rotation_options`]). Wider rings
+/// trade wide poses for the others: corr-r2, first 8 benchmark pairs per set (`npt eval --limit 8
+/// --no-density --corr-rings R`), learned row PMD x1e-4 seen / unseen / wide and seen edge
+/// distortion: 3 rings 17.41 / 14.31 / 55.22, 0.066; 4 rings 15.99 / 13.89 / 57.00, 0.057; 5 rings
+/// 14.84 / 13.57 / 60.43, 0.051; 6 rings 13.87 / 13.22 / 61.56, 0.047. No ring count wins every
+/// set, so the earlier choice stays.
+pub const DEFAULT_RINGS: usize = 3;
+
+/// Rounds of residual re-weighting ([`LearnedTransfer::reweight`]): none. With corr-r2 on the
+/// first 8 benchmark pairs per set (`npt eval --limit 8 --no-density --corr-robust R
+/// --corr-robust-scale S`), PMD x1e-4 seen / unseen / wide of the learned row went from
+/// 17.41 / 14.31 / 55.22 to 18.88 / 14.40 / 63.08 (1 round, scale 3), 18.81 / 13.68 / 75.80 (2, 3)
+/// and 30.98 / 21.42 / 149.03 (2, 2): a wrong part is as consistent as a right one, and what
+/// re-weighting takes away is mostly right matches of the parts that bend most.
+pub const DEFAULT_ROBUST_ROUNDS: usize = 0;
+
+/// Residual, as a multiple of the median residual, at which re-weighting halves a match's
+/// confidence ([`LearnedTransfer::reweight`]).
+pub const DEFAULT_ROBUST_SCALE: f32 = 3.0;
 
 /// Weight of the canonical coordinate against position in joint matching.
 pub const DEFAULT_JOINT_WEIGHT: f32 = 1.0;
@@ -200,6 +220,58 @@ impl LearnedTransfer {
             };
             m.matches = match_joint(&guess, &self.canonical, &placed, &m.pose_canonical, weight)
                 .ok_or(LearnedError::NoMatch)?;
+        }
+        Ok(m)
+    }
+
+    /// Lowers the confidence of matches the transfer will not follow, `rounds` times: the
+    /// identity is transferred onto `frame` with the current confidences, and each vertex's
+    /// confidence becomes its canonical one times `1 / (1 + (r / s)^2)`, `r` the distance from
+    /// the result to its target and `s` = `scale` x the median of those distances. The median is
+    /// what two different bodies' shapes leave between them; a match several times further off
+    /// is a part matched to the wrong place (a hand on a hip), whose rotations are not to be
+    /// trusted: under the threshold it takes them from its neighbours (iteratively re-weighted
+    /// least squares with a Cauchy weight).
+    pub fn reweight(
+        &self,
+        matched: PoseMatch,
+        frame: &[Vec3],
+        opts: &TransferOptions,
+        rounds: usize,
+        scale: f32,
+    ) -> Result<PoseMatch, LearnedError> {
+        if rounds == 0 {
+            return Ok(matched);
+        }
+        let placed = pose_in_identity_frame(&self.identity, frame, opts)?;
+        let targets = matched
+            .matches
+            .targets(&placed)
+            .ok_or(LearnedError::FrameSize {
+                frame: 0,
+                got: frame.len(),
+                expected: matched.matches.pose_vertices,
+            })?;
+        let canonical = matched.confidence.clone();
+        let mut m = matched;
+        for _ in 0..rounds {
+            let out = self.rotation.transfer(&targets, Some(&m.confidence))?;
+            let residual: Vec<f32> = out
+                .iter()
+                .zip(&targets)
+                .map(|(a, b)| a.distance(*b))
+                .collect();
+            let mut sorted = residual.clone();
+            sorted.sort_unstable_by(f32::total_cmp);
+            let Some(&median) = sorted.get(sorted.len() / 2) else {
+                break;
+            };
+            let s = (scale * median).max(1e-6);
+            m.confidence = canonical
+                .iter()
+                .zip(&residual)
+                .map(|(c, r)| c / (1.0 + (r / s) * (r / s)))
+                .collect();
         }
         Ok(m)
     }

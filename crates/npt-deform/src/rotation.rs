@@ -57,8 +57,8 @@ pub const DEFAULT_RINGS: usize = 2;
 pub const DEFAULT_SMOOTHING: f64 = 5.0;
 /// The default confidence under which a target is doubtful.
 pub const DEFAULT_CONFIDENCE_THRESHOLD: f32 = 0.5;
-/// The largest neighbourhood, in rings.
-pub const MAX_RINGS: usize = 3;
+/// The largest neighbourhood, in rings (a 6-ring holds about 130 vertices on a kit body).
+pub const MAX_RINGS: usize = 6;
 /// The least data weight of a vertex without fallback: a part of the mesh whose targets all have
 /// zero confidence is still placed (by them, barely) instead of making the system singular or
 /// ill-conditioned.

@@ -5,6 +5,7 @@ use crate::convert::{Converter, JobArgs, Layout, Route};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_core::facing::Facing;
+use npt_core::mesh::claim::{claim, Claim, ClaimError};
 use npt_core::mesh::{
     extension_of, load_pose_sequence, write_atomic, PoseSequence, SequenceOptions,
 };
@@ -19,7 +20,10 @@ use std::time::Instant;
 /// broken file; existing outputs are skipped unless `--overwrite`. A bad input is reported and the
 /// run goes on; a JSON summary lists every item with its status, time and error, rewritten as the
 /// job goes (`"complete": false` and `pending` items until it ends), so a job killed by a time
-/// limit still says what it finished. Exit status: 0
+/// limit still says what it finished. Two jobs pointed at one folder never write an output twice:
+/// each output is claimed (a lock the system drops when its process ends) while it is made, and
+/// a job that finds an output claimed skips it and says which job holds it; a second job with the
+/// same summary file refuses to start. Exit status: 0
 /// when every item succeeded or was skipped, 1 when any failed (or the job could not start).
 ///
 /// On a cluster, `--shard auto` runs the share of one Slurm array task or Kubernetes Indexed Job
@@ -320,8 +324,25 @@ enum Outcome {
         written: Vec<PathBuf>,
         placed: Placed,
     },
-    Skipped,
+    Skipped(Skip),
     Failed(anyhow::Error),
+}
+
+/// Why an item was not run although nothing is wrong with it.
+enum Skip {
+    /// Its output is finished already.
+    Exists,
+    /// Another job is making its output (the claim's message).
+    Claimed(String),
+}
+
+impl Skip {
+    fn reason(&self) -> String {
+        match self {
+            Skip::Exists => "output exists (use --overwrite)".into(),
+            Skip::Claimed(why) => why.clone(),
+        }
+    }
 }
 
 /// Seconds between rewrites of the summary while a job runs.
@@ -415,11 +436,11 @@ impl ItemReport {
                     .edge_distortion
                     .is_some_and(|d| d > npt_runtime::DISTORTION_WARNING),
             },
-            Some((Outcome::Skipped, seconds)) => ItemReport::Skipped {
+            Some((Outcome::Skipped(skip), seconds)) => ItemReport::Skipped {
                 input,
                 seconds: *seconds,
                 outputs: vec![item.layout.key()],
-                reason: "output exists (use --overwrite)".into(),
+                reason: skip.reason(),
             },
             Some((Outcome::Failed(e), seconds)) => ItemReport::Failed {
                 input,
@@ -535,6 +556,8 @@ struct Job<'a> {
     mine: Vec<(usize, Vec<usize>)>,
     bar: ProgressBar,
     outcomes: Vec<Option<(Outcome, f64)>>,
+    /// The outputs this job is making now (claimed in `process`, released in `finish`).
+    claims: Vec<Option<Claim>>,
     /// Single-pose items with the same vertex count and up axis: (item, source, load seconds).
     group: Vec<(usize, PoseSequence, f64)>,
     /// The model's description and the whole job's item count, for the summary.
@@ -550,6 +573,8 @@ impl Job<'_> {
     }
 
     fn finish(&mut self, k: usize, outcome: Outcome, secs: f64) {
+        // Written (or given up): another job may take the output now.
+        self.claims[k] = None;
         let input = self.item(k).input.display().to_string();
         match &outcome {
             Outcome::Failed(e) => self.bar.suspend(|| eprintln!("failed: {input}: {e:#}")),
@@ -561,7 +586,10 @@ impl Job<'_> {
                     self.bar.suspend(|| eprintln!("warning: {input}: {w}"));
                 }
             }
-            Outcome::Skipped => {}
+            Outcome::Skipped(Skip::Claimed(why)) => {
+                self.bar.suspend(|| eprintln!("skipped: {input}: {why}"))
+            }
+            Outcome::Skipped(Skip::Exists) => {}
         }
         self.outcomes[k] = Some((outcome, secs));
         self.bar.inc(1);
@@ -575,9 +603,10 @@ impl Job<'_> {
         }
     }
 
-    /// Why item `k` must not run: its output clashes with another input's, is finished already
-    /// (unless --overwrite), or is something else that --overwrite alone may replace.
-    fn refusal(&self, k: usize) -> Option<Outcome> {
+    /// Why item `k` must not run: its output clashes with another input's, another job is making
+    /// it, it is finished already (unless --overwrite), or it is something else that --overwrite
+    /// alone may replace. Otherwise the output is claimed for this job until `finish`.
+    fn refusal(&mut self, k: usize) -> Option<Outcome> {
         let item = self.item(k);
         let out_key = item.layout.key();
         let clashes = &self.mine[k].1;
@@ -593,11 +622,28 @@ impl Job<'_> {
                 others.join(", ")
             )));
         }
+        // Claimed before looking at the output: a job that finished it a moment ago has
+        // renamed it into place before letting go of its claim.
+        if let Some(dir) = out_key.parent() {
+            if let Err(e) = std::fs::create_dir_all(dir) {
+                return Some(Outcome::Failed(
+                    anyhow::Error::new(e).context(format!("cannot create {}", dir.display())),
+                ));
+            }
+        }
+        match claim(&out_key) {
+            Ok(c) => self.claims[k] = Some(c),
+            Err(e @ ClaimError::Held { .. }) => {
+                return Some(Outcome::Skipped(Skip::Claimed(e.to_string())))
+            }
+            Err(e) => return Some(Outcome::Failed(e.into())),
+        }
+        let item = self.item(k);
         if self.args.overwrite {
             return None;
         }
         if item.layout.is_done() {
-            return Some(Outcome::Skipped);
+            return Some(Outcome::Skipped(Skip::Exists));
         }
         item.layout.is_blocked().then(|| {
             Outcome::Failed(anyhow::anyhow!(
@@ -700,12 +746,7 @@ impl Job<'_> {
     }
 
     fn summary_path(&self) -> PathBuf {
-        self.args.summary.clone().unwrap_or_else(|| {
-            self.output.join(match self.shard {
-                Some(s) => format!("npt-batch-summary-shard-{}-of-{}.json", s.index, s.count),
-                None => SUMMARY_NAME.into(),
-            })
-        })
+        summary_path(self.args, self.output, self.shard)
     }
 
     /// Writes the summary as it stands (atomically: a reader never sees half a file); returns
@@ -760,6 +801,16 @@ impl Job<'_> {
     }
 }
 
+/// `--summary`, else `OUTDIR/npt-batch-summary[-shard-I-of-N].json`.
+fn summary_path(a: &Args, output: &Path, shard: Option<Shard>) -> PathBuf {
+    a.summary.clone().unwrap_or_else(|| {
+        output.join(match shard {
+            Some(s) => format!("npt-batch-summary-shard-{}-of-{}.json", s.index, s.count),
+            None => SUMMARY_NAME.into(),
+        })
+    })
+}
+
 pub fn run(a: Args) -> Result<()> {
     if !a.merge.is_empty() {
         let out = a
@@ -800,6 +851,16 @@ pub fn run(a: Args) -> Result<()> {
             .filter_map(|i| i.layout.key().parent().map(Path::to_path_buf))
             .chain(std::iter::once(output.to_path_buf())),
     );
+    let summary_path = summary_path(&a, output, shard);
+    // Held for the whole job: a second job writing the same summary (the same shard started
+    // twice) would overwrite this one's report, so it refuses to start instead.
+    let _summary_claim = claim(&summary_path).map_err(|e| match e {
+        ClaimError::Held { .. } => anyhow::anyhow!(
+            "{e}: another job with this summary is running; wait for it, or give this one \
+             another --shard or --summary"
+        ),
+        e => e.into(),
+    })?;
     let (conv, model) = Converter::open(&a.job, identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",
@@ -828,6 +889,7 @@ pub fn run(a: Args) -> Result<()> {
         mine,
         bar,
         outcomes: (0..n).map(|_| None).collect(),
+        claims: (0..n).map(|_| None).collect(),
         group: Vec::new(),
         model,
         total,

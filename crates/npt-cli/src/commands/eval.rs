@@ -84,6 +84,13 @@ pub struct Args {
     /// Rounds of joint (position + canonical) re-matching after the first learned transfer.
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_ROUNDS)]
     pub corr_rounds: usize,
+    /// Rounds of re-weighting the learned matches by their transfer residuals
+    /// (`npt_deform::learned::LearnedTransfer::reweight`).
+    #[arg(long, default_value_t = npt_deform::learned::DEFAULT_ROBUST_ROUNDS)]
+    pub corr_robust: usize,
+    /// Residual (a multiple of the median) at which re-weighting halves a match's confidence.
+    #[arg(long, default_value_t = npt_deform::learned::DEFAULT_ROBUST_SCALE)]
+    pub corr_robust_scale: f32,
     /// Weight of the canonical coordinate against position in joint re-matching.
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_JOINT_WEIGHT)]
     pub corr_weight: f32,
@@ -368,6 +375,11 @@ fn learned_rows(
         .context("learned correspondence")?;
     rows.learned_sure.0 += matched.sure_share();
     rows.learned_sure.1 += 1;
+    let robust = |m| {
+        lt.reweight(m, &pose_s, &opts, args.corr_robust, args.corr_robust_scale)
+            .context("learned correspondence")
+    };
+    let (matched, from_network) = (robust(matched)?, robust(from_network)?);
     let mut outs = Vec::with_capacity(2);
     for (row, m) in [
         (&mut rows.learned, &matched),

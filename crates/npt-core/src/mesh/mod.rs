@@ -1,5 +1,6 @@
 //! Triangle meshes: the in-memory type and its file formats.
 
+pub mod claim;
 pub mod density;
 pub mod gltf;
 pub mod material;
