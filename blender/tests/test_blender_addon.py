@@ -4,7 +4,7 @@ turns each of its tests into a pytest test.
 
 Skipped, with the reason printed, when `blender` is not on PATH (Debian/Ubuntu:
 `apt-get install blender python3-numpy`). The tests that run npt use, first found: $NPT_BIN,
-target/debug/npt (what `cargo test` builds), target/release/npt, `npt` on PATH; without one they
+target/debug/npt (what `cargo test` builds; under $CARGO_TARGET_DIR when set), target/release/npt, `npt` on PATH; without one they
 are skipped and the others (error reports, registration) still run.
 """
 
@@ -35,10 +35,12 @@ LINE = re.compile(r"^(PASS|FAIL|SKIP) (\w+)(.*)$")
 
 
 def find_npt():
+    # Cargo's build folder: $CARGO_TARGET_DIR when set (one folder shared by several checkouts).
+    target = os.environ.get("CARGO_TARGET_DIR") or os.path.join(REPO, "target")
     candidates = [
         os.environ.get("NPT_BIN"),
-        os.path.join(REPO, "target", "debug", "npt"),
-        os.path.join(REPO, "target", "release", "npt"),
+        os.path.join(target, "debug", "npt"),
+        os.path.join(target, "release", "npt"),
         shutil.which("npt"),
     ]
     return next((c for c in candidates if c and os.access(c, os.X_OK)), None)
