@@ -80,12 +80,18 @@ fn leftovers(dir: &Path) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn an_output_claimed_by_another_job_is_skipped_and_named() {
-    let dir = tmpdir("faults-claimed");
-    let poses = poses(dir.path(), 3);
+/// A test's folder with `n` poses and an empty output folder `out`.
+fn job(name: &str, n: usize) -> (tempfile::TempDir, Vec<PathBuf>, PathBuf) {
+    let dir = tmpdir(name);
+    let poses = poses(dir.path(), n);
     let out = dir.path().join("out");
     std::fs::create_dir_all(&out).unwrap();
+    (dir, poses, out)
+}
+
+#[test]
+fn an_output_claimed_by_another_job_is_skipped_and_named() {
+    let (_dir, poses, out) = job("faults-claimed", 3);
     // This test process stands in for a job that is making p1's output.
     let held = claim(&out.join("p1.glb")).unwrap();
     let o = batch(&poses, &out, &[]);
@@ -118,10 +124,7 @@ fn an_output_claimed_by_another_job_is_skipped_and_named() {
 
 #[test]
 fn a_second_job_with_the_same_summary_refuses_to_start() {
-    let dir = tmpdir("faults-summary");
-    let poses = poses(dir.path(), 1);
-    let out = dir.path().join("out");
-    std::fs::create_dir_all(&out).unwrap();
+    let (_dir, poses, out) = job("faults-summary", 1);
     let held = claim(&out.join("npt-batch-summary.json")).unwrap();
     let o = batch(&poses, &out, &[]);
     assert!(!o.status.success(), "{}", text(&o));
