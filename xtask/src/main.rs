@@ -202,21 +202,32 @@ fn screenshot() -> Result<()> {
         // far it is from the ground truth. `--sample random` draws another.
         args.extend(["--sample".into(), "0".into(), "--heat-map".into()]);
     }
+    need_xvfb()?;
+    run(cargo().args(["build", "--release", "-p", "npt-viewer"]))?;
+    let out = root().join(&path);
+    viewer_screenshot(&target_dir().join("release/npt-viewer"), &out, &args)?;
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
+
+fn need_xvfb() -> Result<()> {
     if Command::new("xvfb-run").arg("--help").output().is_err() {
         bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");
     }
-    run(cargo().args(["build", "--release", "-p", "npt-viewer"]))?;
-    let viewer = target_dir().join("release/npt-viewer");
-    let out = root().join(&path);
+    Ok(())
+}
+
+/// The viewer `viewer` under Xvfb with `args`, its window saved as `out` once the first result
+/// is shown.
+fn viewer_screenshot(viewer: &Path, out: &Path, args: &[String]) -> Result<()> {
     run(Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1600x1000x24"])
-        .arg(&viewer)
+        .arg(viewer)
         .args(["--screenshot".as_ref(), out.as_os_str()])
-        .args(&args))?;
+        .args(args))?;
     if !out.exists() {
         bail!("the viewer exited without writing {}", out.display());
     }
-    eprintln!("wrote {}", out.display());
     Ok(())
 }
 
@@ -244,9 +255,7 @@ fn sha256_hex(path: &Path) -> Result<String> {
 /// model card's; `npt eval --dump` then `python -m npt_train.figure`). Then `docs/figures.json`
 /// records the SHA-256 of every picture and of every input, which the staleness test checks.
 fn screenshots() -> Result<()> {
-    if Command::new("xvfb-run").arg("--help").output().is_err() {
-        bail!("xvfb-run is missing: install it with `apt-get install -y xvfb`");
-    }
+    need_xvfb()?;
     if !python().exists() {
         bail!("training/.venv is missing (the pairs figure is drawn by npt_train.figure): run .ci/run or see README");
     }
@@ -254,16 +263,8 @@ fn screenshots() -> Result<()> {
     // rebuilds little; the pictures do not depend on the build's optimization.
     run(cargo().args(["build", "-p", "npt-viewer", "-p", "npt-cli"]))?;
     let bin = target_dir().join("debug");
-    let viewer = root().join(FIGURES[0]);
-    run(Command::new("xvfb-run")
-        .args(["-a", "-s", "-screen 0 1600x1000x24"])
-        .arg(bin.join("npt-viewer"))
-        .arg("--screenshot")
-        .arg(&viewer)
-        .args(["--sample", "0", "--heat-map"]))?;
-    if !viewer.exists() {
-        bail!("the viewer exited without writing {}", viewer.display());
-    }
+    let sample: Vec<String> = ["--sample", "0", "--heat-map"].map(String::from).into();
+    viewer_screenshot(&bin.join("npt-viewer"), &root().join(FIGURES[0]), &sample)?;
     let dump = std::env::temp_dir().join(format!("npt-screenshots-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dump);
     run(Command::new(bin.join("npt"))

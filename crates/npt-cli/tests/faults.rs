@@ -6,7 +6,7 @@
 //! vertex-order route (no network), so these tests spend their time on files, not on inference.
 
 mod common;
-use common::{kit_pose, npt, root, text, tmpdir};
+use common::{kit_pose, npt, npt_command, root, text, tmpdir};
 use npt_core::mesh::claim::claim;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -145,11 +145,8 @@ fn two_jobs_at_once_on_one_folder_write_every_output_once() {
     let spawn = |name: &str| {
         let summary = dir.path().join(format!("{name}.json"));
         let args = batch_args(&poses, &out, &["--summary", summary.to_str().unwrap()]);
-        let child = Command::new(env!("CARGO_BIN_EXE_npt"))
+        let child = npt_command()
             .args(&args)
-            .current_dir(root())
-            .env_remove("NPT_WEIGHTS")
-            .env("NPT_BACKEND", "cpu")
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -217,6 +214,20 @@ fn shell_words(args: &[String]) -> String {
         .join(" ")
 }
 
+/// A job onto `DIR/disk/out` (`DIR/disk`, empty, is where the test mounts its small disk) with its
+/// summary outside it: the folder, the summary's path and the batch's arguments.
+fn small_disk_job(dir: &Path, poses: &[PathBuf]) -> (PathBuf, PathBuf, Vec<String>) {
+    let disk = dir.join("disk");
+    std::fs::create_dir_all(&disk).unwrap();
+    let summary_path = dir.join("summary.json");
+    let args = batch_args(
+        poses,
+        &disk.join("out"),
+        &["--summary", summary_path.to_str().unwrap()],
+    );
+    (disk, summary_path, args)
+}
+
 #[test]
 fn a_full_disk_fails_the_items_that_do_not_fit_and_keeps_the_rest_whole() {
     let dir = tmpdir("faults-full");
@@ -226,16 +237,9 @@ fn a_full_disk_fails_the_items_that_do_not_fit_and_keeps_the_rest_whole() {
     let o = batch(&poses[..1], &one, &[]);
     assert!(o.status.success(), "{}", text(&o));
     let size = std::fs::metadata(one.join("p0.glb")).unwrap().len();
-    let disk = dir.path().join("disk");
     let kept = dir.path().join("kept");
-    std::fs::create_dir_all(&disk).unwrap();
     std::fs::create_dir_all(&kept).unwrap();
-    let summary_path = dir.path().join("summary.json");
-    let args = batch_args(
-        &poses,
-        &disk.join("out"),
-        &["--summary", summary_path.to_str().unwrap()],
-    );
+    let (disk, summary_path, args) = small_disk_job(dir.path(), &poses);
     let script = format!(
         "mount -t tmpfs -o size={}k tmpfs '{d}' || exit 99
          '{npt}' {args}; rc=$?
@@ -278,14 +282,7 @@ fn a_full_disk_fails_the_items_that_do_not_fit_and_keeps_the_rest_whole() {
 fn a_read_only_folder_fails_every_item_naming_its_output() {
     let dir = tmpdir("faults-readonly");
     let poses = poses(dir.path(), 2);
-    let disk = dir.path().join("disk");
-    std::fs::create_dir_all(&disk).unwrap();
-    let summary_path = dir.path().join("summary.json");
-    let args = batch_args(
-        &poses,
-        &disk.join("out"),
-        &["--summary", summary_path.to_str().unwrap()],
-    );
+    let (disk, summary_path, args) = small_disk_job(dir.path(), &poses);
     let script = format!(
         "mount -t tmpfs -o size=1m tmpfs '{d}' && mkdir '{d}/out' && mount -o remount,ro '{d}' || exit 99
          exec '{npt}' {args}",

@@ -11,7 +11,7 @@
 //! vertex-order route, deterministic and without a network, so runs are short and many.
 
 mod common;
-use common::{kit_pose, root, text, tmpdir};
+use common::{kit_pose, npt_command, root, text, tmpdir};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -87,7 +87,7 @@ fn tree(out: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 }
 
 fn command(poses: &Path, out: &Path, extra: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_npt"));
+    let mut c = npt_command();
     c.args([
         "batch",
         "--identity",
@@ -98,9 +98,6 @@ fn command(poses: &Path, out: &Path, extra: &[&str]) -> Command {
     .arg("-o")
     .arg(out)
     .args(extra)
-    .current_dir(root())
-    .env_remove("NPT_WEIGHTS")
-    .env("NPT_BACKEND", "cpu")
     .stdout(Stdio::null())
     .stderr(Stdio::piped());
     c

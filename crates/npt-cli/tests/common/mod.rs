@@ -16,14 +16,17 @@ pub fn tmpdir(name: &str) -> tempfile::TempDir {
         .unwrap()
 }
 
-pub fn npt(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_npt"))
-        .args(args)
-        .current_dir(root())
+/// The built `npt` in the checkout's root, on the CPU backend with the default weights.
+pub fn npt_command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_npt"));
+    c.current_dir(root())
         .env_remove("NPT_WEIGHTS")
-        .env("NPT_BACKEND", "cpu")
-        .output()
-        .unwrap()
+        .env("NPT_BACKEND", "cpu");
+    c
+}
+
+pub fn npt(args: &[&str]) -> std::process::Output {
+    npt_command().args(args).output().unwrap()
 }
 
 pub fn text(o: &std::process::Output) -> String {
