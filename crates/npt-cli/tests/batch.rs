@@ -246,6 +246,87 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     );
 }
 
+/// The sample animation's own 30 fps (smooth motion): in-between frames are stored as the mean of
+/// their neighbours plus an int8 residual, so the quantized file is under 0.45x of float32, valid,
+/// and plays in three.js (at an in-between frame) to the float file's points and normals.
+#[test]
+fn a_smooth_animation_quantizes_below_045x_and_plays_the_same_in_three_js() {
+    let tmp = tmpdir("smooth");
+    let dir = tmp.path();
+    let transfer = |name: &str, compress: &str| {
+        let out = dir.join(name);
+        let o = npt(&[
+            "transfer",
+            "--pose",
+            "assets/samples/pose_animation.glb",
+            "--identity",
+            "assets/samples/identity.obj",
+            "-o",
+            out.to_str().unwrap(),
+            "--end",
+            "1",
+            "--compress",
+            compress,
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let report = validate(&out);
+        assert_eq!(report["numErrors"], 0, "validator: {report}");
+        assert_eq!(report["numWarnings"], 0, "validator: {report}");
+        out
+    };
+    let (small, exact) = (transfer("q.glb", "quantize"), transfer("f.glb", "none"));
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len() as f64;
+    let ratio = size(&small) / size(&exact);
+    assert!(ratio <= 0.45, "quantized / float32 = {ratio:.3}");
+    let names = glb_json(&small)["meshes"][0]["extras"]["targetNames"].clone();
+    let in_between = names
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|n| n.as_str().unwrap().ends_with("_residual"))
+        .count();
+    assert!(in_between >= 10, "{names}");
+    let opts = npt_core::mesh::SequenceOptions {
+        fps: Some(30.0),
+        ..Default::default()
+    };
+    let (q, f) = (
+        npt_core::mesh::load_pose_sequence(&small, &opts).unwrap(),
+        npt_core::mesh::load_pose_sequence(&exact, &opts).unwrap(),
+    );
+    assert_eq!(q.frames.len(), f.frames.len());
+    for (k, (a, b)) in q.frames.iter().zip(&f.frames).enumerate() {
+        let worst = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (*x - *y).abs().max_element())
+            .fold(0.0f32, f32::max);
+        // Half an int16 step of (extent + displacement) / 32767: about 15 micrometres here.
+        assert!(worst < 3e-5, "frame {k}: {worst} m from the float file");
+    }
+    // Frame 13 (odd, so stored as a mean plus residual), played by three.js in both files.
+    let n = f.frames[0].len();
+    let picks: Vec<usize> = (0..97).map(|k| k * (n - 1) / 96).collect();
+    let vec = |p: &Value| {
+        Vec3::new(
+            p[0].as_f64().unwrap() as f32,
+            p[1].as_f64().unwrap() as f32,
+            p[2].as_f64().unwrap() as f32,
+        )
+    };
+    let (tq, tf) = (
+        three_load(&small, 13.5 / 30.0, &picks),
+        three_load(&exact, 13.5 / 30.0, &picks),
+    );
+    assert!(tq["activeTargets"].as_u64().unwrap() >= 3, "{tq}");
+    for (k, &v) in picks.iter().enumerate() {
+        let d = (vec(&tq["points"][k]) - f.frames[13][v]).length();
+        assert!(d < 5e-5, "vertex {v} {d} m off in three.js");
+        let dot = vec(&tq["normals"][k]).dot(vec(&tf["normals"][k]));
+        assert!(dot > 0.999, "vertex {v}: normals {dot}");
+    }
+}
+
 #[test]
 fn batch_finishes_past_a_corrupt_file_reports_it_and_exits_nonzero() {
     let tmp = tmpdir("corrupt");

@@ -464,3 +464,128 @@ fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
         "quantized {q} vs float {f} bytes of vertex data"
     );
 }
+
+/// Smooth motion: odd frames are stored as the mean of their neighbours plus an int8 residual, at
+/// a third of a full frame's bytes and a full frame's precision; jerky motion keeps full frames.
+#[test]
+fn smooth_animation_stores_in_between_frames_compactly_at_full_precision() {
+    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, Compression};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let base = load_mesh(&root.join("assets/samples/identity.obj")).unwrap();
+    let (lo, hi) = base.positions.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(a, b), p| (a.min(*p), b.max(*p)),
+    );
+    let centre = (lo + hi) * 0.5;
+    // 33 frames at 32 fps (key times exact in binary): a twist about the body's (Z) axis that
+    // grows with height, and a sway; or the same shaking by 2 cm each way on alternate frames.
+    let fps = 32.0f32;
+    let times: Vec<f32> = (0..33).map(|k| k as f32 / fps).collect();
+    let pose = |t: f32, jitter: Vec3| -> Vec<Vec3> {
+        let a = 0.6 * (std::f32::consts::TAU * 0.75 * t).sin();
+        base.positions
+            .iter()
+            .map(|p| {
+                let h = (p.z - lo.z) / (hi.z - lo.z);
+                centre
+                    + Quat::from_rotation_z(a * h) * (*p - centre)
+                    + Vec3::new(0.1 * (3.0 * t).sin(), 0.0, 0.0)
+                    + jitter
+            })
+            .collect()
+    };
+    let smooth: Vec<Vec<Vec3>> = times.iter().map(|&t| pose(t, Vec3::ZERO)).collect();
+    let jerky: Vec<Vec<Vec3>> = times
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let j = if k % 2 == 0 { 0.02 } else { -0.02 };
+            pose(t, Vec3::new(j, -j, 0.5 * j))
+        })
+        .collect();
+    let dir = tmpdir();
+    for (label, frames) in [("smooth", &smooth), ("jerky", &jerky)] {
+        let sizes: Vec<usize> = [Compression::None, Compression::Quantize]
+            .iter()
+            .map(|&c| {
+                sequence_to_gltf_bytes(&base, frames, &times, "clip", true, c)
+                    .unwrap()
+                    .len()
+            })
+            .collect();
+        let bytes =
+            sequence_to_gltf_bytes(&base, frames, &times, "clip", true, Compression::Quantize)
+                .unwrap();
+        let json = glb_json(&bytes);
+        let names: Vec<String> = json["meshes"][0]["extras"]["targetNames"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap().to_string())
+            .collect();
+        let residuals = names.iter().filter(|n| n.ends_with("_residual")).count();
+        let full = names
+            .iter()
+            .filter(|n| n.len() == "frame_00000".len())
+            .count();
+        let indices = 12 * base.triangles.len();
+        let ratio = (sizes[1] - indices) as f64 / (sizes[0] - indices) as f64;
+        if label == "smooth" {
+            // 16 odd frames between two others; each one written as a mean is one fewer full frame.
+            assert!(residuals >= 12, "{label}: {names:?}");
+            assert_eq!(full + residuals, 33, "{label}: {names:?}");
+            assert!(
+                ratio <= 0.45,
+                "{label}: quantized/float vertex data {ratio:.3}"
+            );
+            // STEP keys: every target's weight at each of the 33 frames (how they make each
+            // frame is checked by reading the frames back below).
+            let t = names.len();
+            let weights = &json["accessors"][json["animations"][0]["samplers"][0]["output"]
+                .as_u64()
+                .unwrap() as usize];
+            assert_eq!(weights["count"], 33 * t);
+        } else {
+            assert_eq!(residuals, 0, "{label}: {names:?}");
+            assert_eq!(full, 33, "{label}: {names:?}");
+        }
+        let p = dir.path().join(format!("{label}.glb"));
+        std::fs::write(&p, &bytes).unwrap();
+        let seq = load_gltf_sequence(
+            &p,
+            &SequenceOptions {
+                fps: Some(fps),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(seq.len(), 33);
+        // The int16 step: the node scale is the larger of the base's reach about its box centre
+        // and the largest displacement component.
+        let reach = base
+            .positions
+            .iter()
+            .map(|p| (*p - centre).abs().max_element())
+            .fold(0.0f32, f32::max);
+        let scale = frames
+            .iter()
+            .flat_map(|f| {
+                f.iter()
+                    .zip(&base.positions)
+                    .map(|(a, b)| (*a - *b).abs().max_element())
+            })
+            .fold(reach, f32::max);
+        let tol = 0.5 * scale / 32767.0 + 2e-6;
+        for (k, (got, want)) in seq.frames.iter().zip(frames.iter()).enumerate() {
+            let worst = got
+                .iter()
+                .zip(want)
+                .map(|(a, b)| (*a - *b).abs().max_element())
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst <= tol,
+                "{label} frame {k}: {worst} m off (bound {tol})"
+            );
+        }
+    }
+}

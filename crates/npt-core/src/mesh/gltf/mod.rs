@@ -4,6 +4,7 @@
 mod accessors;
 mod anim;
 mod images;
+mod morph;
 mod read;
 mod scene;
 mod write;

@@ -3,15 +3,11 @@
 //! through them. Output is meant to pass the Khronos glTF validator with no errors.
 //!
 //! With [`Compression::Quantize`] vertex data uses `KHR_mesh_quantization` (declared as required):
-//! positions and position morph targets as normalized int16, dequantized by the node's translation
-//! and uniform scale, and normals and normal morph targets as normalized int8. A normal morph
-//! target is a difference of two unit vectors, each component in [-2, 2], where int8 holds
-//! [-1, 1]; clamping would shade wrongly wherever a frame turned a normal far (measured: 6-21% of
-//! the vertices of every frame of the sample animation). So the delta is split: the frame's
-//! target holds it clamped to [-1, 1], and where that clamped anything a second target of the
-//! same frame (weight 1 at the same key, positions pointing at one shared zero accessor) holds the
-//! rest as a sparse accessor over those vertices only.
+//! positions and position morph targets as normalized int16 (int8 for an in-between frame's
+//! residual), dequantized by the node's translation and uniform scale, and normals and normal
+//! morph targets as normalized int8; how an animation's frames become targets is `morph.rs`'s.
 
+use super::morph::FrameTargets;
 use crate::mesh::material::{Material, MaterialGroup};
 use crate::mesh::Mesh;
 use base64::Engine as _;
@@ -33,8 +29,9 @@ pub enum Compression {
     #[default]
     None,
     /// `KHR_mesh_quantization`: 12 bytes per vertex and frame (int16 positions padded to 8 bytes,
-    /// int8 normals padded to 4, as glTF aligns vertex attributes to 4 bytes); positions to within
-    /// 1/65,534 of the result's extent plus displacement (tens of micrometres for a body).
+    /// int8 normals padded to 4, as glTF aligns vertex attributes to 4 bytes), 4 for an odd frame of
+    /// smooth motion (`morph.rs`); positions to within 1/65,534 of the result's extent plus
+    /// displacement (about 15 micrometres for a body).
     Quantize,
 }
 
@@ -130,7 +127,7 @@ impl GltfBuilder {
 
     /// A normalized int16 VEC3 accessor (stride 8) of already quantized values; `bounds` adds the
     /// raw min/max that POSITION accessors need.
-    fn push_snorm16(&mut self, data: &[[i16; 3]], bounds: bool) -> usize {
+    pub(super) fn push_snorm16(&mut self, data: &[[i16; 3]], bounds: bool) -> usize {
         let mut bytes = Vec::with_capacity(data.len() * 8);
         for q in data {
             for c in q {
@@ -147,14 +144,18 @@ impl GltfBuilder {
         )
     }
 
-    /// A normalized int8 VEC3 accessor (stride 4).
-    fn push_snorm8(&mut self, data: &[[i8; 3]]) -> usize {
+    /// A normalized int8 VEC3 accessor (stride 4); `bounds` as for [`Self::push_snorm16`].
+    pub(super) fn push_snorm8(&mut self, data: &[[i8; 3]], bounds: bool) -> usize {
         let mut bytes = Vec::with_capacity(data.len() * 4);
         for q in data {
             bytes.extend(q.iter().map(|c| c.to_le_bytes()[0]));
             bytes.push(0);
         }
-        self.push_snorm(&bytes, BYTE, 4, data.len(), None)
+        let bounds = bounds.then(|| {
+            let wide: Vec<[i16; 3]> = data.iter().map(|q| q.map(i16::from)).collect();
+            int_bounds(&wide)
+        });
+        self.push_snorm(&bytes, BYTE, 4, data.len(), bounds)
     }
 
     fn push_snorm(
@@ -181,7 +182,7 @@ impl GltfBuilder {
 
     /// A normalized int8 VEC3 accessor of `count` zeros except at `entries` (a sparse accessor
     /// without a buffer view: only the entries take bytes).
-    fn push_sparse_snorm8(&mut self, count: usize, entries: &[(u32, [i8; 3])]) -> usize {
+    pub(super) fn push_sparse_snorm8(&mut self, count: usize, entries: &[(u32, [i8; 3])]) -> usize {
         let indices: Vec<u8> = entries.iter().flat_map(|(v, _)| v.to_le_bytes()).collect();
         let values: Vec<u8> = entries
             .iter()
@@ -237,15 +238,15 @@ fn int_bounds(data: &[[i16; 3]]) -> ([i32; 3], [i32; 3]) {
 }
 
 /// Maps positions into normalized int16: `p = offset + scale * q / 32767`, the node's transform.
-struct Quantizer {
+pub(super) struct Quantizer {
     offset: Vec3,
-    scale: f32,
+    pub scale: f32,
 }
 
 impl Quantizer {
     /// Fits the base positions about their bounding-box centre, and every displacement, in one
     /// scale (morph targets are added before the node transform, so they share it).
-    fn fit(base: &[Vec3], displacements: &[Vec<Vec3>]) -> Self {
+    pub(super) fn fit(base: &[Vec3], displacements: &[Vec<Vec3>]) -> Self {
         let (lo, hi) = base.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
@@ -282,33 +283,24 @@ impl Quantizer {
         Self::snorm16((p - self.offset) / self.scale)
     }
 
-    fn displacement(&self, d: Vec3) -> [i16; 3] {
+    pub fn displacement(&self, d: Vec3) -> [i16; 3] {
         Self::snorm16(d / self.scale)
     }
+
+    /// What a reader makes of a quantized position (the node transform applied).
+    fn position_of(&self, q: [i16; 3]) -> Vec3 {
+        self.offset + self.displacement_of(q)
+    }
+
+    /// What a reader makes of a quantized displacement.
+    pub fn displacement_of(&self, q: [i16; 3]) -> Vec3 {
+        Vec3::from(q.map(|c| (f32::from(c) / 32767.0).max(-1.0))) * self.scale
+    }
 }
 
-fn snorm8(v: Vec3) -> [i8; 3] {
+pub(super) fn snorm8(v: Vec3) -> [i8; 3] {
     v.to_array()
         .map(|c| (c * 127.0).round().clamp(-127.0, 127.0) as i8)
-}
-
-/// Quantized normal-delta entries of a sparse accessor: (vertex, value).
-type SparseSnorm8 = Vec<(u32, [i8; 3])>;
-
-/// A normal morph target split for int8 (see the module note): the delta clamped to [-1, 1] and,
-/// where that clamped, the rest (each component again within [-1, 1]).
-fn split_normal_delta(dn: &[Vec3]) -> (Vec<[i8; 3]>, SparseSnorm8) {
-    let mut clamped = Vec::with_capacity(dn.len());
-    let mut rest = Vec::new();
-    for (v, d) in dn.iter().enumerate() {
-        let c = d.clamp(Vec3::splat(-1.0), Vec3::splat(1.0));
-        clamped.push(snorm8(c));
-        let r = snorm8(*d - c);
-        if r != [0; 3] {
-            rest.push((v as u32, r));
-        }
-    }
-    (clamped, rest)
 }
 
 fn components(kind: &str) -> usize {
@@ -362,7 +354,7 @@ fn mesh_primitives(
                 .iter()
                 .map(|n| snorm8(n.normalize_or_zero()))
                 .collect();
-            (b.push_snorm16(&p, true), b.push_snorm8(&n))
+            (b.push_snorm16(&p, true), b.push_snorm8(&n, false))
         }
         None => (
             b.push_vec3(&mesh.positions, true),
@@ -510,71 +502,10 @@ fn check_sequence(base: &Mesh, frames: &[Vec<Vec3>], times: &[f32]) -> Result<()
     Ok(())
 }
 
-/// The morph targets of an animation as they are written.
-#[derive(Default)]
-struct FrameTargets {
-    targets: Vec<Value>,
-    names: Vec<String>,
-    /// The frame each target belongs to: its weight is 1 at that frame's key.
-    frame_of: Vec<usize>,
-    /// The shared all-zero position accessor of normal-only targets, once written.
-    zero_positions: Option<usize>,
-}
-
-impl FrameTargets {
-    /// Frame `k`'s target(s) from its displacements `dp` and normal deltas `dn`.
-    fn push_frame(
-        &mut self,
-        b: &mut GltfBuilder,
-        k: usize,
-        dp: &[Vec3],
-        dn: &[Vec3],
-        quant: Option<&Quantizer>,
-    ) {
-        let name = format!("frame_{k:05}");
-        let Some(q) = quant else {
-            let position = b.push_vec3(dp, true);
-            let normal = b.push_vec3(dn, false);
-            self.push(json!({"POSITION": position, "NORMAL": normal}), name, k);
-            return;
-        };
-        let qp: Vec<[i16; 3]> = dp.iter().map(|d| q.displacement(*d)).collect();
-        let (clamped, rest) = split_normal_delta(dn);
-        let position = b.push_snorm16(&qp, true);
-        let normal = b.push_snorm8(&clamped);
-        self.push(
-            json!({"POSITION": position, "NORMAL": normal}),
-            name.clone(),
-            k,
-        );
-        if !rest.is_empty() {
-            // three.js takes a missing POSITION as the base mesh, so it is given: zeros, stored
-            // once (an accessor without a buffer view is zeros by the spec, but glTF readers built
-            // on the gltf crate refuse it).
-            let count = dp.len();
-            let zeros = *self
-                .zero_positions
-                .get_or_insert_with(|| b.push_snorm16(&vec![[0i16; 3]; count], true));
-            let normal = b.push_sparse_snorm8(count, &rest);
-            self.push(
-                json!({"POSITION": zeros, "NORMAL": normal}),
-                format!("{name}_normals"),
-                k,
-            );
-        }
-    }
-
-    fn push(&mut self, target: Value, name: String, frame: usize) {
-        self.targets.push(target);
-        self.names.push(name);
-        self.frame_of.push(frame);
-    }
-}
-
-/// `base` with one morph target per frame (positions, and normals recomputed per frame; quantized,
-/// a second normal-only target where the first could not hold the normals) and an animation
-/// named `name` whose STEP sampler sets weight 1 on frame k's targets at `times[k]` and 0 on the
-/// others: the file plays the sequence in Blender, three.js and other glTF viewers.
+/// `base` with morph targets for the frames (positions, and normals recomputed per frame; one
+/// float target per frame, or quantized as `morph.rs` describes) and an animation named `name`
+/// whose STEP sampler sets, at `times[k]`, the weights that make frame k: the file plays the
+/// sequence in Blender, three.js and other glTF viewers.
 pub fn sequence_to_gltf_bytes(
     base: &Mesh,
     frames: &[Vec<Vec3>],
@@ -585,7 +516,7 @@ pub fn sequence_to_gltf_bytes(
 ) -> Result<Vec<u8>, String> {
     check_sequence(base, frames, times)?;
     let mut b = GltfBuilder::new();
-    let displacements: Vec<Vec<Vec3>> = frames
+    let mut displacements: Vec<Vec<Vec3>> = frames
         .iter()
         .map(|f| {
             f.iter()
@@ -594,35 +525,50 @@ pub fn sequence_to_gltf_bytes(
                 .collect()
         })
         .collect();
-    let quant = (compress == Compression::Quantize)
-        .then(|| Quantizer::fit(&base.positions, &displacements));
-    let n = frames.len();
-    let mut targets = FrameTargets::default();
+    let quant = (compress == Compression::Quantize).then(|| {
+        let mut q = Quantizer::fit(&base.positions, &displacements);
+        // Room for the displacements from the quantized base (below), which differ by up to
+        // half a step.
+        q.scale *= 1.0 + 1.0 / 32767.0;
+        q
+    });
+    if let Some(q) = &quant {
+        // Displacements from the base as a reader gets it back, so that a frame's position is as
+        // precise as its displacement (half a step), not that plus the base's own rounding.
+        let back: Vec<Vec3> = base
+            .positions
+            .iter()
+            .map(|p| q.position_of(q.position(*p)))
+            .collect();
+        for (d, f) in displacements.iter_mut().zip(frames) {
+            for ((d, p), b) in d.iter_mut().zip(f).zip(&back) {
+                *d = *p - *b;
+            }
+        }
+    }
     let base_normals = base
         .normals
         .clone()
         .unwrap_or_else(|| base.compute_normals());
-    for (k, (f, dp)) in frames.iter().zip(&displacements).enumerate() {
-        let dn: Vec<Vec3> = base
-            .with_positions(f.clone())
+    let normal_delta = |k: usize| -> Vec<Vec3> {
+        base.with_positions(frames[k].clone())
             .compute_normals()
             .iter()
             .zip(&base_normals)
             .map(|(n, m)| *n - *m)
-            .collect();
-        targets.push_frame(&mut b, k, dp, &dn, quant.as_ref());
-    }
+            .collect()
+    };
+    let targets = match &quant {
+        Some(q) => FrameTargets::quantized(&mut b, q, &displacements, &normal_delta),
+        None => FrameTargets::float(&mut b, &displacements, &normal_delta),
+    };
+    let weights = targets.weights(frames.len());
+    let t = targets.targets.len();
     let FrameTargets {
         targets,
         names: target_names,
-        frame_of,
         ..
     } = targets;
-    let t = targets.len();
-    let mut weights = vec![0.0f32; n * t];
-    for (j, &k) in frame_of.iter().enumerate() {
-        weights[k * t + j] = 1.0;
-    }
     let input = b.push_f32(times, "SCALAR", None, true);
     let output = b.push_f32(&weights, "SCALAR", None, false);
     let (prims, doc) = mesh_primitives(&mut b, base, Some(&targets), quant.as_ref());
