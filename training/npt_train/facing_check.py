@@ -2,7 +2,8 @@
 
     python -m npt_train.facing_check assets/weights/npt-mid-maxpool.safetensors --meshes 30
 
-For kit pose meshes (random identities in the benchmark sets' poses, 2,048 random vertices), each
+For kit pose meshes (random identities in the benchmark sets' poses, 2,048 random vertices unless
+``--pose-vertices`` says otherwise), each
 turned all four quarter ways about the up axis, it scores every candidate turn back to the
 network's front by (a) the self-transfer error (the mesh as both pose and identity; mean squared
 change) and (b) the chamfer distance of a transfer onto a random rest-shape identity to the turned
@@ -53,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--meshes", type=int, default=30)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--pose-vertices", type=int, default=2048, help="random pose vertices scored")
+    ap.add_argument("--identity-vertices", type=int, default=1500, help="random identity vertices")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     kit = BodyKit.load(a.kit)
@@ -66,9 +69,9 @@ def main(argv=None) -> int:
         ids = torch.randint(0, n_ids, (len(idx),), generator=g)
         wins = np.zeros(3, dtype=int)
         for mesh in kit.pose(ids, rot[idx], tr[idx]):
-            pose = mesh.float()[torch.randperm(mesh.shape[0], generator=g)[:2048]]
+            pose = mesh.float()[torch.randperm(mesh.shape[0], generator=g)[: a.pose_vertices]]
             ident = kit.rest_vertices[int(torch.randint(0, n_ids, (1,), generator=g))].float()
-            ident = ident[torch.randperm(ident.shape[0], generator=g)[:1500]]
+            ident = ident[torch.randperm(ident.shape[0], generator=g)[: a.identity_vertices]]
             s, c = scores(model, pose, ident)
             wins += [int(s.argmin() == 0), int(c.argmin() == 0), int((s * c).argmin() == 0)]
         print(f"{name:12s}  {wins[0]:13d}  {wins[1]:7d}  {wins[2]:7d}  (N = {len(idx)})", flush=True)

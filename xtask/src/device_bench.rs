@@ -153,9 +153,7 @@ fn report_travel() -> Result<()> {
         for (len, path) in files.iter().take(6) {
             println!("  {:7.1} MiB  {path}", mib(*len));
         }
-        println!(
-            "run `cargo xtask device-bench slim` (undo with `git sparse-checkout disable`)"
-        );
+        println!("run `cargo xtask device-bench slim` (undo with `git sparse-checkout disable`)");
     } else {
         println!(
             "ready: device run with carry [\"{STAGE}\"] and the command `bash tools/device_bench.sh`; then `git sparse-checkout disable` if slimmed"

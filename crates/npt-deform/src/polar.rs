@@ -6,8 +6,16 @@
 //! is the rotation part of `m`'s polar decomposition with the sign fixed (Kabsch). It is found as
 //! Horn's unit quaternion ("Closed-form solution of absolute orientation using unit quaternions",
 //! JOSA A 4(4), 1987): the eigenvector of the largest eigenvalue of a symmetric 4x4 matrix built
-//! from `m`, computed here by cyclic Jacobi rotations in f64. Unlike an iteration from a starting
-//! rotation it needs no warm start and treats a half turn like any other.
+//! from `m`. Unlike an iteration from a starting rotation it needs no warm start and treats a half
+//! turn like any other.
+//!
+//! The eigenvector is found as in Theobald's QCP method ("Rapid calculation of RMSDs using a
+//! quaternion-based characteristic polynomial", Acta Cryst. A61, 2005): the largest root of the
+//! matrix's characteristic polynomial by Newton's method from above, then the eigenvector as the
+//! largest column of the adjugate of (matrix - root I). Where the largest eigenvalue is (nearly)
+//! repeated the adjugate vanishes and the eigenvector is ill-defined; there cyclic Jacobi rotations
+//! decide, as they did for every vertex before. The fast path is most of the refinement's speed:
+//! per vertex and alternation it was most of a frame's time.
 
 use glam::{DMat3, DQuat};
 
@@ -28,7 +36,8 @@ pub fn rotation_part(m: &DMat3) -> DQuat {
     if !(scale.is_finite() && scale > 0.0) {
         return DQuat::IDENTITY;
     }
-    let [w, x, y, z] = largest_eigenvector(n.map(|row| row.map(|v| v / scale)));
+    let n = n.map(|row| row.map(|v| v / scale));
+    let [w, x, y, z] = largest_eigenvector_qcp(&n).unwrap_or_else(|| largest_eigenvector(n));
     let q = DQuat::from_xyzw(x, y, z, w);
     let len = q.length();
     if len.is_finite() && len > 0.0 {
@@ -36,6 +45,89 @@ pub fn rotation_part(m: &DMat3) -> DQuat {
     } else {
         DQuat::IDENTITY
     }
+}
+
+/// Below this (squared) norm of the best adjugate column, against entries of order 1, the largest
+/// eigenvalue counts as repeated: the product of its gaps to the other three is under about 1e-5.
+const ADJUGATE_FLOOR: f64 = 1e-10;
+
+/// The eigenvector of the largest eigenvalue of a traceless symmetric 4x4 matrix with entries of
+/// order 1 (not normalized), or `None` where that eigenvalue is (nearly) repeated.
+fn largest_eigenvector_qcp(a: &[[f64; 4]; 4]) -> Option<[f64; 4]> {
+    // det(A - l I) = l^4 + c2 l^2 + c1 l + c0 for traceless A: c2 = -tr(A^2) / 2,
+    // c1 = -tr(A^3) / 3, c0 = det(A).
+    let mut a2 = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            a2[i][j] = (0..4).map(|k| a[i][k] * a[k][j]).sum();
+        }
+    }
+    let tr2: f64 = (0..4).map(|i| a2[i][i]).sum();
+    let tr3: f64 = (0..4)
+        .map(|i| (0..4).map(|k| a2[i][k] * a[k][i]).sum::<f64>())
+        .sum();
+    let (c2, c1, c0) = (-0.5 * tr2, -tr3 / 3.0, det4(a));
+    // Newton from an upper bound of the spectrum (the Frobenius norm) descends monotonically onto
+    // the largest root: right of it the polynomial is increasing and convex.
+    let mut l = tr2.sqrt();
+    for _ in 0..60 {
+        let p = ((l * l + c2) * l + c1) * l + c0;
+        let dp = (4.0 * l * l + 2.0 * c2) * l + c1;
+        if !(dp > 0.0) {
+            break;
+        }
+        let step = p / dp;
+        l -= step;
+        if step.abs() <= 1e-15 * l.abs().max(1.0) {
+            break;
+        }
+    }
+    let mut m = *a;
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] -= l;
+    }
+    // Every column of adj(A - l I) is a multiple of the eigenvector; take the largest.
+    let mut best = [0.0; 4];
+    let mut best_norm = 0.0;
+    for col in 0..4 {
+        let v: [f64; 4] = std::array::from_fn(|row| cofactor(&m, col, row));
+        let norm = v.iter().map(|x| x * x).sum::<f64>();
+        if norm > best_norm {
+            (best, best_norm) = (v, norm);
+        }
+    }
+    if !(best_norm.is_finite() && best_norm > ADJUGATE_FLOOR) {
+        return None;
+    }
+    // An unconverged root gives a vector that is no eigenvector: checked, as it costs little.
+    let residual: f64 = (0..4)
+        .map(|i| {
+            let r = (0..4).map(|k| a[i][k] * best[k]).sum::<f64>() - l * best[i];
+            r * r
+        })
+        .sum();
+    (residual <= 1e-20 * best_norm).then_some(best)
+}
+
+/// The indices other than each one.
+const OTHERS: [[usize; 3]; 4] = [[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]];
+
+/// The (row, col) cofactor of a 4x4 matrix: (-1)^(row+col) times the minor without them.
+fn cofactor(m: &[[f64; 4]; 4], row: usize, col: usize) -> f64 {
+    let (rows, cols) = (OTHERS[row], OTHERS[col]);
+    let e = |i: usize, j: usize| m[rows[i]][cols[j]];
+    let minor = e(0, 0) * (e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1))
+        - e(0, 1) * (e(1, 0) * e(2, 2) - e(1, 2) * e(2, 0))
+        + e(0, 2) * (e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0));
+    if (row + col) % 2 == 0 {
+        minor
+    } else {
+        -minor
+    }
+}
+
+fn det4(m: &[[f64; 4]; 4]) -> f64 {
+    (0..4).map(|c| m[0][c] * cofactor(m, 0, c)).sum()
 }
 
 /// The unit eigenvector of the largest eigenvalue of a symmetric 4x4 matrix (entries of order 1),
@@ -130,5 +222,87 @@ mod tests {
             rotation_part(&DMat3::from_diagonal(DVec3::splat(f64::NAN))),
             DQuat::IDENTITY
         );
+    }
+
+    /// Deterministic values in [-1, 1].
+    fn noise(seed: &mut u64) -> f64 {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+
+    #[test]
+    fn the_characteristic_polynomial_path_agrees_with_jacobi_or_hands_over() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let (mut fast, mut handed) = (0, 0);
+        for k in 0..4000 {
+            // Covariances as the solvers make them: a rotation times a positive semi-definite
+            // spread (some planar, some nearly linear), plus noise; every 50th one degenerate.
+            let axis = DVec3::new(noise(&mut seed), noise(&mut seed), noise(&mut seed));
+            let r = DQuat::from_axis_angle(axis.normalize_or(DVec3::X), 3.2 * noise(&mut seed));
+            let spread = DVec3::new(
+                noise(&mut seed).abs(),
+                noise(&mut seed).abs() * if k % 3 == 0 { 1e-9 } else { 1.0 },
+                noise(&mut seed).abs() * if k % 2 == 0 { 0.0 } else { 1.0 },
+            );
+            let wobble = DMat3::from_cols_array(&std::array::from_fn(|_| 0.05 * noise(&mut seed)));
+            // A rank-1 spread (one edge direction) leaves the turn about it open: the largest
+            // eigenvalue is double.
+            let m = if k % 50 == 0 {
+                DMat3::from_quat(r) * DMat3::from_diagonal(DVec3::new(1.0, 0.0, 0.0))
+            } else {
+                DMat3::from_quat(r) * DMat3::from_diagonal(spread) + wobble
+            };
+            let s = |x: usize, y: usize| m.col(x)[y];
+            let n = [
+                [
+                    s(0, 0) + s(1, 1) + s(2, 2),
+                    s(1, 2) - s(2, 1),
+                    s(2, 0) - s(0, 2),
+                    s(0, 1) - s(1, 0),
+                ],
+                [
+                    s(1, 2) - s(2, 1),
+                    s(0, 0) - s(1, 1) - s(2, 2),
+                    s(0, 1) + s(1, 0),
+                    s(2, 0) + s(0, 2),
+                ],
+                [
+                    s(2, 0) - s(0, 2),
+                    s(0, 1) + s(1, 0),
+                    -s(0, 0) + s(1, 1) - s(2, 2),
+                    s(1, 2) + s(2, 1),
+                ],
+                [
+                    s(0, 1) - s(1, 0),
+                    s(2, 0) + s(0, 2),
+                    s(1, 2) + s(2, 1),
+                    -s(0, 0) - s(1, 1) + s(2, 2),
+                ],
+            ];
+            let scale = n.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
+            let n = n.map(|row| row.map(|v| v / scale));
+            let jacobi = largest_eigenvector(n);
+            let value = |v: [f64; 4]| {
+                // Rayleigh quotient: how good an answer v is, whichever eigenvector it is.
+                let av: [f64; 4] = std::array::from_fn(|i| (0..4).map(|j| n[i][j] * v[j]).sum());
+                (0..4).map(|i| v[i] * av[i]).sum::<f64>() / (0..4).map(|i| v[i] * v[i]).sum::<f64>()
+            };
+            match largest_eigenvector_qcp(&n) {
+                Some(v) => {
+                    fast += 1;
+                    let len = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    let q = DQuat::from_xyzw(v[1], v[2], v[3], v[0]) / len;
+                    let j = DQuat::from_xyzw(jacobi[1], jacobi[2], jacobi[3], jacobi[0]);
+                    assert!(close(q, j) < 1e-10, "case {k}: {q} vs Jacobi's {j}");
+                    assert!((value(v) - value(jacobi)).abs() < 1e-12, "case {k}");
+                }
+                None => handed += 1,
+            }
+        }
+        // Nearly all take the fast path; the exact degenerate ones never do.
+        assert!(fast > 3800, "{fast} fast, {handed} handed over");
+        assert!(handed >= 80, "{fast} fast, {handed} handed over");
     }
 }

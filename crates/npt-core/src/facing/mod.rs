@@ -142,13 +142,21 @@ fn product(a: f64, b: f64) -> f64 {
 /// (median 0.57-0.71x, 0.8x on the wide set).
 pub const FACING_MARGIN: f64 = 0.9;
 
-/// Triangles of the identity sample the candidates are scored on (about 1,500 vertices), and pose
+/// Triangles of the identity sample the candidates are scored on (about 770 vertices), and pose
 /// vertices they see. The network was trained on 1,024-vertex subsets (its statistics and max-pool
-/// are estimated from them), so a sample of this size ranks candidates as the whole mesh would, at a
-/// fraction of the cost: 16 candidates and 8 self-transfers cost about as much as 3 full transfers
-/// of a kit body.
-pub const SAMPLE_TRIANGLES: usize = 512;
-pub const SAMPLE_POSE_VERTICES: usize = 2048;
+/// are estimated from them), and ranks candidates on a few hundred points as on thousands:
+/// `python -m npt_train.facing_check assets/weights/npt-mid-maxpool.safetensors --meshes 20
+/// --pose-vertices P --identity-vertices I` found the right turn of 20 / 20 / 19 seen / unseen /
+/// wide-unseen kit poses by the product with (P, I) = (2048, 1500), (1024, 750) and (512, 512)
+/// alike (2026-12-17).
+pub const SAMPLE_TRIANGLES: usize = 256;
+pub const SAMPLE_POSE_VERTICES: usize = 512;
+/// The identity sample when only the pose's facing is searched (the identity's is given or read
+/// from its shape): then the identity is only what the pose candidates are transferred onto, and
+/// about 256 vertices rank them as 1,500 do (same check, `--pose-vertices 512 --identity-vertices
+/// 256`: 20 / 20 / 19). The network's cost grows with identity vertices times pose candidates, so
+/// this is most of the search's time.
+pub const SAMPLE_TRIANGLES_GIVEN_IDENTITY: usize = 86;
 
 /// Finds the facings (of the sides set to `Auto`) whose transfer is most plausible, by figures that
 /// need no ground truth. The network only knows bodies that face its front, so a mesh turned the
@@ -199,7 +207,12 @@ pub fn score_facings(
     pose_choice: FacingChoice,
 ) -> Result<Vec<FacingFound>, BackendError> {
     let candidates = |c: FacingChoice| c.known().map_or(Facing::ALL.to_vec(), |f| vec![f]);
-    let (id_points, id_triangles) = face_sample(identity, triangles, SAMPLE_TRIANGLES);
+    let budget = if identity_choice.known().is_some() {
+        SAMPLE_TRIANGLES_GIVEN_IDENTITY
+    } else {
+        SAMPLE_TRIANGLES
+    };
+    let (id_points, id_triangles) = face_sample(identity, triangles, budget);
     if id_triangles.is_empty() {
         return Err(BackendError::Input(
             "the identity mesh has no usable triangles".into(),
