@@ -499,7 +499,7 @@ fn smooth_animation_stores_in_between_frames_compactly_at_full_precision() {
         .iter()
         .enumerate()
         .map(|(k, &t)| {
-            let j = if k % 2 == 0 { 0.02 } else { -0.02 };
+            let j = if k.is_multiple_of(2) { 0.02 } else { -0.02 };
             pose(t, Vec3::new(j, -j, 0.5 * j))
         })
         .collect();

@@ -56,12 +56,8 @@ const ADJUGATE_FLOOR: f64 = 1e-10;
 fn largest_eigenvector_qcp(a: &[[f64; 4]; 4]) -> Option<[f64; 4]> {
     // det(A - l I) = l^4 + c2 l^2 + c1 l + c0 for traceless A: c2 = -tr(A^2) / 2,
     // c1 = -tr(A^3) / 3, c0 = det(A).
-    let mut a2 = [[0.0; 4]; 4];
-    for i in 0..4 {
-        for j in 0..4 {
-            a2[i][j] = (0..4).map(|k| a[i][k] * a[k][j]).sum();
-        }
-    }
+    let a2: [[f64; 4]; 4] =
+        std::array::from_fn(|i| std::array::from_fn(|j| (0..4).map(|k| a[i][k] * a[k][j]).sum()));
     let tr2: f64 = (0..4).map(|i| a2[i][i]).sum();
     let tr3: f64 = (0..4)
         .map(|i| (0..4).map(|k| a2[i][k] * a[k][i]).sum::<f64>())
@@ -73,7 +69,7 @@ fn largest_eigenvector_qcp(a: &[[f64; 4]; 4]) -> Option<[f64; 4]> {
     for _ in 0..60 {
         let p = ((l * l + c2) * l + c1) * l + c0;
         let dp = (4.0 * l * l + 2.0 * c2) * l + c1;
-        if !(dp > 0.0) {
+        if dp.is_nan() || dp <= 0.0 {
             break;
         }
         let step = p / dp;
@@ -119,7 +115,7 @@ fn cofactor(m: &[[f64; 4]; 4], row: usize, col: usize) -> f64 {
     let minor = e(0, 0) * (e(1, 1) * e(2, 2) - e(1, 2) * e(2, 1))
         - e(0, 1) * (e(1, 0) * e(2, 2) - e(1, 2) * e(2, 0))
         + e(0, 2) * (e(1, 0) * e(2, 1) - e(1, 1) * e(2, 0));
-    if (row + col) % 2 == 0 {
+    if (row + col).is_multiple_of(2) {
         minor
     } else {
         -minor
@@ -236,20 +232,20 @@ mod tests {
     fn the_characteristic_polynomial_path_agrees_with_jacobi_or_hands_over() {
         let mut seed = 0x9e37_79b9_7f4a_7c15u64;
         let (mut fast, mut handed) = (0, 0);
-        for k in 0..4000 {
+        for k in 0..4000u32 {
             // Covariances as the solvers make them: a rotation times a positive semi-definite
             // spread (some planar, some nearly linear), plus noise; every 50th one degenerate.
             let axis = DVec3::new(noise(&mut seed), noise(&mut seed), noise(&mut seed));
             let r = DQuat::from_axis_angle(axis.normalize_or(DVec3::X), 3.2 * noise(&mut seed));
             let spread = DVec3::new(
                 noise(&mut seed).abs(),
-                noise(&mut seed).abs() * if k % 3 == 0 { 1e-9 } else { 1.0 },
-                noise(&mut seed).abs() * if k % 2 == 0 { 0.0 } else { 1.0 },
+                noise(&mut seed).abs() * if k.is_multiple_of(3) { 1e-9 } else { 1.0 },
+                noise(&mut seed).abs() * if k.is_multiple_of(2) { 0.0 } else { 1.0 },
             );
             let wobble = DMat3::from_cols_array(&std::array::from_fn(|_| 0.05 * noise(&mut seed)));
             // A rank-1 spread (one edge direction) leaves the turn about it open: the largest
             // eigenvalue is double.
-            let m = if k % 50 == 0 {
+            let m = if k.is_multiple_of(50) {
                 DMat3::from_quat(r) * DMat3::from_diagonal(DVec3::new(1.0, 0.0, 0.0))
             } else {
                 DMat3::from_quat(r) * DMat3::from_diagonal(spread) + wobble

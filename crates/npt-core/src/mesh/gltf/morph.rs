@@ -110,13 +110,13 @@ fn between(q: &Quantizer, prev: &Full, next: &Full, dp: &[Vec3], dn: &[Vec3]) ->
         .map(|r| r.abs().max_element())
         .fold(0.0f32, f32::max);
     // `f32::max` skips NaN, so finiteness is checked on its own.
-    if !(reach / 127.0 <= q.scale / 32767.0) || !residual.iter().all(|r| r.is_finite()) {
+    if !residual.iter().all(|r| r.is_finite()) || reach / 127.0 > q.scale / 32767.0 {
         return None;
     }
     let mut normal_fix = Vec::new();
     for (v, (d, (a, b))) in dn.iter().zip(prev.dn.iter().zip(&next.dn)).enumerate() {
         let e = *d - (*a + *b) * 0.5;
-        if !(e.abs().max_element() <= 1.0) {
+        if !e.is_finite() || e.abs().max_element() > 1.0 {
             return None;
         }
         let c = snorm8(e);
@@ -340,9 +340,11 @@ mod tests {
         }
         // Full frames keep the same bounds (their normals through the sparse remainder).
         for (f, (dp, dn)) in [(&prev, (&dp0, &dn0)), (&next, (&dp2, &dn2))] {
-            for v in 0..n {
-                assert!((f.dp[v] - dp[v]).abs().max_element() <= 0.5 * step16 + 1e-6);
-                assert!((f.dn[v] - dn[v]).abs().max_element() <= 0.5 / 127.0 + 1e-6);
+            for (got, want) in f.dp.iter().zip(dp.iter()) {
+                assert!((*got - *want).abs().max_element() <= 0.5 * step16 + 1e-6);
+            }
+            for (got, want) in f.dn.iter().zip(dn.iter()) {
+                assert!((*got - *want).abs().max_element() <= 0.5 / 127.0 + 1e-6);
             }
         }
     }
