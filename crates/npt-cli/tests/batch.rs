@@ -51,6 +51,20 @@ fn three_load(file: &Path, time: f32, vertices: &[usize]) -> Value {
         .unwrap_or_else(|_| panic!("three.js: {line}{}", String::from_utf8_lossy(&out.stderr)))
 }
 
+/// 97 vertex indices spread over `n` vertices, first and last included (three.js checks).
+fn spread(n: usize) -> Vec<usize> {
+    (0..97).map(|k| k * (n - 1) / 96).collect()
+}
+
+/// A JSON `[x, y, z]` (three_load.mjs's points and normals).
+fn vec(p: &Value) -> Vec3 {
+    Vec3::new(
+        p[0].as_f64().unwrap() as f32,
+        p[1].as_f64().unwrap() as f32,
+        p[2].as_f64().unwrap() as f32,
+    )
+}
+
 /// The document's JSON, unvalidated (the gltf crate refuses `KHR_mesh_quantization` as required).
 fn glb_json(path: &Path) -> Value {
     let g = gltf::Gltf::from_slice_without_validation(&std::fs::read(path).unwrap()).unwrap();
@@ -197,14 +211,7 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     // same points (npt's float reading is the reference) and the quantized file's normals within
     // a few degrees of the float file's, over vertices spread across the body.
     let n = identity.vertex_count();
-    let picks: Vec<usize> = (0..97).map(|k| k * (n - 1) / 96).collect();
-    let vec = |p: &Value| {
-        Vec3::new(
-            p[0].as_f64().unwrap() as f32,
-            p[1].as_f64().unwrap() as f32,
-            p[2].as_f64().unwrap() as f32,
-        )
-    };
+    let picks = spread(n);
     let mut float_normals = Vec::new();
     for (file, typed) in [(&exact, "Float32Array"), (&out, "Int16Array")] {
         let t = three_load(file, 1.25, &picks);
@@ -306,14 +313,7 @@ fn a_smooth_animation_quantizes_below_045x_and_plays_the_same_in_three_js() {
     }
     // Frame 13 (odd, so stored as a mean plus residual), played by three.js in both files.
     let n = f.frames[0].len();
-    let picks: Vec<usize> = (0..97).map(|k| k * (n - 1) / 96).collect();
-    let vec = |p: &Value| {
-        Vec3::new(
-            p[0].as_f64().unwrap() as f32,
-            p[1].as_f64().unwrap() as f32,
-            p[2].as_f64().unwrap() as f32,
-        )
-    };
+    let picks = spread(n);
     let (tq, tf) = (
         three_load(&small, 13.5 / 30.0, &picks),
         three_load(&exact, 13.5 / 30.0, &picks),

@@ -353,15 +353,21 @@ fn glb_json(bytes: &[u8]) -> serde_json::Value {
     serde_json::from_slice(&bytes[20..20 + len]).unwrap()
 }
 
-#[test]
-fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
-    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, to_gltf_bytes, Compression};
+/// The sample identity (a kit body, Z up) and its bounding box.
+fn sample_body() -> (Mesh, Vec3, Vec3) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let base = load_mesh(&root.join("assets/samples/identity.obj")).unwrap();
     let (lo, hi) = base.positions.iter().fold(
         (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
         |(a, b), p| (a.min(*p), b.max(*p)),
     );
+    (base, lo, hi)
+}
+
+#[test]
+fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
+    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, to_gltf_bytes, Compression};
+    let (base, lo, hi) = sample_body();
     let centre = (lo + hi) * 0.5;
     // Frame 0: a small sway (normal deltas fit int8); frame 1: the body turned round (normals
     // flip, deltas reach -2, beyond what one int8 target holds).
@@ -470,12 +476,7 @@ fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
 #[test]
 fn smooth_animation_stores_in_between_frames_compactly_at_full_precision() {
     use npt_core::mesh::gltf::{sequence_to_gltf_bytes, Compression};
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let base = load_mesh(&root.join("assets/samples/identity.obj")).unwrap();
-    let (lo, hi) = base.positions.iter().fold(
-        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-        |(a, b), p| (a.min(*p), b.max(*p)),
-    );
+    let (base, lo, hi) = sample_body();
     let centre = (lo + hi) * 0.5;
     // 33 frames at 32 fps (key times exact in binary): a twist about the body's (Z) axis that
     // grows with height, and a sway; or the same shaking by 2 cm each way on alternate frames.
