@@ -55,7 +55,7 @@ impl Refiner {
     /// `smoothing` is a fraction of the square root of the identity's surface area. `lambda` is
     /// (mean edge length / that length)^2, about the system's eigenvalue for a shape detail of
     /// that length, so the same `smoothing` means the same length on any mesh density. Factors
-    /// the system (about 25 ms for a 14k-vertex body; a frame then takes about 50 ms).
+    /// the system (about 25 ms for a 14k-vertex body; a frame then takes about 30 ms).
     pub fn new(
         identity: &[Vec3],
         triangles: &[[u32; 3]],
