@@ -506,17 +506,9 @@ fn smooth_animation_stores_in_between_frames_compactly_at_full_precision() {
         .collect();
     let dir = tmpdir();
     for (label, frames) in [("smooth", &smooth), ("jerky", &jerky)] {
-        let sizes: Vec<usize> = [Compression::None, Compression::Quantize]
-            .iter()
-            .map(|&c| {
-                sequence_to_gltf_bytes(&base, frames, &times, "clip", true, c)
-                    .unwrap()
-                    .len()
-            })
-            .collect();
-        let bytes =
-            sequence_to_gltf_bytes(&base, frames, &times, "clip", true, Compression::Quantize)
-                .unwrap();
+        let encode = |c| sequence_to_gltf_bytes(&base, frames, &times, "clip", true, c).unwrap();
+        let bytes = encode(Compression::Quantize);
+        let sizes = [encode(Compression::None).len(), bytes.len()];
         let json = glb_json(&bytes);
         let names: Vec<String> = json["meshes"][0]["extras"]["targetNames"]
             .as_array()

@@ -21,6 +21,22 @@ use glam::{DMat3, DQuat};
 
 /// The rotation closest to `m` (see the module docs); the identity for a zero matrix.
 pub fn rotation_part(m: &DMat3) -> DQuat {
+    let Some(n) = horn_matrix(m) else {
+        return DQuat::IDENTITY;
+    };
+    let [w, x, y, z] = largest_eigenvector_qcp(&n).unwrap_or_else(|| largest_eigenvector(n));
+    let q = DQuat::from_xyzw(x, y, z, w);
+    let len = q.length();
+    if len.is_finite() && len > 0.0 {
+        q / len
+    } else {
+        DQuat::IDENTITY
+    }
+}
+
+/// Horn's symmetric 4x4 matrix of `m`, scaled to entries of at most 1 in magnitude; `None` for a
+/// zero or non-finite `m`.
+fn horn_matrix(m: &DMat3) -> Option<[[f64; 4]; 4]> {
     // Horn's S = sum of b_k a_k^T = m^T: s(x, y) = m(y, x), with m(r, c) = m.col(c)[r].
     let s = |x: usize, y: usize| m.col(x)[y];
     let (sxx, sxy, sxz) = (s(0, 0), s(0, 1), s(0, 2));
@@ -33,18 +49,7 @@ pub fn rotation_part(m: &DMat3) -> DQuat {
         [sxy - syx, szx + sxz, syz + szy, -sxx - syy + szz],
     ];
     let scale = n.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    if !(scale.is_finite() && scale > 0.0) {
-        return DQuat::IDENTITY;
-    }
-    let n = n.map(|row| row.map(|v| v / scale));
-    let [w, x, y, z] = largest_eigenvector_qcp(&n).unwrap_or_else(|| largest_eigenvector(n));
-    let q = DQuat::from_xyzw(x, y, z, w);
-    let len = q.length();
-    if len.is_finite() && len > 0.0 {
-        q / len
-    } else {
-        DQuat::IDENTITY
-    }
+    (scale.is_finite() && scale > 0.0).then(|| n.map(|row| row.map(|v| v / scale)))
 }
 
 /// Below this (squared) norm of the best adjugate column, against entries of order 1, the largest
@@ -250,35 +255,7 @@ mod tests {
             } else {
                 DMat3::from_quat(r) * DMat3::from_diagonal(spread) + wobble
             };
-            let s = |x: usize, y: usize| m.col(x)[y];
-            let n = [
-                [
-                    s(0, 0) + s(1, 1) + s(2, 2),
-                    s(1, 2) - s(2, 1),
-                    s(2, 0) - s(0, 2),
-                    s(0, 1) - s(1, 0),
-                ],
-                [
-                    s(1, 2) - s(2, 1),
-                    s(0, 0) - s(1, 1) - s(2, 2),
-                    s(0, 1) + s(1, 0),
-                    s(2, 0) + s(0, 2),
-                ],
-                [
-                    s(2, 0) - s(0, 2),
-                    s(0, 1) + s(1, 0),
-                    -s(0, 0) + s(1, 1) - s(2, 2),
-                    s(1, 2) + s(2, 1),
-                ],
-                [
-                    s(0, 1) - s(1, 0),
-                    s(2, 0) + s(0, 2),
-                    s(1, 2) + s(2, 1),
-                    -s(0, 0) - s(1, 1) + s(2, 2),
-                ],
-            ];
-            let scale = n.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-            let n = n.map(|row| row.map(|v| v / scale));
+            let n = horn_matrix(&m).expect("a non-zero covariance");
             let jacobi = largest_eigenvector(n);
             let value = |v: [f64; 4]| {
                 // Rayleigh quotient: how good an answer v is, whichever eigenvector it is.

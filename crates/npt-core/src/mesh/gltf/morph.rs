@@ -167,32 +167,33 @@ impl FrameTargets {
     ) -> Self {
         let n = dps.len();
         let mut out = Self::default();
-        let mut full: Vec<Option<Full>> = (0..n).map(|_| None).collect();
+        // The last full frame (an odd frame's earlier neighbour), and the next frame's full form
+        // when an odd frame had to compute it early as its later neighbour.
+        let (mut prev, mut ahead): (Option<Full>, Option<Full>) = (None, None);
         // The targets that make up each full frame, for the in-between frames' half weights.
         let mut parts: Vec<Vec<usize>> = vec![Vec::new(); n];
         let mut halves = Vec::new();
         for k in 0..n {
-            if k % 2 == 1 && k + 1 < n {
+            let frame = if k % 2 == 1 && k + 1 < n {
+                let dn = normal_delta(k);
                 let next = Full::new(q, &dps[k + 1], &normal_delta(k + 1));
-                let mid = full[k - 1]
+                let mid = prev
                     .as_ref()
-                    .and_then(|prev| between(q, prev, &next, &dps[k], &normal_delta(k)));
-                full[k + 1] = Some(next);
+                    .and_then(|prev| between(q, prev, &next, &dps[k], &dn));
+                ahead = Some(next);
                 if let Some(mid) = mid {
                     out.push_between(b, k, mid, dps[k].len());
                     halves.push(k);
                     continue;
                 }
-            }
-            let frame = match full[k].take() {
-                Some(f) => f,
-                None => Full::new(q, &dps[k], &normal_delta(k)),
+                Full::new(q, &dps[k], &dn)
+            } else {
+                ahead
+                    .take()
+                    .unwrap_or_else(|| Full::new(q, &dps[k], &normal_delta(k)))
             };
             parts[k] = out.push_full(b, k, &frame);
-            full[k] = Some(frame);
-            if k >= 2 {
-                full[k - 2] = None; // only the last two are ever neighbours again
-            }
+            prev = Some(frame);
         }
         for k in halves {
             for &t in parts[k - 1].iter().chain(&parts[k + 1]) {
