@@ -4,7 +4,7 @@
 
 use crate::context::GpuContext;
 use crate::engine::{
-    limits, read_buffer, submit_dispatches, unpack_columns, upload_columns, EngineOptions,
+    limits, read_buffer, submit_dispatches, unpack_columns, upload_columns, use_rows, EngineOptions,
 };
 use crate::error::GpuError;
 use crate::kernels::Kernels;
@@ -50,24 +50,26 @@ impl GpuCorrEngine {
         let [_, w2, _, w4, ..] = network.config.widths;
         let c = &network.convs;
         let d = &ctx.device;
+        let rows = use_rows(&ctx, &opts);
         let net = GpuCorrNetwork {
             convs: [
-                conv(d, &c[0]),
-                conv(d, &c[1]),
-                conv(d, &leading_columns(&c[3], w2)),
-                conv(d, &leading_columns(&c[5], w4)),
-                conv(d, &c[6]),
-                conv(d, &c[7]),
+                conv(d, &c[0], rows),
+                conv(d, &c[1], rows),
+                conv(d, &leading_columns(&c[3], w2), rows),
+                conv(d, &leading_columns(&c[5], w4), rows),
+                conv(d, &c[6], rows),
+                conv(d, &c[7], rows),
             ],
             pooled: network.globals.as_ref().map(|[g4, g6]| {
                 [(&c[2], g4), (&c[4], g6)].map(|(feature, global)| GpuPooledBias {
-                    conv: conv(d, feature),
-                    global: conv(d, global),
+                    conv: conv(d, feature, rows),
+                    // Folded by pooled_bias.wgsl, never a matmul.
+                    global: conv(d, global, false),
                 })
             }),
         };
         Ok(Self {
-            kernels: Kernels::new(&ctx.device),
+            kernels: Kernels::new(&ctx.device, rows),
             ctx,
             net,
             opts,

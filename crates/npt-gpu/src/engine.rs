@@ -2,7 +2,7 @@
 
 use crate::context::GpuContext;
 use crate::error::GpuError;
-use crate::kernels::Kernels;
+use crate::kernels::{Kernels, MatmulKernel};
 use crate::plan::{self, Chunking, Dispatch, Plan, Shape};
 use crate::upload::GpuNetwork;
 use glam::Vec3;
@@ -23,6 +23,8 @@ pub struct EngineOptions {
     /// Cap on workgroups per dispatch dimension (default: the adapter's limit, 65,535 on most).
     /// Lower it to exercise chunking by dispatch size.
     pub max_workgroups_per_dimension: Option<u32>,
+    /// Which convolution kernel runs (default: `$NPT_MATMUL`, else chosen by the adapter).
+    pub matmul: MatmulKernel,
 }
 
 impl Default for EngineOptions {
@@ -32,6 +34,7 @@ impl Default for EngineOptions {
             memory_budget_bytes: 2 << 30,
             resample_seed: DEFAULT_SEED,
             max_workgroups_per_dimension: None,
+            matmul: MatmulKernel::from_env(),
         }
     }
 }
@@ -48,6 +51,15 @@ pub(crate) fn limits(ctx: &GpuContext, opts: &EngineOptions) -> plan::Limits {
     }
 }
 
+/// Whether plans on `ctx` record `shaders/matmul_rows.wgsl` instead of the tiled kernel.
+pub(crate) fn use_rows(ctx: &GpuContext, opts: &EngineOptions) -> bool {
+    match opts.matmul {
+        MatmulKernel::Auto => ctx.is_software(),
+        MatmulKernel::Tiled => false,
+        MatmulKernel::Rows => true,
+    }
+}
+
 pub struct GpuEngine {
     ctx: GpuContext,
     kernels: Kernels,
@@ -59,8 +71,9 @@ pub struct GpuEngine {
 
 impl GpuEngine {
     pub fn new(ctx: GpuContext, network: &Network, opts: EngineOptions) -> Self {
-        let kernels = Kernels::new(&ctx.device);
-        let net = GpuNetwork::upload(&ctx.device, network);
+        let rows = use_rows(&ctx, &opts);
+        let kernels = Kernels::new(&ctx.device, rows);
+        let net = GpuNetwork::upload(&ctx.device, network, rows);
         Self {
             ctx,
             kernels,
@@ -73,6 +86,15 @@ impl GpuEngine {
 
     pub fn context(&self) -> &GpuContext {
         &self.ctx
+    }
+
+    /// The convolution kernel this engine's plans record (`Tiled` or `Rows`, never `Auto`).
+    pub fn matmul_kernel(&self) -> MatmulKernel {
+        if self.kernels.use_rows {
+            MatmulKernel::Rows
+        } else {
+            MatmulKernel::Tiled
+        }
     }
 
     /// Number of vertex chunks the last plan used (encoder, decoder).

@@ -1,8 +1,8 @@
 //! Compute pipelines for every kernel, built once per device.
 
 use crate::params::{
-    ConcatParams, FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, StatsParams,
-    PARAM_BYTES,
+    ConcatParams, FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, RowsParams,
+    StatsParams,
 };
 use crate::shaders;
 use std::marker::PhantomData;
@@ -24,6 +24,32 @@ pub enum Epilogue {
     Tanh2 = 2,
 }
 
+/// Which 1x1-convolution kernel a plan records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MatmulKernel {
+    /// `Rows` on software adapters (llvmpipe), `Tiled` elsewhere.
+    #[default]
+    Auto,
+    /// `shaders/matmul.wgsl`: shared-memory tiles, for real GPUs.
+    Tiled,
+    /// `shaders/matmul_rows.wgsl`: registers and uniform-buffer windows, for llvmpipe.
+    Rows,
+}
+
+/// Environment variable that forces the convolution kernel: `tiled` or `rows` (anything else: auto).
+pub const MATMUL_ENV: &str = "NPT_MATMUL";
+
+impl MatmulKernel {
+    /// The kernel `$NPT_MATMUL` names, else `Auto`.
+    pub fn from_env() -> Self {
+        match std::env::var(MATMUL_ENV).as_deref() {
+            Ok("tiled") => Self::Tiled,
+            Ok("rows") => Self::Rows,
+            _ => Self::Auto,
+        }
+    }
+}
+
 /// A compute pipeline whose uniform holds a `P` (see `params.rs`): the plan cannot hand a kernel
 /// another kernel's parameters.
 pub struct Kernel<P> {
@@ -36,6 +62,9 @@ pub struct Kernels {
     device: wgpu::Device,
     /// Built on first use: a network needs 7 of the 12 combinations, and each costs a shader compile.
     matmul: [std::sync::OnceLock<Kernel<MatmulParams>>; 12],
+    rows: [std::sync::OnceLock<Kernel<RowsParams>>; 12],
+    /// True when plans record `matmul_rows` instead of `matmul` (see [`MatmulKernel`]).
+    pub use_rows: bool,
     pub stats: Kernel<StatsParams>,
     pub finalize: Kernel<FinalizeParams>,
     pub maxpool: Kernel<MaxpoolParams>,
@@ -44,15 +73,21 @@ pub struct Kernels {
     pub pooled_bias: Kernel<PooledBiasParams>,
 }
 
-/// Binding 0 is the per-dispatch uniform block (dynamic offset); then storage buffers, `true` = writable.
-fn layout(device: &wgpu::Device, label: &str, storage: &[bool]) -> wgpu::BindGroupLayout {
+/// Binding 0 is the per-dispatch uniform block of `P` (dynamic offset); then storage buffers, `true`
+/// = writable; then `windows` uniform buffers bound at fixed offsets.
+fn layout<P>(
+    device: &wgpu::Device,
+    label: &str,
+    storage: &[bool],
+    windows: usize,
+) -> wgpu::BindGroupLayout {
     let mut entries = vec![wgpu::BindGroupLayoutEntry {
         binding: 0,
         visibility: wgpu::ShaderStages::COMPUTE,
         ty: wgpu::BindingType::Buffer {
             ty: wgpu::BufferBindingType::Uniform,
             has_dynamic_offset: true,
-            min_binding_size: wgpu::BufferSize::new(PARAM_BYTES as u64),
+            min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<P>() as u64),
         },
         count: None,
     }];
@@ -62,6 +97,18 @@ fn layout(device: &wgpu::Device, label: &str, storage: &[bool]) -> wgpu::BindGro
             visibility: wgpu::ShaderStages::COMPUTE,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Storage { read_only: !rw },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        });
+    }
+    for k in 0..windows {
+        entries.push(wgpu::BindGroupLayoutEntry {
+            binding: (storage.len() + 1 + k) as u32,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
                 has_dynamic_offset: false,
                 min_binding_size: None,
             },
@@ -79,13 +126,14 @@ fn kernel<P>(
     label: &str,
     source: &str,
     storage: &[bool],
+    windows: usize,
     constants: &[(&str, f64)],
 ) -> Kernel<P> {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
         source: wgpu::ShaderSource::Wgsl(source.into()),
     });
-    let layout = layout(device, label, storage);
+    let layout = layout::<P>(device, label, storage, windows);
     let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some(label),
         bind_group_layouts: &[Some(&layout)],
@@ -111,26 +159,38 @@ fn kernel<P>(
 }
 
 impl Kernels {
-    pub fn new(device: &wgpu::Device) -> Self {
+    /// Pipelines for `device`; `use_rows` picks the convolution kernel plans record.
+    pub fn new(device: &wgpu::Device, use_rows: bool) -> Self {
         let concat = |maxpool: bool| {
             kernel(
                 device,
                 "concat",
                 shaders::CONCAT,
                 &[false, false, false, false, false, true],
+                0,
                 &[("MAXPOOL", if maxpool { 1.0 } else { 0.0 })],
             )
         };
         Self {
             device: device.clone(),
             matmul: Default::default(),
-            stats: kernel(device, "stats", shaders::STATS, &[false, true], &[]),
-            finalize: kernel(device, "finalize", shaders::FINALIZE, &[false, true], &[]),
+            rows: Default::default(),
+            use_rows,
+            stats: kernel(device, "stats", shaders::STATS, &[false, true], 0, &[]),
+            finalize: kernel(
+                device,
+                "finalize",
+                shaders::FINALIZE,
+                &[false, true],
+                0,
+                &[],
+            ),
             maxpool: kernel(
                 device,
                 "maxpool",
                 shaders::MAXPOOL,
                 &[false, false, true],
+                0,
                 &[],
             ),
             concat_gather: concat(false),
@@ -140,6 +200,7 @@ impl Kernels {
                 "pooled_bias",
                 shaders::POOLED_BIAS,
                 &[false, false, true],
+                0,
                 &[],
             ),
         }
@@ -154,6 +215,25 @@ impl Kernels {
                 shaders::MATMUL,
                 // wb, x, y, stats, modulation, ident, residual
                 &[false, false, true, false, false, false, false],
+                0,
+                &[
+                    ("PROLOGUE", pro as u32 as f64),
+                    ("EPILOGUE", epi as u32 as f64),
+                ],
+            )
+        })
+    }
+
+    pub fn matmul_rows(&self, pro: Prologue, epi: Epilogue) -> &Kernel<RowsParams> {
+        let slot = pro as usize * 3 + epi as usize;
+        self.rows[slot].get_or_init(|| {
+            kernel(
+                &self.device,
+                &format!("matmul_rows {pro:?} {epi:?}"),
+                shaders::MATMUL_ROWS,
+                // wb, x, y, ident, residual; then the weight, statistics and modulation windows
+                &[false, false, true, false, false],
+                3,
                 &[
                     ("PROLOGUE", pro as u32 as f64),
                     ("EPILOGUE", epi as u32 as f64),

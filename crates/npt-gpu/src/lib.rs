@@ -19,3 +19,4 @@ pub use context::{describe, is_software, list_adapters, GpuContext, ADAPTER_ENV}
 pub use corr::GpuCorrEngine;
 pub use engine::{EngineOptions, GpuEngine};
 pub use error::GpuError;
+pub use kernels::{MatmulKernel, MATMUL_ENV};

@@ -2,13 +2,14 @@
 //! the same name in its shader (same fields, order and types), so the bytes the plan writes are the
 //! bytes the shader reads. `tests::layouts_match_the_shaders` holds the two sides together.
 //!
-//! Every field is a `u32` and every block is [`PARAM_BYTES`] long: WGSL lays such a struct out
+//! Every field is a `u32` and every block is 32 or 64 bytes long: WGSL lays such a struct out
 //! without gaps, and the padding fields round it to the 16-byte multiple a uniform struct needs.
 
 use bytemuck::{Pod, Zeroable};
 
-/// Bytes of one parameter block; all kernels share it, so one uniform buffer holds every dispatch's.
-pub const PARAM_BYTES: usize = 32;
+/// Bytes of the largest parameter block; one uniform buffer holds every dispatch's block, each in a
+/// slot at least this long.
+pub const PARAM_BYTES: usize = 64;
 
 /// `shaders/matmul.wgsl`: a 1x1 convolution over one chunk of columns.
 #[repr(C)]
@@ -24,6 +25,31 @@ pub struct MatmulParams {
     pub _pad0: u32,
     pub _pad1: u32,
     pub _pad2: u32,
+}
+
+/// `shaders/matmul_rows.wgsl`: one (row block, reduction window, mesh segment) of a 1x1 convolution.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+pub struct RowsParams {
+    pub out_ch: u32,
+    pub in_ch: u32,
+    pub cols: u32,
+    pub col_offset: u32,
+    pub verts: u32,
+    pub row0: u32,
+    pub k0: u32,
+    pub kw: u32,
+    /// First column (within the chunk) of the mesh segment.
+    pub seg0: u32,
+    pub seg_cols: u32,
+    /// Index of (mesh, k0) in the statistics window.
+    pub stats_rem: u32,
+    /// 1: first window (adds the bias); 2: last window (applies the epilogue).
+    pub flags: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+    pub _pad3: u32,
 }
 
 /// `shaders/stats.wgsl`: Welford partials of one chunk's (mesh, channel) rows.
@@ -116,21 +142,25 @@ mod tests {
         }};
     }
 
-    /// (name, byte offset) of every member of the shader's uniform struct, which must be called `name`,
-    /// hold only `u32`s and be [`PARAM_BYTES`] long.
-    fn uniform_fields(source: &str, name: &str) -> Vec<(String, u32)> {
+    /// (name, byte offset) of every member of the shader's uniform struct `name` (at binding 0), which
+    /// must hold only `u32`s and be `bytes` long.
+    fn uniform_fields(source: &str, name: &str, bytes: usize) -> Vec<(String, u32)> {
         let module = naga::front::wgsl::parse_str(source).expect("shader parses");
         let (_, var) = module
             .global_variables
             .iter()
-            .find(|(_, v)| v.space == naga::AddressSpace::Uniform)
-            .expect("shader has a uniform");
+            .find(|(_, v)| {
+                v.space == naga::AddressSpace::Uniform
+                    && v.binding.as_ref().is_some_and(|b| b.binding == 0)
+            })
+            .expect("shader has a uniform at binding 0");
         let ty = &module.types[var.ty];
         assert_eq!(ty.name.as_deref(), Some(name), "uniform struct name");
         let naga::TypeInner::Struct { members, span } = &ty.inner else {
             panic!("{name} is not a struct");
         };
-        assert_eq!(*span as usize, PARAM_BYTES, "{name} size");
+        assert_eq!(*span as usize, bytes, "{name} size");
+        assert!(bytes <= PARAM_BYTES, "{name} fits a parameter slot");
         members
             .iter()
             .map(|m| {
@@ -150,6 +180,29 @@ mod tests {
     fn layouts_match_the_shaders() {
         let cases = [
             (
+                shaders::MATMUL_ROWS,
+                "RowsParams",
+                fields!(RowsParams {
+                    out_ch,
+                    in_ch,
+                    cols,
+                    col_offset,
+                    verts,
+                    row0,
+                    k0,
+                    kw,
+                    seg0,
+                    seg_cols,
+                    stats_rem,
+                    flags,
+                    _pad0,
+                    _pad1,
+                    _pad2,
+                    _pad3
+                }),
+                std::mem::size_of::<RowsParams>(),
+            ),
+            (
                 shaders::MATMUL,
                 "MatmulParams",
                 fields!(MatmulParams {
@@ -162,6 +215,7 @@ mod tests {
                     _pad1,
                     _pad2
                 }),
+                std::mem::size_of::<MatmulParams>(),
             ),
             (
                 shaders::STATS,
@@ -176,6 +230,7 @@ mod tests {
                     meshes,
                     _pad
                 }),
+                std::mem::size_of::<StatsParams>(),
             ),
             (
                 shaders::FINALIZE,
@@ -190,6 +245,7 @@ mod tests {
                     _pad0,
                     _pad1
                 }),
+                std::mem::size_of::<FinalizeParams>(),
             ),
             (
                 shaders::MAXPOOL,
@@ -204,6 +260,7 @@ mod tests {
                     _pad1,
                     _pad2
                 }),
+                std::mem::size_of::<MaxpoolParams>(),
             ),
             (
                 shaders::CONCAT,
@@ -218,6 +275,7 @@ mod tests {
                     enc_cols,
                     write_fixed
                 }),
+                std::mem::size_of::<ConcatParams>(),
             ),
             (
                 shaders::POOLED_BIAS,
@@ -232,10 +290,11 @@ mod tests {
                     _pad3,
                     _pad4
                 }),
+                std::mem::size_of::<PooledBiasParams>(),
             ),
         ];
-        for (source, name, rust) in cases {
-            assert_eq!(uniform_fields(source, name), rust, "{name}");
+        for (source, name, rust, bytes) in cases {
+            assert_eq!(uniform_fields(source, name, bytes), rust, "{name}");
         }
     }
 }

@@ -19,6 +19,7 @@ use crate::kernels::Kernels;
 use crate::params::ConcatParams;
 use crate::upload::{GpuBlock, GpuNetwork};
 use builder::Builder;
+pub use builder::MAX_WINDOW_BYTES;
 use chunking::COLS_PER_GROUP;
 pub use chunking::{Chunking, Limits};
 use npt_core::config::{ModelConfig, Variant};

@@ -7,7 +7,7 @@ use npt_core::reference::forward_one;
 use npt_core::resample::DEFAULT_SEED;
 use npt_core::testing::parity::{self, awkward};
 use npt_core::{Backend, ModelConfig, Network, Variant};
-use npt_gpu::EngineOptions;
+use npt_gpu::{EngineOptions, MatmulKernel};
 
 fn make(net: &Network, resample_seed: u64) -> Box<dyn Backend> {
     let opts = EngineOptions {
@@ -18,6 +18,22 @@ fn make(net: &Network, resample_seed: u64) -> Box<dyn Backend> {
 }
 
 npt_core::backend_parity_tests!(make);
+
+#[test]
+fn software_adapters_run_the_rows_kernel() {
+    let net = Network::random(awkward(Variant::InstanceNorm), 3);
+    let opts = EngineOptions {
+        matmul: MatmulKernel::Auto,
+        ..Default::default()
+    };
+    let gpu = engine(&net, opts);
+    let want = if gpu.context().is_software() {
+        MatmulKernel::Rows
+    } else {
+        MatmulKernel::Tiled
+    };
+    assert_eq!(gpu.matmul_kernel(), want, "{}", gpu.context().describe());
+}
 
 #[test]
 fn vertex_chunks_match_unchunked() {

@@ -79,7 +79,7 @@ pub fn run(a: Args) -> Result<()> {
             let total: f64 = k.iter().map(|(_, t)| t).sum();
             for (label, t) in k {
                 println!(
-                    "  {label:<8} {t:9.2} ms  {:5.1}%",
+                    "  {label:<11} {t:9.2} ms  {:5.1}%",
                     100.0 * t / total.max(1e-9)
                 );
             }

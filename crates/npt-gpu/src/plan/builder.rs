@@ -11,7 +11,11 @@ struct Pending {
     layout: wgpu::BindGroupLayout,
     /// Storage bindings 1.., in order.
     buffers: Vec<wgpu::Buffer>,
+    /// Uniform windows bound after the storage buffers: (buffer, byte offset, byte size).
+    windows: Vec<Window>,
     params: [u8; PARAM_BYTES],
+    /// Bytes of `params` the kernel's block uses.
+    param_bytes: usize,
     groups: [u32; 3],
     label: &'static str,
 }
@@ -25,6 +29,8 @@ pub struct Builder<'a> {
     pub partial: wgpu::Buffer,
     /// Bound where a kernel variant declares a binding it never reads.
     pub placeholder: wgpu::Buffer,
+    /// The same for uniform windows: as large as any window a kernel declares.
+    pub placeholder_window: wgpu::Buffer,
     pending: Vec<Pending>,
 }
 
@@ -48,6 +54,12 @@ impl<'a> Builder<'a> {
                 label: Some("unused binding"),
                 size: 16,
                 usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            }),
+            placeholder_window: device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("unused window"),
+                size: MAX_WINDOW_BYTES,
+                usage: wgpu::BufferUsages::UNIFORM,
                 mapped_at_creation: false,
             }),
             pending: Vec::new(),
@@ -80,13 +92,31 @@ impl<'a> Builder<'a> {
         buffers: &[&wgpu::Buffer],
         groups: [u32; 3],
     ) {
-        // Every block fills one fixed-size slot of the uniform buffer.
-        const { assert!(std::mem::size_of::<P>() == PARAM_BYTES) };
+        self.push_windowed(kernel, label, params, buffers, &[], groups);
+    }
+
+    /// [`Builder::push`] with uniform `windows` bound after the storage buffers.
+    pub fn push_windowed<P: bytemuck::Pod>(
+        &mut self,
+        kernel: &Kernel<P>,
+        label: &'static str,
+        params: P,
+        buffers: &[&wgpu::Buffer],
+        windows: &[Window],
+        groups: [u32; 3],
+    ) {
+        // Every block fits one slot of the uniform buffer.
+        const { assert!(std::mem::size_of::<P>() <= PARAM_BYTES) };
+        let mut block = [0u8; PARAM_BYTES];
+        let bytes = bytemuck::bytes_of(&params);
+        block[..bytes.len()].copy_from_slice(bytes);
         self.pending.push(Pending {
             pipeline: kernel.pipeline.clone(),
             layout: kernel.layout.clone(),
             buffers: buffers.iter().map(|b| (*b).clone()).collect(),
-            params: bytemuck::cast(params),
+            windows: windows.to_vec(),
+            params: block,
+            param_bytes: bytes.len(),
             groups,
             label,
         });
@@ -116,6 +146,18 @@ impl<'a> Builder<'a> {
     }
 }
 
+/// Largest uniform window a kernel declares (`shaders/matmul_rows.wgsl`'s weights, 64 KiB: the
+/// smallest `maxUniformBufferRange` Vulkan allows is 16 KiB, lavapipe's is 64 KiB).
+pub const MAX_WINDOW_BYTES: u64 = 65536;
+
+/// A uniform binding of `size` bytes of `buffer` from byte `offset`.
+#[derive(Clone)]
+pub struct Window {
+    pub buffer: wgpu::Buffer,
+    pub offset: u64,
+    pub size: u64,
+}
+
 /// A storage buffer of `floats` f32 (at least 4: no binding is empty).
 fn storage_buffer(
     device: &wgpu::Device,
@@ -138,7 +180,7 @@ impl Pending {
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                 buffer: uniforms,
                 offset: 0,
-                size: wgpu::BufferSize::new(PARAM_BYTES as u64),
+                size: wgpu::BufferSize::new(self.param_bytes as u64),
             }),
         };
         let storage = self
@@ -149,7 +191,23 @@ impl Pending {
                 binding: k as u32 + 1,
                 resource: buf.as_entire_binding(),
             });
-        let entries: Vec<_> = std::iter::once(params).chain(storage).collect();
+        let first_window = self.buffers.len() as u32 + 1;
+        let windows = self
+            .windows
+            .iter()
+            .enumerate()
+            .map(|(k, w)| wgpu::BindGroupEntry {
+                binding: first_window + k as u32,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &w.buffer,
+                    offset: w.offset,
+                    size: wgpu::BufferSize::new(w.size),
+                }),
+            });
+        let entries: Vec<_> = std::iter::once(params)
+            .chain(storage)
+            .chain(windows)
+            .collect();
         Dispatch {
             pipeline: self.pipeline.clone(),
             bind_group: device.create_bind_group(&wgpu::BindGroupDescriptor {

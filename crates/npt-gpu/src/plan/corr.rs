@@ -178,7 +178,7 @@ mod tests {
             .flat_map(|s| [s[0], (f64::from(s[1]) * 2.3).exp() as f32])
             .collect();
 
-        let kernels = Kernels::new(&ctx.device);
+        let kernels = Kernels::new(&ctx.device, false);
         let limits = Limits {
             max_binding_bytes: 1 << 20,
             max_groups: 1 << 16,
@@ -192,7 +192,7 @@ mod tests {
             .write_buffer(&pooled_buf, 0, bytemuck::cast_slice(&pooled));
         ctx.queue
             .write_buffer(&stats_buf, 0, bytemuck::cast_slice(&stats));
-        let g = conv(&ctx.device, &global);
+        let g = conv(&ctx.device, &global, false);
         b.pooled_bias(&g, &pooled_buf, &stats_buf);
         let dispatches = b.finish(ctx.limits.min_uniform_buffer_offset_alignment);
         let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {

@@ -3,12 +3,14 @@
 //! max-pool of a normalized activation; and the one-dispatch fold of a pooled code's bias into a
 //! norm (corr-v2).
 
-use super::builder::Builder;
+use super::builder::{Builder, Window, MAX_WINDOW_BYTES};
 use super::chunking::COLS_PER_GROUP;
 use super::{u, Chunking, Slot};
 use crate::kernels::{Epilogue, Prologue};
-use crate::params::{FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, StatsParams};
-use crate::upload::GpuConv;
+use crate::params::{
+    FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, RowsParams, StatsParams,
+};
+use crate::upload::{GpuConv, ROWS, WINDOW_SLACK_FLOATS};
 use bytemuck::Zeroable;
 
 /// Output channels one matmul workgroup covers (`TM` in `shaders/matmul.wgsl`; `TN` is
@@ -94,6 +96,18 @@ impl Builder<'_> {
             Store::Residual(r) => (Epilogue::Residual, Some(r)),
             Store::Tanh2 => (Epilogue::Tanh2, None),
         };
+        if self.kernels.use_rows {
+            let tables = match m.load {
+                Load::Plain => [None, None],
+                Load::NormRelu { stats } => [Some(stats), None],
+                Load::SpadainRelu {
+                    stats, modulation, ..
+                } => [Some(stats), Some(modulation)],
+                Load::ModulateRelu { modulation, .. } => [None, Some(modulation)],
+            };
+            self.matmul_rows(space, &m, (pro, epi), ident, residual, tables);
+            return;
+        }
         let kernel = self.kernels.matmul(pro, epi);
         for c in 0..space.count {
             let (s, n) = space.range(c);
@@ -124,14 +138,102 @@ impl Builder<'_> {
         }
     }
 
+    /// [`Builder::matmul`] through `shaders/matmul_rows.wgsl`: per chunk, one dispatch per (mesh in the
+    /// chunk, block of [`ROWS`] output channels, reduction window), windows in order.
+    fn matmul_rows(
+        &mut self,
+        space: &Chunking,
+        m: &Matmul,
+        (pro, epi): (Prologue, Epilogue),
+        ident: &wgpu::Buffer,
+        residual: Option<&Slot>,
+        [stats, modulation]: [Option<&wgpu::Buffer>; 2],
+    ) {
+        let none = self.placeholder.clone();
+        let rows = m
+            .conv
+            .rows
+            .as_ref()
+            .expect("convolutions are uploaded with row windows when plans use matmul_rows");
+        let kernel = self.kernels.matmul_rows(pro, epi);
+        let table = |buffer: Option<&wgpu::Buffer>, offset: u64| match buffer {
+            Some(b) => Window {
+                buffer: b.clone(),
+                offset,
+                size: (WINDOW_SLACK_FLOATS * 4) as u64,
+            },
+            None => Window {
+                buffer: self.placeholder_window.clone(),
+                offset: 0,
+                size: (WINDOW_SLACK_FLOATS * 4) as u64,
+            },
+        };
+        let windows: Vec<_> = m.conv.windows().collect();
+        let mut pushes = Vec::new();
+        for c in 0..space.count {
+            let (s, n) = space.range(c);
+            let res = residual.map_or(&none, |r| &r[c]);
+            let (first_mesh, meshes) = space.meshes_in(c);
+            for mesh in first_mesh..first_mesh + meshes {
+                let seg0 = (mesh * space.verts).max(s) - s;
+                let seg_end = ((mesh + 1) * space.verts).min(s + n) - s;
+                for block in 0..m.conv.out.div_ceil(ROWS) {
+                    for (w, &(k0, kw)) in windows.iter().enumerate() {
+                        // (mean, 1/std) of (mesh, k0): the window starts at the 256-byte boundary
+                        // below it, which dynamic-offset-free uniform bindings also need.
+                        let at = ((mesh * m.conv.inp + k0) * 8) as u64;
+                        let stats_offset = at & !255;
+                        let flags = u32::from(w == 0) | (u32::from(w + 1 == windows.len()) << 1);
+                        let params = RowsParams {
+                            out_ch: u(m.conv.out),
+                            in_ch: u(m.conv.inp),
+                            cols: u(n),
+                            col_offset: u(s),
+                            verts: u(space.verts),
+                            row0: u(block * ROWS),
+                            k0: u(k0),
+                            kw: u(kw),
+                            seg0: u(seg0),
+                            seg_cols: u(seg_end - seg0),
+                            stats_rem: ((at - stats_offset) / 8) as u32,
+                            flags,
+                            ..Zeroable::zeroed()
+                        };
+                        let weights = Window {
+                            buffer: rows.clone(),
+                            offset: ((block * windows.len() + w) as u64) * MAX_WINDOW_BYTES,
+                            size: MAX_WINDOW_BYTES,
+                        };
+                        let tables = [
+                            weights,
+                            table(stats, stats_offset),
+                            table(modulation, (k0 * 32) as u64),
+                        ];
+                        let groups = [u((seg_end - seg0).div_ceil(COLS_PER_GROUP)), 1, 1];
+                        pushes.push((params, c, res.clone(), tables, groups));
+                    }
+                }
+            }
+        }
+        for (params, c, res, tables, groups) in pushes {
+            let buffers = [&m.conv.buffer, &m.x[c], &m.y[c], ident, &res];
+            self.push_windowed(kernel, "matmul_rows", params, &buffers, &tables, groups);
+        }
+    }
+
     /// Instance-norm statistics of `x` (`channels` wide): a new `[batch, channels]` buffer of
     /// (mean, 1/std). Each chunk writes Welford partials, then one pass merges them.
     pub fn stats(&mut self, space: &Chunking, x: &Slot, channels: usize) -> wgpu::Buffer {
-        let out = self.buffer(
-            "stats",
-            self.batch * channels * 2,
-            wgpu::BufferUsages::COPY_DST,
-        );
+        // matmul_rows reads statistics through uniform windows.
+        let (usage, slack) = if self.kernels.use_rows {
+            (
+                wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::UNIFORM,
+                WINDOW_SLACK_FLOATS,
+            )
+        } else {
+            (wgpu::BufferUsages::COPY_DST, 0)
+        };
+        let out = self.buffer("stats", self.batch * channels * 2 + slack, usage);
         let partial = self.partial.clone();
         let kernels = self.kernels;
         for (c, xc) in x.iter().enumerate() {
