@@ -37,12 +37,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!("identity  pose  edge distortion  identity self  pose distance  pose self");
     for f in &all {
         println!(
-            "{:>8}  {:>4}  {:15.4}  {:13.6}  {:13.5}  {:9.6}",
+            "{:>8}  {:>4}  {:>15}  {:13.6}  {:>13}  {:9.6}",
             f.identity.name(),
             f.pose.name(),
-            f.edge_distortion,
+            f.edge_distortion.map_or("-".into(), |d| format!("{d:.4}")),
             f.identity_self,
-            f.pose_distance,
+            f.pose_distance.map_or("-".into(), |d| format!("{d:.5}")),
             f.pose_self
         );
     }

@@ -101,10 +101,12 @@ impl FacingChoice {
 pub struct FacingFound {
     pub identity: Facing,
     pub pose: Facing,
-    /// Edge-length distortion of the candidate's result against the identity (sample).
-    pub edge_distortion: f64,
-    /// The result's mean surface distance to the pose mesh over the pose's height (sample).
-    pub pose_distance: f64,
+    /// Edge-length distortion of the candidate's result against the identity (sample); `None` when
+    /// no transfer was scored (the identity's facing given: see [`score_facings`]).
+    pub edge_distortion: Option<f64>,
+    /// The result's mean surface distance to the pose mesh over the pose's height (sample); `None`
+    /// as above.
+    pub pose_distance: Option<f64>,
     /// Self-transfer error of the identity turned this way (see [`self_transfer_error`]).
     pub identity_self: f64,
     /// Self-transfer error of the pose mesh turned this way.
@@ -114,12 +116,13 @@ pub struct FacingFound {
 impl FacingFound {
     /// What the identity's facing is chosen by (lower is better), for one pose candidate.
     pub fn identity_score(&self) -> f64 {
-        product(self.edge_distortion, self.identity_self)
+        product(self.edge_distortion.unwrap_or(1.0), self.identity_self)
     }
 
-    /// What the pose's facing is chosen by (lower is better).
+    /// What the pose's facing is chosen by (lower is better): the product of its two figures, or
+    /// its self-transfer error alone where no transfer was scored.
     pub fn pose_score(&self) -> f64 {
-        product(self.pose_distance, self.pose_self)
+        product(self.pose_distance.unwrap_or(1.0), self.pose_self)
     }
 }
 
@@ -151,12 +154,14 @@ pub const FACING_MARGIN: f64 = 0.9;
 /// alike (2026-12-17).
 pub const SAMPLE_TRIANGLES: usize = 256;
 pub const SAMPLE_POSE_VERTICES: usize = 512;
-/// The identity sample when only the pose's facing is searched (the identity's is given or read
-/// from its shape): then the identity is only what the pose candidates are transferred onto, and
-/// about 256 vertices rank them as 1,500 do (same check, `--pose-vertices 512 --identity-vertices
-/// 256`: 20 / 20 / 19). The network's cost grows with identity vertices times pose candidates, so
-/// this is most of the search's time.
-pub const SAMPLE_TRIANGLES_GIVEN_IDENTITY: usize = 86;
+/// Pose vertices when only the pose's facing is searched (the identity's is given or read from its
+/// shape). Then the pose candidates are scored by their self-transfer alone (no transfer onto the
+/// identity, the search's costliest call before): on 40 kit poses per set turned all
+/// four ways (`python -m npt_train.facing_check assets/weights/npt-mid-maxpool.safetensors
+/// --meshes 40 --pose-vertices P --identity-vertices 256`, 2026-12-17), the right turn by
+/// self-transfer alone 40 / 40 / 35, 40 / 40 / 36 and 40 / 40 / 37 (seen / unseen / wide-unseen) for
+/// P = 512, 384 and 256, by the product 40 / 40 / 36, 36 and 35.
+pub const SAMPLE_POSE_VERTICES_GIVEN_IDENTITY: usize = 256;
 
 /// Finds the facings (of the sides set to `Auto`) whose transfer is most plausible, by figures that
 /// need no ground truth. The network only knows bodies that face its front, so a mesh turned the
@@ -196,7 +201,9 @@ pub fn detect_facing(
 /// Every candidate pair of facings (of the sides set to `Auto`) with its figures, in
 /// identity-major order: what [`detect_facing`] chooses from, for tools that show the evidence.
 /// Network calls: one per candidate of each side for the self-transfers, and one per identity
-/// candidate for the transfers (all pose candidates in its batch).
+/// candidate for the transfers (all pose candidates in its batch). With the identity's facing
+/// given, only the pose candidates' self-transfers run, on
+/// [`SAMPLE_POSE_VERTICES_GIVEN_IDENTITY`] vertices (the transfer figures are then `None`).
 pub fn score_facings(
     backend: &mut dyn Backend,
     identity: &[Vec3],
@@ -207,18 +214,19 @@ pub fn score_facings(
     pose_choice: FacingChoice,
 ) -> Result<Vec<FacingFound>, BackendError> {
     let candidates = |c: FacingChoice| c.known().map_or(Facing::ALL.to_vec(), |f| vec![f]);
-    let budget = if identity_choice.known().is_some() {
-        SAMPLE_TRIANGLES_GIVEN_IDENTITY
+    let given_identity = identity_choice.known();
+    let pose_budget = if given_identity.is_some() {
+        SAMPLE_POSE_VERTICES_GIVEN_IDENTITY
     } else {
-        SAMPLE_TRIANGLES
+        SAMPLE_POSE_VERTICES
     };
-    let (id_points, id_triangles) = face_sample(identity, triangles, budget);
+    let (id_points, id_triangles) = face_sample(identity, triangles, SAMPLE_TRIANGLES);
     if id_triangles.is_empty() {
         return Err(BackendError::Input(
             "the identity mesh has no usable triangles".into(),
         ));
     }
-    let step = pose.len().div_ceil(SAMPLE_POSE_VERTICES).max(1);
+    let step = pose.len().div_ceil(pose_budget).max(1);
     let pose_points: Vec<Vec3> = pose.iter().step_by(step).copied().collect();
     let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
@@ -232,17 +240,25 @@ pub fn score_facings(
         .iter()
         .map(|p| self_transfer_error(backend, p))
         .collect::<Result<_, _>>()?;
+    if let Some(identity) = given_identity {
+        let scored = pose_facings
+            .iter()
+            .zip(&pose_selfs)
+            .map(|(&pose, &pose_self)| FacingFound {
+                identity,
+                pose,
+                edge_distortion: None,
+                pose_distance: None,
+                identity_self: 0.0,
+                pose_self,
+            });
+        return Ok(scored.collect());
+    }
     let refs: Vec<&[Vec3]> = pose_nets.iter().map(Vec::as_slice).collect();
     let mut scored = Vec::with_capacity(16);
     for idf in candidates(identity_choice) {
         let id_net = finite_in_network(id_place.facing(idf).to_network(&id_points), "identity")?;
-        // A given identity facing is not chosen, so its self-transfer (one network call) is not
-        // needed; 0 keeps every identity score equal.
-        let identity_self = if identity_choice.known().is_some() {
-            0.0
-        } else {
-            self_transfer_error(backend, &id_net)?
-        };
+        let identity_self = self_transfer_error(backend, &id_net)?;
         let outs = backend.forward(&id_net, &refs)?;
         for (((&pf, out), pose_net), &pose_self) in pose_facings
             .iter()
@@ -254,8 +270,10 @@ pub fn score_facings(
                 identity: idf,
                 pose: pf,
                 // Edge ratios do not change with the placement's scale: the network frame will do.
-                edge_distortion: finite_or_inf(edge_distortion(&id_triangles, out, &id_net)),
-                pose_distance: finite_or_inf(Some(relative_surface_distance(out, pose_net))),
+                edge_distortion: Some(finite_or_inf(edge_distortion(&id_triangles, out, &id_net))),
+                pose_distance: Some(finite_or_inf(Some(relative_surface_distance(
+                    out, pose_net,
+                )))),
                 identity_self,
                 pose_self,
             });
