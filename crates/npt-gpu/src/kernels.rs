@@ -207,33 +207,52 @@ impl Kernels {
     }
 
     pub fn matmul(&self, pro: Prologue, epi: Epilogue) -> &Kernel<MatmulParams> {
-        let slot = pro as usize * 3 + epi as usize;
-        self.matmul[slot].get_or_init(|| {
-            kernel(
-                &self.device,
-                &format!("matmul {pro:?} {epi:?}"),
-                shaders::MATMUL,
-                // wb, x, y, stats, modulation, ident, residual
-                &[false, false, true, false, false, false, false],
-                0,
-                &[
-                    ("PROLOGUE", pro as u32 as f64),
-                    ("EPILOGUE", epi as u32 as f64),
-                ],
-            )
-        })
+        // wb, x, y, stats, modulation, ident, residual
+        let storage = [false, false, true, false, false, false, false];
+        self.variant(
+            &self.matmul,
+            "matmul",
+            shaders::MATMUL,
+            &storage,
+            0,
+            pro,
+            epi,
+        )
     }
 
     pub fn matmul_rows(&self, pro: Prologue, epi: Epilogue) -> &Kernel<RowsParams> {
-        let slot = pro as usize * 3 + epi as usize;
-        self.rows[slot].get_or_init(|| {
+        // wb, x, y, ident, residual; then the weight, statistics and modulation windows
+        let storage = [false, false, true, false, false];
+        self.variant(
+            &self.rows,
+            "matmul_rows",
+            shaders::MATMUL_ROWS,
+            &storage,
+            3,
+            pro,
+            epi,
+        )
+    }
+
+    /// One (prologue, epilogue) pipeline of a convolution kernel, compiled on first use.
+    #[allow(clippy::too_many_arguments)]
+    fn variant<'k, P>(
+        &self,
+        cells: &'k [std::sync::OnceLock<Kernel<P>>; 12],
+        name: &str,
+        source: &str,
+        storage: &[bool],
+        windows: usize,
+        pro: Prologue,
+        epi: Epilogue,
+    ) -> &'k Kernel<P> {
+        cells[pro as usize * 3 + epi as usize].get_or_init(|| {
             kernel(
                 &self.device,
-                &format!("matmul_rows {pro:?} {epi:?}"),
-                shaders::MATMUL_ROWS,
-                // wb, x, y, ident, residual; then the weight, statistics and modulation windows
-                &[false, false, true, false, false],
-                3,
+                &format!("{name} {pro:?} {epi:?}"),
+                source,
+                storage,
+                windows,
                 &[
                     ("PROLOGUE", pro as u32 as f64),
                     ("EPILOGUE", epi as u32 as f64),
