@@ -33,11 +33,15 @@ QUICK = [("slim", 6890, 1)]
 SOFTWARE_ADAPTERS = ("llvmpipe", "lavapipe", "swiftshader", "software")
 
 
-def run_npt(npt: Path, config: str, vertices: int, batch: int, repeats: int) -> dict:
+def run_npt(npt: Path, config: str, vertices: int, batch: int, repeats: int, matmul: str | None = None) -> dict:
+    """One `npt bench --backend gpu` row; `matmul` forces the convolution kernel (NPT_MATMUL)."""
     cmd = [str(npt), "bench", "--backend", "gpu", "--config", config, "--vertices", str(vertices),
            "--batch", str(batch), "--repeats", str(repeats), "--json"]
+    env = dict(os.environ)
+    if matmul:
+        env["NPT_MATMUL"] = matmul
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if p.returncode != 0:
         return {"error": (p.stderr or p.stdout).strip()[-2000:], "command": " ".join(cmd)}
@@ -79,6 +83,9 @@ def rows(npt: Path, torch_device: str, cases, repeats: int, threads: int, log) -
     for config, vertices, batch in cases:
         ours = run_npt(npt, config, vertices, batch, repeats)
         row = {"config": config, "vertices": vertices, "batch": batch, "npt": ours, "pytorch": {}}
+        if batch == 1 and not is_software(ours.get("adapter")):
+            # The kernel written for lavapipe (shaders/matmul_rows.wgsl) on the same GPU, for the record.
+            row["npt_rows_kernel"] = run_npt(npt, config, vertices, batch, repeats, matmul="rows")
         model = getattr(ModelConfig, config)("instance-norm")
         precisions = [("default", True), ("strict_f32", False)] if torch_device == "cuda" else [("default", True)]
         for name, tf32 in precisions:

@@ -30,8 +30,23 @@ def test_report_names_the_adapter_and_says_when_it_is_software(tmp_path, capsys)
     assert torch_row["backend"] == "pytorch-cpu" and torch_row["median_ms"] > 0
     assert row["ratio_npt_over_pytorch"] == pytest.approx(50.0 / torch_row["median_ms"], rel=1e-2)
     assert report["hardware_adapter"] is False
+    assert "npt_rows_kernel" not in row  # a software adapter already runs it
     assert "not GPU figures" in capsys.readouterr().err
     assert not list(out.glob("*.tmp"))
+
+
+def test_a_hardware_adapter_also_times_the_rows_kernel(tmp_path):
+    line = json.dumps({"backend": "gpu", "adapter": "NVIDIA H100 80GB HBM3, Vulkan", "median_ms": 2.0, "gflops": 9.0})
+    rows_line = json.dumps({"backend": "gpu", "adapter": "NVIDIA H100 80GB HBM3, Vulkan", "median_ms": 5.0,
+                            "gflops": 3.0})
+    body = f'if [ "$NPT_MATMUL" = rows ]; then echo \'{rows_line}\'; else echo \'{line}\'; fi'
+    npt = fake_npt(tmp_path, body)
+    out = tmp_path / "out"
+    assert device_bench.main(["--npt", str(npt), "--out", str(out), "--torch-device", "cpu", "--quick",
+                              "--repeats", "1", "--threads", "1"]) == 0
+    (row,) = json.loads((out / "device_bench.json").read_text())["rows"]
+    assert row["npt"]["median_ms"] == 2.0
+    assert row["npt_rows_kernel"]["median_ms"] == 5.0
 
 
 def test_a_failing_npt_is_reported_and_fails_the_run(tmp_path):
