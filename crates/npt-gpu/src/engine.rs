@@ -3,7 +3,7 @@
 use crate::context::GpuContext;
 use crate::error::GpuError;
 use crate::kernels::{Kernels, MatmulKernel};
-use crate::plan::{self, Chunking, Dispatch, Plan, Shape};
+use crate::plan::{self, Chunking, Dispatch, Plan, Shape, MAX_WINDOW_BYTES};
 use crate::upload::GpuNetwork;
 use glam::Vec3;
 use npt_core::backend::{check_inputs, Backend, BackendError};
@@ -54,7 +54,10 @@ pub(crate) fn limits(ctx: &GpuContext, opts: &EngineOptions) -> plan::Limits {
 /// Whether plans on `ctx` record `shaders/matmul_rows.wgsl` instead of the tiled kernel.
 pub(crate) fn use_rows(ctx: &GpuContext, opts: &EngineOptions) -> bool {
     match opts.matmul {
-        MatmulKernel::Auto => ctx.is_software(),
+        // The kernel binds 64 KiB uniform windows; Vulkan only promises 16 KiB.
+        MatmulKernel::Auto => {
+            ctx.is_software() && ctx.limits.max_uniform_buffer_binding_size >= MAX_WINDOW_BYTES
+        }
         MatmulKernel::Tiled => false,
         MatmulKernel::Rows => true,
     }
