@@ -228,7 +228,6 @@ pub fn score_facings(
     }
     let step = pose.len().div_ceil(pose_budget).max(1);
     let pose_points: Vec<Vec3> = pose.iter().step_by(step).copied().collect();
-    let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
     let pose_facings = candidates(pose_choice);
     // The pose's candidates do not depend on the identity's: placed and self-transferred once.
@@ -254,6 +253,7 @@ pub fn score_facings(
             });
         return Ok(scored.collect());
     }
+    let id_place = Placement::new(identity, opts.identity_up, opts.scale);
     let refs: Vec<&[Vec3]> = pose_nets.iter().map(Vec::as_slice).collect();
     let mut scored = Vec::with_capacity(16);
     for idf in candidates(identity_choice) {

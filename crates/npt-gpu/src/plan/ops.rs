@@ -77,18 +77,21 @@ impl<'a> Matmul<'a> {
 
 impl Builder<'_> {
     pub fn matmul(&mut self, space: &Chunking, m: Matmul) {
-        // The kernel declares every binding; a variant that does not read one gets the placeholder.
-        let none = self.placeholder.clone();
         let (pro, stats, modulation, ident) = match m.load {
-            Load::Plain => (Prologue::Plain, &none, &none, &none),
-            Load::NormRelu { stats } => (Prologue::NormRelu, stats, &none, &none),
+            Load::Plain => (Prologue::Plain, None, None, None),
+            Load::NormRelu { stats } => (Prologue::NormRelu, Some(stats), None, None),
             Load::SpadainRelu {
                 stats,
                 modulation,
                 ident,
-            } => (Prologue::SpadainRelu, stats, modulation, ident),
+            } => (
+                Prologue::SpadainRelu,
+                Some(stats),
+                Some(modulation),
+                Some(ident),
+            ),
             Load::ModulateRelu { modulation, ident } => {
-                (Prologue::ModulateRelu, &none, modulation, ident)
+                (Prologue::ModulateRelu, None, Some(modulation), Some(ident))
             }
         };
         let (epi, residual) = match m.store {
@@ -96,18 +99,14 @@ impl Builder<'_> {
             Store::Residual(r) => (Epilogue::Residual, Some(r)),
             Store::Tanh2 => (Epilogue::Tanh2, None),
         };
+        // The kernel declares every binding; a variant that does not read one gets the placeholder.
+        let none = self.placeholder.clone();
+        let ident = ident.unwrap_or(&none);
         if self.kernels.use_rows {
-            let tables = match m.load {
-                Load::Plain => [None, None],
-                Load::NormRelu { stats } => [Some(stats), None],
-                Load::SpadainRelu {
-                    stats, modulation, ..
-                } => [Some(stats), Some(modulation)],
-                Load::ModulateRelu { modulation, .. } => [None, Some(modulation)],
-            };
-            self.matmul_rows(space, &m, (pro, epi), ident, residual, tables);
+            self.matmul_rows(space, &m, (pro, epi), ident, residual, [stats, modulation]);
             return;
         }
+        let (stats, modulation) = (stats.unwrap_or(&none), modulation.unwrap_or(&none));
         let kernel = self.kernels.matmul(pro, epi);
         for c in 0..space.count {
             let (s, n) = space.range(c);
@@ -156,17 +155,14 @@ impl Builder<'_> {
             .as_ref()
             .expect("convolutions are uploaded with row windows when plans use matmul_rows");
         let kernel = self.kernels.matmul_rows(pro, epi);
-        let table = |buffer: Option<&wgpu::Buffer>, offset: u64| match buffer {
-            Some(b) => Window {
-                buffer: b.clone(),
+        // A table the variant does not read is bound to the placeholder window.
+        let table = |buffer: Option<&wgpu::Buffer>, offset: u64| {
+            let (buffer, offset) = buffer.map_or((&self.placeholder_window, 0), |b| (b, offset));
+            Window {
+                buffer: buffer.clone(),
                 offset,
                 size: (WINDOW_SLACK_FLOATS * 4) as u64,
-            },
-            None => Window {
-                buffer: self.placeholder_window.clone(),
-                offset: 0,
-                size: (WINDOW_SLACK_FLOATS * 4) as u64,
-            },
+            }
         };
         let windows: Vec<_> = m.conv.windows().collect();
         let mut pushes = Vec::new();
