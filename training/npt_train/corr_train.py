@@ -42,6 +42,7 @@ from .weights_io import write_safetensors
 
 IDS = ["train", "train_ext"]
 POSES = ["seen", "train_ext"]
+WIDE_KIND = 2  # kit/poses.py: kind 0 protocol (bent), 1 protocol (straight), 2 wide
 
 
 def cpu_has_native_bf16() -> bool:
@@ -67,6 +68,9 @@ def parse_args(argv=None):
     p.add_argument("--warmup", type=int, default=200)
     p.add_argument("--nonuniform", type=float, default=0.5, help="share of samples with non-uniform subsets")
     p.add_argument("--stylize", type=float, default=0.5, help="share of samples with stylized proportions")
+    p.add_argument("--wide-share", type=float, default=None,
+                   help="share of samples posed by the kit's wide sampler (default: as the pose pools hold them, "
+                        "2,000 of 4,400); the wide held-out set is the hardest, so a run may lean on it")
     p.add_argument("--yaw", type=float, default=10.0, help="max turn about the vertical axis (degrees)")
     p.add_argument("--noise", type=float, default=0.004, help="max per-sample vertex noise sigma (metres)")
     p.add_argument("--val-every", type=int, default=500)
@@ -107,6 +111,9 @@ class CorrSampler:
         self.ids = torch.cat([kit.identity_sets[s] for s in IDS])
         self.rot = torch.cat([kit.pose_sets[s][0] for s in POSES])
         self.transl = torch.cat([kit.pose_sets[s][1] for s in POSES])
+        kinds = torch.cat([kit.pose_kinds[s] for s in POSES])
+        self.wide_rows = torch.nonzero(kinds == WIDE_KIND)[:, 0]
+        self.other_rows = torch.nonzero(kinds != WIDE_KIND)[:, 0]
         self.stylizer = Stylizer(kit)
         self.gen = torch.Generator().manual_seed(seed)
 
@@ -136,6 +143,11 @@ class CorrSampler:
         g = self.gen
         ids = self.ids[torch.randint(0, len(self.ids), (batch,), generator=g)]
         rows = torch.randint(0, len(self.rot), (batch,), generator=g)
+        if a.wide_share is not None:
+            # Draws only when asked, so runs without the flag resume with the same random stream.
+            wide = self.wide_rows[torch.randint(0, len(self.wide_rows), (batch,), generator=g)]
+            other = self.other_rows[torch.randint(0, len(self.other_rows), (batch,), generator=g)]
+            rows = torch.where(self._u(batch) < a.wide_share, wide, other)
         m = self.meshes(ids, rows, self._u(batch) < a.stylize)
         m = m @ yaw_matrices((self._u(batch) * 2 - 1) * math.radians(a.yaw)).transpose(1, 2)
         m = m + torch.randn(m.shape, generator=g) * (self._u(batch, 1, 1) * a.noise)

@@ -115,3 +115,21 @@ def test_trainer_runs_resumes_and_exports(tmp_path):
     assert CorrConfig.from_json(meta["config"]) == CorrConfig([8] * 7, "corr-v2")
     convs = [f"conv{i}" for i in range(1, 9)] + ["global4", "global6"]
     assert set(tensors) == {f"{c}.{p}" for c in convs for p in ("weight", "bias")}
+
+
+@pytest.mark.parametrize("share", [0.0, 1.0])
+def test_wide_share_picks_the_pose_sampler(kit, share):
+    """--wide-share 1 poses every sample with the kit's wide sampler, 0 none; the default keeps the pools'
+    own mix (and draws nothing extra, so runs without the flag resume on the same random stream)."""
+    from npt_train.corr_train import WIDE_KIND, CorrSampler, POSES, canonical_template, parse_args
+
+    args = parse_args(["--run", "unused", "--wide-share", str(share), "--subset", "64"])
+    sampler = CorrSampler(kit, args, canonical_template(kit), seed=3)
+    kinds = torch.cat([kit.pose_kinds[s] for s in POSES])
+    assert 0 < len(sampler.wide_rows) < len(kinds)
+    seen = []
+    real_meshes = sampler.meshes
+    sampler.meshes = lambda ids, rows, stylized: (seen.append(rows), real_meshes(ids, rows, stylized))[1]
+    sampler.sample(4)
+    wide = (kinds[seen[0]] == WIDE_KIND).tolist()
+    assert wide == [share == 1.0] * 4
