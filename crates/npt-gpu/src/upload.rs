@@ -17,6 +17,10 @@ pub struct GpuConv {
 
 /// Output channels of one `matmul_rows` dispatch (`ROWS` in the shader).
 pub const ROWS: usize = 32;
+/// Columns of one `matmul_rows` invocation (`COLS` in the shader).
+pub const COLS: usize = 16;
+/// Invocations of one `matmul_rows` workgroup (its `@workgroup_size`).
+pub const GROUP: usize = 64;
 /// Input channels of one weight window: `ROWS x WINDOW` floats fill [`MAX_WINDOW_BYTES`].
 pub const WINDOW: usize = MAX_WINDOW_BYTES as usize / 4 / ROWS;
 /// Floats of uniform slack after a table bound as a window (the shader declares 16 KiB windows of
@@ -130,5 +134,18 @@ impl GpuNetwork {
             decoder: [0, 1, 2, 3].map(|k| conv(device, &net.decoder[k], rows)),
             blocks: [block(0), block(1), block(2)],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constants_match_the_rows_shader() {
+        let src = crate::shaders::MATMUL_ROWS;
+        assert!(src.contains(&format!("const ROWS: u32 = {ROWS}u;")));
+        assert!(src.contains(&format!("const COLS: u32 = {COLS}u;")));
+        assert!(src.contains(&format!("@workgroup_size({GROUP})")));
     }
 }

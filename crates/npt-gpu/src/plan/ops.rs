@@ -10,7 +10,7 @@ use crate::kernels::{Epilogue, Prologue};
 use crate::params::{
     FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, RowsParams, StatsParams,
 };
-use crate::upload::{GpuConv, ROWS, WINDOW_SLACK_FLOATS};
+use crate::upload::{GpuConv, COLS, GROUP, ROWS, WINDOW_SLACK_FLOATS};
 use bytemuck::Zeroable;
 
 /// Output channels one matmul workgroup covers (`TM` in `shaders/matmul.wgsl`; `TN` is
@@ -205,7 +205,7 @@ impl Builder<'_> {
                             table(stats, stats_offset),
                             table(modulation, (k0 * 32) as u64),
                         ];
-                        let groups = [u((seg_end - seg0).div_ceil(COLS_PER_GROUP)), 1, 1];
+                        let groups = [u((seg_end - seg0).div_ceil(COLS * GROUP)), 1, 1];
                         pushes.push((params, c, res.clone(), tables, groups));
                     }
                 }
