@@ -7,7 +7,7 @@
 // multiply-adds as it can: one invocation keeps ROWS = 32 output channels of COLS = 16 columns in
 // registers, so per k it loads 16 activations (storage) and 32 weights (uniform) for 512
 // multiply-adds. Measured on lavapipe with a 2-core EPYC (docs/PERFORMANCE.md): 16 columns are
-// 1.7-2.2x one column on Mesa 22.3 and 3.1x on Mesa 25.0; 32 columns or 64 channels are slower. Plans
+// 1.5-2.2x one column on Mesa 22.3 and 3.1x on Mesa 25.0; 32 columns or 64 channels are slower. Plans
 // pick it on software adapters (MatmulKernel::Auto in crates/npt-gpu/src/kernels.rs;
 // NPT_MATMUL=tiled|rows forces one).
 //
