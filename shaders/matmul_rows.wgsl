@@ -53,7 +53,7 @@ struct RowsParams {
 override PROLOGUE: u32 = 0u;
 override EPILOGUE: u32 = 0u;
 
-// crates/npt-gpu/src/upload.rs mirrors both (ROWS, COLS).
+// crates/npt-gpu/src/upload.rs mirrors ROWS, COLS and the workgroup size (GROUP).
 const ROWS: u32 = 32u;
 const COLS: u32 = 16u;
 
@@ -69,8 +69,8 @@ fn identity_xyz(n: u32) -> vec3<f32> {
     return vec3<f32>(ident[vert * 3u], ident[vert * 3u + 1u], ident[vert * 3u + 2u]);
 }
 
-// The stats and modulation loads repeat for every column; LLVM merges them (hoisting them by hand
-// into a struct made the kernel 1.3x slower on Mesa 22.3).
+// Called once per column, so the stats and modulation loads repeat per column; loading them once per
+// channel into a struct was not faster on Mesa 22.3 (docs/PERFORMANCE.md).
 fn prologue(x_kn: f32, k: u32, q: vec3<f32>) -> f32 {
     var v = x_kn;
     if (PROLOGUE == 1u || PROLOGUE == 2u) {
@@ -90,8 +90,8 @@ fn prologue(x_kn: f32, k: u32, q: vec3<f32>) -> f32 {
     return v;
 }
 
-// Column n of the chunk gets its ROWS sums (when inside the segment): bias or the earlier windows' partial
-// sums added, the epilogue on the last window.
+// Column n of the chunk gets its ROWS sums (when inside the segment): bias or the earlier windows'
+// partial sums added, the epilogue on the last window.
 fn store(inside: bool, n: u32, acc: array<vec4<f32>, 8>) {
     if (!inside) {
         return;
