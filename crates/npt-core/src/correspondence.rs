@@ -9,7 +9,7 @@
 //! reports a confidence per vertex and the solver treats doubtful vertices apart.
 
 use crate::backend::BackendError;
-use crate::facing::Facing;
+use crate::facing::{yaw_by_order, Facing, OrderYaw};
 use crate::transfer::{finite_in_network, Placement, TransferOptions};
 use glam::Vec3;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
@@ -143,41 +143,64 @@ fn measurable(points: &[Vec3], what: &str) -> Result<(), BackendError> {
     }
 }
 
-/// How much better (least squares) a quarter turn must fit than the files' convention for
-/// [`pose_facing_by_order`] to turn the pose, as [`crate::facing::FACING_MARGIN`] on the network
-/// route. A body that is itself yawed by about 45 degrees fits two turns almost equally (the sample
-/// pose, kit unseen:7: 0.963 of the unturned cost for a quarter turn), and its yaw is part of the
-/// pose, not a turned file, so near-ties keep the convention. A file turned by a quarter turn fits
-/// its true turn far better than the convention's: kit poses of every set against a rest body fit
-/// their true turn at 0.54-0.92 of the next best turn (ten poses; only unseen:5 above 0.9).
-pub const ORDER_FACING_MARGIN: f64 = 0.9;
+/// The pose facing found through the vertex order, and what it was found by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrderFacing {
+    pub facing: Facing,
+    /// The robust fit's figures; `None` when it could not run (meshes of no height).
+    pub found: Option<OrderYaw>,
+}
 
-/// The pose facing that, with vertex order as the correspondence, turns the pose mesh closest
-/// to the identity as `opts` places it (least squares over corresponding vertices, both centred):
-/// bodies of one template need no network to find how one is turned against the other, whatever
-/// their poses. `opts.pose_facing` (the convention, or the facing given) is kept unless a turn
-/// fits better by [`ORDER_FACING_MARGIN`].
-pub fn pose_facing_by_order(identity: &[Vec3], pose: &[Vec3], opts: &TransferOptions) -> Facing {
+impl OrderFacing {
+    /// Whether the fit left the facing open (a yaw between quarter turns, or two yaws that fit
+    /// alike): the facing is then the identity's, and reports say so.
+    pub fn doubtful(&self) -> bool {
+        !self.found.is_some_and(|f| f.decided())
+    }
+
+    /// Why the facing is doubtful, for report lines; `None` when it is not.
+    pub fn doubt(&self) -> Option<String> {
+        if !self.doubtful() {
+            return None;
+        }
+        Some(match self.found {
+            Some(f) => format!(
+                "facing doubtful: the bodies line up best turned {:.0} degrees (cost ratio {:.2}); \
+                 kept the identity's facing, pass --facing to choose",
+                f.yaw_deg, f.ratio
+            ),
+            None => "facing doubtful: the meshes have no height to line up; kept the identity's \
+                     facing, pass --facing to choose"
+                .into(),
+        })
+    }
+}
+
+/// The pose facing that, with vertex order as the correspondence, lines the pose mesh up with the
+/// identity as `opts` places it: the quarter turn nearest to the yaw of a robust rigid fit
+/// ([`yaw_by_order`]), carried by the parts of the two bodies that line up (torso, head, pelvis),
+/// so that two different poses of one template are not turned against each other by their limbs.
+/// Where the fit does not name one quarter turn, the pose keeps the identity's facing (two bodies of
+/// one template most often come from one tool) and [`OrderFacing::doubtful`] says so.
+pub fn pose_facing_by_order(
+    identity: &[Vec3],
+    pose: &[Vec3],
+    triangles: &[[u32; 3]],
+    opts: &TransferOptions,
+) -> OrderFacing {
     let id_net = Placement::new(identity, opts.identity_up, opts.scale)
         .facing(opts.identity_facing)
         .to_network(identity);
-    let pose_place = Placement::new(pose, opts.pose_up, opts.scale);
-    let cost = |f: Facing| -> f64 {
-        pose_place
-            .facing(f)
-            .to_network(pose)
-            .iter()
-            .zip(&id_net)
-            .map(|(a, b)| f64::from(a.distance_squared(*b)))
-            .sum()
+    let pose_net = Placement::new(pose, opts.pose_up, opts.scale).to_network(pose);
+    let found = yaw_by_order(&id_net, &pose_net, triangles);
+    let facing = match found {
+        Some(f) if f.decided() => Facing::ALL
+            .into_iter()
+            .find(|c| c.turns() == f.turns)
+            .unwrap_or(opts.identity_facing),
+        _ => opts.identity_facing,
     };
-    let keep = cost(opts.pose_facing);
-    Facing::ALL
-        .into_iter()
-        .map(|f| (cost(f), f))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .filter(|(c, _)| *c < ORDER_FACING_MARGIN * keep)
-        .map_or(opts.pose_facing, |(_, f)| f)
+    OrderFacing { facing, found }
 }
 
 /// Neighbours whose points are blended into one target: a vertex of a denser identity falls
@@ -388,19 +411,26 @@ mod tests {
                 .iter()
                 .map(|&p| crate::facing::quarter_turns(p, 4 - f.turns()))
                 .collect();
-            assert_eq!(pose_facing_by_order(&identity, &pose, &opts), f);
+            let found = pose_facing_by_order(&identity, &pose, &[], &opts);
+            assert_eq!(found.facing, f, "{found:?}");
+            assert!(!found.doubtful(), "{found:?}");
         }
         // A shape that every quarter turn fits equally (points on the vertical axis) keeps the
-        // convention, whatever it is.
+        // identity's facing, whatever it is, and says it is doubtful.
         let pole: Vec<Vec3> = (0..40)
             .map(|i| Vec3::new(0.0, 0.0, i as f32 * 0.04))
             .collect();
         for f in Facing::ALL {
             let o = TransferOptions {
-                pose_facing: f,
+                identity_facing: f,
                 ..opts
             };
-            assert_eq!(pose_facing_by_order(&pole, &pole, &o), f);
+            let found = pose_facing_by_order(&pole, &pole, &[], &o);
+            assert_eq!(found.facing, f);
+            assert!(
+                found.doubt().is_some_and(|d| d.contains("doubtful")),
+                "{found:?}"
+            );
         }
     }
 

@@ -11,6 +11,19 @@ pub fn permute_points(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
     perm.iter().map(|&o| points[o as usize]).collect()
 }
 
+/// Triangles of a mesh whose points were put in the order `perm` ([`permute_points`]): each
+/// corner renamed to its point's new index.
+pub fn permute_triangles(triangles: &[[u32; 3]], perm: &[u32]) -> Vec<[u32; 3]> {
+    let mut inverse = vec![0u32; perm.len()];
+    for (new, &old) in perm.iter().enumerate() {
+        inverse[old as usize] = new as u32;
+    }
+    triangles
+        .iter()
+        .map(|t| t.map(|i| inverse[i as usize]))
+        .collect()
+}
+
 /// Undoes [`permute_points`]: `out[perm[new]] = points[new]`.
 pub fn unpermute_points(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
     let mut out = vec![Vec3::ZERO; points.len()];
@@ -23,17 +36,9 @@ pub fn unpermute_points(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {
 /// `mesh` with its vertices reordered by `perm` (`perm[new] = old`) and its faces remapped: the
 /// surface is unchanged, only the order the network sees differs.
 pub fn permute_mesh(mesh: &Mesh, perm: &[u32]) -> Mesh {
-    let mut inverse = vec![0u32; perm.len()];
-    for (new, &old) in perm.iter().enumerate() {
-        inverse[old as usize] = new as u32;
-    }
     Mesh {
         positions: permute_points(&mesh.positions, perm),
-        triangles: mesh
-            .triangles
-            .iter()
-            .map(|t| t.map(|i| inverse[i as usize]))
-            .collect(),
+        triangles: permute_triangles(&mesh.triangles, perm),
         normals: mesh.normals.as_ref().map(|n| permute_points(n, perm)),
         uvs: mesh
             .uvs

@@ -7,6 +7,7 @@
 
 mod backend;
 mod corr;
+pub mod facing;
 mod fallback;
 mod kit;
 pub mod pipeline;

@@ -3,8 +3,9 @@
 //!
 //! Routes ([`Route`]), chosen per pose source by `--correspondence` ([`Correspondence`]):
 //! - **vertex order** when both meshes share a topology (same vertex count and triangles): the pose
-//!   facing is the quarter turn that lines the meshes up vertex by vertex, then rotation transfer of
-//!   the identity's surface onto the pose mesh's points;
+//!   facing from its shape, else the quarter turn of a robust (torso-led) fit through the vertex
+//!   order ([`crate::facing::order_facings`]), then rotation transfer of the identity's surface
+//!   onto the pose mesh's points;
 //! - **learned**: the correspondence network's canonical coordinates matched by nearest
 //!   neighbours, then rotation transfer ([`npt_deform::learned`]);
 //! - **network**: the pose-transfer network, refined onto the identity's surface unless refinement
@@ -19,14 +20,13 @@
 
 use crate::backend::{BackendKind, RuntimeError};
 use crate::corr::{load_corr_weights, open_corr_backend};
+use crate::facing::{by_shape, network_facings, order_facings};
 use crate::fallback::Notice;
 use crate::weights::resolve_corr_weights;
 use glam::Vec3;
 use npt_core::corr::CorrBackend;
-use npt_core::correspondence::{
-    pose_facing_by_order, pose_in_identity_frame, topology_mismatch, Correspondence,
-};
-use npt_core::facing::{detect_facing, facing_from_shape, Facing, FacingChoice};
+use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
+use npt_core::facing::{Facing, FacingChoice};
 use npt_core::metrics::{edge_distortion, surface_fit};
 use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions, UpAxis};
 use npt_core::{Backend, BackendError};
@@ -107,6 +107,8 @@ pub struct Transferred {
     pub candidates: Vec<(Route, f64)>,
     pub identity_facing: Facing,
     pub pose_facing: Facing,
+    /// Why an `auto` facing stayed doubtful, when it did (the report line carries it).
+    pub facing_doubt: Option<String>,
     /// Edge-length distortion of each result against the identity mesh (a plausibility figure
     /// that needs no ground truth; see [`crate::DISTORTION_WARNING`]), one per frame; on the
     /// network route taken before the refinement, which would hide a wrong facing or a mesh that
@@ -148,8 +150,12 @@ impl Transferred {
                 .collect();
             format!(" (distance to the pose mesh: {})", fits.join(", "))
         };
+        let doubt = self
+            .facing_doubt
+            .as_ref()
+            .map_or_else(String::new, |d| format!(" ({d})"));
         format!(
-            "correspondence: {}{chosen}; facing identity {} pose {}, edge distortion {}",
+            "correspondence: {}{chosen}; facing identity {} pose {}{doubt}, edge distortion {}",
             self.route.describe(),
             self.identity_facing,
             self.pose_facing,
@@ -306,6 +312,8 @@ pub struct Pipeline {
     learned: Option<LearnedTransfer>,
     /// The stages' times of the transfer in progress.
     times: StageTimes,
+    /// Why the transfer in progress left a facing doubtful, if it did.
+    facing_doubt: Option<String>,
 }
 
 impl Pipeline {
@@ -330,6 +338,7 @@ impl Pipeline {
             rotation: None,
             learned: None,
             times: StageTimes::default(),
+            facing_doubt: None,
         })
     }
 
@@ -403,6 +412,7 @@ impl Pipeline {
         done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
         self.times = StageTimes::default();
+        self.facing_doubt = None;
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
@@ -425,8 +435,8 @@ impl Pipeline {
     }
 
     /// Resolves `auto` facings on a source's first frame: first from the meshes' own shape (a
-    /// standing body faces where its feet point, [`facing_from_shape`]), then, for a side the
-    /// shape leaves undecided, by the network's plausibility ([`detect_facing`]). The identity's is
+    /// standing body faces where its feet point, [`npt_core::facing::facing_from_shape`]), then, for a side the
+    /// shape leaves undecided, by the network's plausibility ([`npt_core::facing::detect_facing`]). The identity's is
     /// found once per pipeline. `pose_triangles` are the frame's (empty: no shape judgement).
     fn resolve_facing(
         &mut self,
@@ -436,49 +446,33 @@ impl Pipeline {
         pose_triangles: &[[u32; 3]],
     ) -> Result<(), PipelineError> {
         let t = Instant::now();
-        let identity = match self.identity_facing {
-            Some(f) => FacingChoice::Fixed(f),
-            None => match self.settings.identity_facing {
-                FacingChoice::Auto => {
-                    facing_from_shape(&self.identity, &self.triangles, opts.identity_up)
-                        .map_or(FacingChoice::Auto, |s| FacingChoice::Fixed(s.facing))
-                }
-                given => given,
-            },
-        };
-        let pose = match self.settings.pose_facing {
-            FacingChoice::Auto => facing_from_shape(first, pose_triangles, opts.pose_up)
-                .map_or(FacingChoice::Auto, |s| FacingChoice::Fixed(s.facing)),
-            given => given,
-        };
-        if let (FacingChoice::Fixed(i), FacingChoice::Fixed(p)) = (identity, pose) {
-            opts.identity_facing = i;
-            opts.pose_facing = p;
-            self.identity_facing = Some(i);
-            self.times.facing_s += t.elapsed().as_secs_f64();
-            return Ok(());
-        }
-        let found = detect_facing(
+        let identity = self
+            .identity_facing
+            .map_or(self.settings.identity_facing, FacingChoice::Fixed);
+        let found = network_facings(
             backend,
             &self.identity,
             &self.triangles,
-            first,
-            opts,
             identity,
-            pose,
+            first,
+            pose_triangles,
+            self.settings.pose_facing,
+            opts,
         )?;
-        opts.identity_facing = found.identity;
-        opts.pose_facing = found.pose;
+        *opts = found.apply(opts);
         self.identity_facing = Some(found.identity);
+        self.facing_doubt = found.doubt;
         self.times.facing_s += t.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// The vertex-order route: each frame's points, placed in the identity's frame, are the
-    /// targets of a rotation transfer of the identity's surface. An `auto` pose facing is the
-    /// quarter turn that lines the first frame up with the identity vertex by vertex clearly better
-    /// than the convention (+z) does ([`pose_facing_by_order`]: a pose whose body is itself yawed
-    /// keeps its yaw). An `auto` identity facing is the one found earlier, else the convention.
+    /// targets of a rotation transfer of the identity's surface. `auto` facings are found as on
+    /// the other routes where the bodies' shape says (a standing body's feet), else the pose's is
+    /// the quarter turn of a robust fit through the shared vertex order ([`npt_core::correspondence::pose_facing_by_order`]:
+    /// torso-led, so two different poses are not turned by their limbs, and a pose whose body is
+    /// itself yawed keeps its yaw); where that fit names no quarter turn the pose keeps the
+    /// identity's facing and the report says the facing is doubtful.
     fn by_order(
         &mut self,
         pose_up: UpAxis,
@@ -486,12 +480,28 @@ impl Pipeline {
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
         let mut opts = self.settings.options(pose_up);
-        if let Some(f) = self.identity_facing {
-            opts.identity_facing = f;
-        }
-        if let (None, Some(first)) = (self.settings.pose_facing.known(), frames.first()) {
+        if let Some(first) = frames.first() {
             let t = Instant::now();
-            opts.pose_facing = pose_facing_by_order(&self.identity, first, &opts);
+            // Read from the shape here so that a facing the shape decides is kept for later
+            // sources, while one left to the convention stays open for the network routes.
+            let identity = by_shape(
+                self.identity_facing
+                    .map_or(self.settings.identity_facing, FacingChoice::Fixed),
+                &self.identity,
+                &self.triangles,
+                opts.identity_up,
+            );
+            let found = order_facings(
+                &self.identity,
+                &self.triangles,
+                identity,
+                first,
+                self.settings.pose_facing,
+                &opts,
+            );
+            opts = found.apply(&opts);
+            self.identity_facing = identity.known();
+            self.facing_doubt = found.doubt;
             self.times.facing_s += t.elapsed().as_secs_f64();
         }
         let t = Instant::now();
@@ -722,6 +732,7 @@ impl Pipeline {
             candidates: Vec::new(),
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
+            facing_doubt: self.facing_doubt.clone(),
             edge_distortions,
             times: self.times,
         }

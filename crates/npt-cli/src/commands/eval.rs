@@ -6,14 +6,18 @@ use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkPair, BenchmarkSet, Kit, PairMeshes, Score, SetScores};
 use npt_core::correspondence::pose_in_identity_frame;
+use npt_core::facing::{Facing, FacingChoice};
 use npt_core::mesh::density::{plane_subset, subdivide};
 use npt_core::mesh::save_mesh;
-use npt_core::perturb::{add_noise, normal_field, permute_points, unpermute_points};
+use npt_core::perturb::{
+    add_noise, normal_field, permute_points, permute_triangles, unpermute_points,
+};
 use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_deform::learned::LearnedTransfer;
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
+use npt_runtime::facing::{network_facings, order_facings, Facings};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -21,14 +25,19 @@ use std::path::{Path, PathBuf};
 /// Evaluate a model on the benchmark pairs of the body kit.
 ///
 /// Every pair is posed in Rust from the kit, the identity's and the pose's vertex orders are shuffled
-/// independently (as the paper does), the model runs, its output is un-shuffled and compared with the
+/// independently (as the paper does), each row finds both meshes' facings with the search
+/// `npt transfer` runs by default (`--facing auto` on both sides: the same functions,
+/// `npt_runtime::facing`), the model runs, its output is un-shuffled and compared with the
 /// ground truth: PMD = mean((pred - gt)^2) over the V x 3 array after centring both on their
 /// bounding-box centres, reported x 1e-4, with the mean vertex distance in millimetres beside it.
 /// Reference rows on the same pairs: "no-op" (output = identity mesh) and "pose copy" (output = pose
 /// mesh, possible because the kit shares one topology). The `shared_topology` row is what
 /// `npt transfer` does when both meshes are bodies of one template: the pairs in their true vertex
 /// order, rotation transfer of the identity's surface onto the pose mesh (`npt_deform::rotation`);
-/// every other row keeps the shuffled orders, so no other path can take that shortcut. The
+/// every other row keeps the shuffled orders, so no other path can take that shortcut
+/// (`shared_topology_fixed_facing`, for diagnosis, is the same with both facings fixed at +z, the
+/// kit's). Each row counts the pairs whose facings came out other than +z (`turned`: every kit
+/// body faces +z, so each is a wrong result) and those reported doubtful. The
 /// `learned` rows are what `npt transfer` does for meshes that share nothing: the correspondence
 /// network's canonical coordinates of both meshes (the pose shuffled), matched by nearest
 /// neighbours (then `--corr-rounds` of re-matching in position + canonical space), then rotation
@@ -124,6 +133,16 @@ struct Rows {
     /// Rotation transfer with vertex order as the correspondence (the tools' output for meshes
     /// of one template).
     shared_topology: SetScores,
+    /// The same with both facings fixed at the kit's (+z): a diagnosis row, not a tool's output.
+    shared_fixed_facing: SetScores,
+    /// Per row, pairs whose facings came out other than +z (every kit body faces +z).
+    turned: BTreeMap<&'static str, usize>,
+    /// Per row, pairs whose facing the search reported doubtful.
+    doubtful: BTreeMap<&'static str, usize>,
+    /// Each turned result: its row, pair (manifest index) and facings.
+    turned_pairs: Vec<serde_json::Value>,
+    /// The manifest index of the pair being scored.
+    pair: usize,
     /// Rotation transfer through the correspondence network's matches.
     learned: SetScores,
     /// The same, re-matched in position + canonical space from the network's result.
@@ -153,19 +172,45 @@ struct Rows {
 }
 
 /// One transfer as the paper evaluates it: both meshes in independent random vertex orders, the
-/// output put back into the identity's order.
+/// output put back into the identity's order; the facings found as `npt transfer` finds them on
+/// this route (the network's).
 fn predict(
     be: &mut dyn npt_core::Backend,
-    identity: &[Vec3],
-    pose: &[Vec3],
+    (identity, id_tris): (&[Vec3], &[[u32; 3]]),
+    (pose, pose_tris): (&[Vec3], &[[u32; 3]]),
     rng: &mut SplitMix64,
-) -> Result<Vec<Vec3>> {
+) -> Result<(Vec<Vec3>, Facings)> {
     let id_perm = rng.permutation(identity.len());
     let pose_perm = rng.permutation(pose.len());
     let id_s = permute_points(identity, &id_perm);
     let pose_s = permute_points(pose, &pose_perm);
-    let out = transfer_with(be, &id_s, &[&pose_s], &TransferOptions::reference())?.remove(0);
-    Ok(unpermute_points(&out, &id_perm))
+    let base = TransferOptions::reference();
+    let facings = network_facings(
+        be,
+        &id_s,
+        &permute_triangles(id_tris, &id_perm),
+        FacingChoice::Auto,
+        &pose_s,
+        &permute_triangles(pose_tris, &pose_perm),
+        FacingChoice::Auto,
+        &base,
+    )?;
+    let out = transfer_with(be, &id_s, &[&pose_s], &facings.apply(&base))?.remove(0);
+    Ok((unpermute_points(&out, &id_perm), facings))
+}
+
+impl Rows {
+    /// Counts a row's facings that are not the kit's (+z), and doubtful ones.
+    fn note_facings(&mut self, row: &'static str, f: &Facings) {
+        if f.identity != Facing::PlusZ || f.pose != Facing::PlusZ {
+            *self.turned.entry(row).or_default() += 1;
+            self.turned_pairs.push(json!({"row": row, "pair": self.pair,
+                "identity": f.identity.name(), "pose": f.pose.name()}));
+        }
+        if f.doubt.is_some() {
+            *self.doubtful.entry(row).or_default() += 1;
+        }
+    }
 }
 
 /// Share of the vertices kept on the sparse side of the density rows' plane.
@@ -183,13 +228,18 @@ struct Scorer<'a> {
 impl Scorer<'_> {
     fn predict(
         &mut self,
-        identity: &[Vec3],
-        pose: &[Vec3],
+        identity: (&[Vec3], &[[u32; 3]]),
+        pose: (&[Vec3], &[[u32; 3]]),
         truth: &[Vec3],
         rng: &mut SplitMix64,
-    ) -> Result<Vec<Vec3>> {
+    ) -> Result<(Vec<Vec3>, Facings)> {
         if self.args.oracle {
-            Ok(truth.to_vec())
+            let fixed = Facings {
+                identity: Facing::PlusZ,
+                pose: Facing::PlusZ,
+                doubt: None,
+            };
+            Ok((truth.to_vec(), fixed))
         } else {
             predict(self.be, identity, pose, rng)
         }
@@ -205,6 +255,7 @@ impl Scorer<'_> {
         m: &PairMeshes,
     ) -> Result<Vec<Vec3>> {
         let gt = &m.ground_truth.positions;
+        rows.pair = index;
         let mut rng = SplitMix64::new(0x5eed_0000 + index as u64);
         let pose_pts = if self.args.noise > 0.0 {
             let field = normal_field(&mut rng, m.pose.positions.len());
@@ -212,7 +263,13 @@ impl Scorer<'_> {
         } else {
             m.pose.positions.clone()
         };
-        let pred = self.predict(&m.identity.positions, &pose_pts, gt, &mut rng)?;
+        let (pred, facings) = self.predict(
+            (&m.identity.positions, self.triangles),
+            (&pose_pts, self.triangles),
+            gt,
+            &mut rng,
+        )?;
+        rows.note_facings("network", &facings);
         let model = rows.model.at(set);
         model.add(&pred, gt)?;
         model.add_edge(self.triangles, &pred, &m.identity.positions);
@@ -229,21 +286,7 @@ impl Scorer<'_> {
             self.score_density(rows, index, set, m, &pose_pts, &mut rng)?;
         }
         if !self.args.oracle {
-            let targets = pose_in_identity_frame(
-                &m.identity.positions,
-                &pose_pts,
-                &TransferOptions::reference(),
-            )?;
-            let shared = RotationTransfer::new(
-                &m.identity.positions,
-                self.triangles,
-                RotationOptions::default(),
-            )
-            .and_then(|rt| rt.transfer(&targets, None))
-            .context("rotation transfer")?;
-            let row = rows.shared_topology.at(set);
-            row.add(&shared, gt)?;
-            row.add_edge(self.triangles, &shared, &m.identity.positions);
+            self.score_shared_topology(rows, set, m, &pose_pts)?;
         }
         if let Some(corr) = self.corr.as_deref_mut() {
             let (learned, semantic) = learned_rows(
@@ -256,6 +299,7 @@ impl Scorer<'_> {
                 &pose_pts,
                 &output,
                 &mut rng,
+                self.be,
             )?;
             if !self.args.no_refine {
                 choose(
@@ -274,6 +318,44 @@ impl Scorer<'_> {
         rows.noop.at(set).add(&m.identity.positions, gt)?;
         rows.copy.at(set).add(&m.pose.positions, gt)?;
         Ok(output)
+    }
+
+    /// The vertex-order route as `npt transfer` takes it for two bodies of one template (facings
+    /// from `npt_runtime::facing::order_facings`), and the same with the kit's facings fixed.
+    fn score_shared_topology(
+        &mut self,
+        rows: &mut Rows,
+        set: BenchmarkSet,
+        m: &PairMeshes,
+        pose_pts: &[Vec3],
+    ) -> Result<()> {
+        let (gt, identity) = (&m.ground_truth.positions, &m.identity.positions);
+        let base = TransferOptions::reference();
+        let auto = FacingChoice::Auto;
+        let found = order_facings(identity, self.triangles, auto, pose_pts, auto, &base);
+        rows.note_facings("shared_topology", &found);
+        let rt = RotationTransfer::new(identity, self.triangles, RotationOptions::default())
+            .context("rotation transfer")?;
+        let solve = |opts: &TransferOptions| -> Result<Vec<Vec3>> {
+            let targets = pose_in_identity_frame(identity, pose_pts, opts)?;
+            rt.transfer(&targets, None).context("rotation transfer")
+        };
+        let shared = solve(&found.apply(&base))?;
+        // The same placement gives the same result: solved again only where the facings differ.
+        let fixed = if found.apply(&base) == base {
+            shared.clone()
+        } else {
+            solve(&base)?
+        };
+        for (row, out) in [
+            (&mut rows.shared_topology, &shared),
+            (&mut rows.shared_fixed_facing, &fixed),
+        ] {
+            let score = row.at(set);
+            score.add(out, gt)?;
+            score.add_edge(self.triangles, out, identity);
+        }
+        Ok(())
     }
 
     /// Meshes from other tools: the identity denser on one side of a random plane than on the
@@ -297,32 +379,39 @@ impl Scorer<'_> {
         let pose_fine = subdivide(&m.pose.with_positions(pose_pts.to_vec()));
         let cases = [
             (
+                "density_identity",
                 &mut rows.density_identity,
-                &id_sub.positions,
-                pose_pts,
+                (&id_sub.positions[..], &id_sub.triangles[..]),
+                (pose_pts, &m.pose.triangles[..]),
                 &gt_sub,
-                &id_sub.triangles,
             ),
             (
+                "density_pose",
                 &mut rows.density_pose,
-                &m.identity.positions,
-                &pose_sub.positions[..],
+                (&m.identity.positions[..], &m.identity.triangles[..]),
+                (&pose_sub.positions[..], &pose_sub.triangles[..]),
                 gt,
-                &m.identity.triangles,
             ),
             (
+                "subdivided_pose",
                 &mut rows.subdivided_pose,
-                &m.identity.positions,
-                &pose_fine.positions[..],
+                (&m.identity.positions[..], &m.identity.triangles[..]),
+                (&pose_fine.positions[..], &pose_fine.triangles[..]),
                 gt,
-                &m.identity.triangles,
             ),
         ];
-        for (row, identity, pose, truth, triangles) in cases {
-            let p = self.predict(identity, pose, truth, rng)?;
+        let mut noted = Vec::with_capacity(cases.len());
+        for (name, row, identity, pose, truth) in cases {
+            let triangles = identity.1;
+            let identity = identity.0;
+            let (p, facings) = self.predict((identity, triangles), pose, truth, rng)?;
+            noted.push((name, facings));
             let score = row.at(set);
             score.add(&p, truth)?;
             score.add_edge(triangles, &p, identity);
+        }
+        for (name, facings) in noted {
+            rows.note_facings(name, &facings);
         }
         Ok(())
     }
@@ -344,11 +433,25 @@ fn learned_rows(
     pose_pts: &[Vec3],
     network: &[Vec3],
     rng: &mut SplitMix64,
+    be: &mut dyn npt_core::Backend,
 ) -> Result<([Vec<Vec3>; 2], Semantic)> {
     let gt = &m.ground_truth.positions;
     let identity = &m.identity.positions;
-    let opts = TransferOptions::reference();
-    let pose_s = permute_points(pose_pts, &rng.permutation(pose_pts.len()));
+    let perm = rng.permutation(pose_pts.len());
+    let pose_s = permute_points(pose_pts, &perm);
+    // The learned route's facings, as the pipeline finds them on it (the network's search).
+    let facings = network_facings(
+        be,
+        identity,
+        triangles,
+        FacingChoice::Auto,
+        &pose_s,
+        &permute_triangles(&m.pose.triangles, &perm),
+        FacingChoice::Auto,
+        &TransferOptions::reference(),
+    )?;
+    rows.note_facings("learned", &facings);
+    let opts = facings.apply(&TransferOptions::reference());
     let rotation = RotationOptions {
         rings: args.corr_rings,
         smoothing: args.corr_smoothing,
@@ -400,6 +503,7 @@ fn learned_rows(
         identity_canonical: lt.identity_canonical().to_vec(),
         pose: pose_s,
         pose_canonical: matched.pose_canonical,
+        opts,
     };
     Ok(([learned, guess], semantic))
 }
@@ -411,6 +515,8 @@ struct Semantic {
     /// The pose mesh in the order the coordinates are in (shuffled).
     pose: Vec<Vec3>,
     pose_canonical: Vec<Vec3>,
+    /// Where the learned route placed the meshes (its facings).
+    opts: TransferOptions,
 }
 
 /// The `selected` and `best_candidate` rows of one pair from its candidate results (refined
@@ -427,7 +533,7 @@ fn choose(
     let gt = &m.ground_truth.positions;
     let identity = &m.identity.positions;
     // The surface fit reads no vertex order: the shuffled pose serves both figures.
-    let pose = pose_in_identity_frame(identity, &semantic.pose, &TransferOptions::reference())?;
+    let pose = pose_in_identity_frame(identity, &semantic.pose, &semantic.opts)?;
     let fits = candidates.map(|c| surface_fit(c, &pose));
     let pmds = candidates.map(|c| pmd(c, gt));
     let by_fit = npt_runtime::pipeline::choose_by_fit(fits.map(|f| f.unwrap_or(f64::INFINITY)));
@@ -679,7 +785,11 @@ impl Report<'_> {
         }
         if !a.oracle {
             v["shared_topology"] = Self::row(&r.shared_topology);
+            v["shared_topology_fixed_facing"] = Self::row(&r.shared_fixed_facing);
         }
+        v["turned"] = json!(r.turned);
+        v["turned_pairs"] = json!(r.turned_pairs);
+        v["facing_doubtful"] = json!(r.doubtful);
         if let Some((engine, path)) = &self.corr {
             v["learned"] = Self::row(&r.learned);
             v["learned_network_guess"] = Self::row(&r.learned_network_guess);
@@ -763,6 +873,7 @@ impl Report<'_> {
         }
         if !a.oracle {
             rows.push(("shared topology", &r.shared_topology));
+            rows.push(("shared t., +z fixed (diag.)", &r.shared_fixed_facing));
         }
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
@@ -802,6 +913,19 @@ impl Report<'_> {
             rows.extend(density);
         }
         print_rows(&rows, |s| Some(format!("{:.4}", s.edge_distortion()?)));
+        let list = |m: &BTreeMap<&str, usize>| {
+            let v: Vec<String> = m.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        println!(
+            "pairs with a facing other than the kit's +z (turned): {}; doubtful: {}",
+            list(&r.turned),
+            list(&r.doubtful)
+        );
         if let Some((engine, path)) = &self.corr {
             println!(
                 "learned correspondence: {} on {}; {:.1}% of identity vertices matched within {} m",

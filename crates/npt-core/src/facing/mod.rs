@@ -5,8 +5,10 @@
 //! horizontal directions, so each mesh is turned by quarter turns about the up axis into the
 //! network's front before the network runs, and the result is turned back.
 
+mod order;
 mod shape;
 
+pub use order::{yaw_by_order, yaw_by_order_with, OrderYaw, ORDER_MARGIN, QUARTER_TOLERANCE_DEG};
 pub use shape::{facing_from_shape, ShapeFacing};
 
 use crate::backend::{Backend, BackendError};
@@ -111,6 +113,11 @@ pub struct FacingFound {
     pub identity_self: f64,
     /// Self-transfer error of the pose mesh turned this way.
     pub pose_self: f64,
+    /// Set by [`choose_facing`]: a turn of the identity that scored better than the one kept, by
+    /// less than [`FACING_TURN_MARGIN`] (the facing is then doubtful).
+    pub identity_rival: Option<Facing>,
+    /// The same for the pose.
+    pub pose_rival: Option<Facing>,
 }
 
 impl FacingFound {
@@ -136,14 +143,28 @@ fn product(a: f64, b: f64) -> f64 {
     }
 }
 
-/// How much better a turned candidate must score than the files' own convention to be chosen: a
-/// body that faces the convention keeps it unless the network clearly says otherwise. The scores
+/// How much better a turned candidate must score than the files' own convention to be chosen
+/// ([`FACING_TURN_MARGIN`]) or to make the convention doubtful (this margin): a body that faces the
+/// convention keeps it unless the network clearly says otherwise. The scores
 /// are products of two figures; on 30 kit meshes per benchmark set turned every quarter way
 /// (`crates/npt-runtime/examples/facing_scores.rs` prints them for any pair), the right facing's
 /// self-transfer error alone is a median 0.15-0.25x the best wrong one's on seen and unseen poses
 /// and 0.5-0.7x on the wide set's extreme ones; the surface distance alone separates far less
 /// (median 0.57-0.71x, 0.8x on the wide set).
 pub const FACING_MARGIN: f64 = 0.9;
+
+/// How much better a turned candidate must score than the convention to be taken. Between this and
+/// [`FACING_MARGIN`] the convention is kept and reported doubtful, naming the turn. Measured on the
+/// kit, identity as the kit has it (`cargo run --release -p npt-cli --example facing_margins`,
+/// 2026-12-24, AMD EPYC): with every pose facing +z (216 pairs) the best wrong turn scored down to
+/// 0.59 of the right one (5 pairs below 0.9, all wide); with the pose truly turned (36 pairs per
+/// set, three turns each) the right turn scored at most 0.40 / 0.21 of the convention on seen /
+/// unseen poses (median 0.03 / 0.04) and a median 0.31 on wide ones (p90 0.57; a few wide poses
+/// score worse turned right than not: no margin finds those). The figures move with the vertex
+/// order of the sampled points: `npt eval`, which shuffles, turned pair 209 at 0.5 and none at 0.4
+/// (5 doubtful). So a wide pose truly turned may keep the convention, with a warning naming the
+/// turn; never a silent turn on the benchmark.
+pub const FACING_TURN_MARGIN: f64 = 0.4;
 
 /// Triangles of the identity sample the candidates are scored on (about 770 vertices), and pose
 /// vertices they see. The network was trained on 1,024-vertex subsets (its statistics and max-pool
@@ -174,7 +195,7 @@ pub const SAMPLE_POSE_VERTICES_GIVEN_IDENTITY: usize = 256;
 ///   (its results keep the identity's edge lengths worse, averaged over the pose candidates).
 ///
 /// Each side is chosen by the product of its two figures, and keeps the files' convention unless a
-/// turn beats it by [`FACING_MARGIN`]. Meshes are placed (centred, scaled) from their full point
+/// turn beats it by [`FACING_TURN_MARGIN`]. Meshes are placed (centred, scaled) from their full point
 /// sets, as the real transfer does; `pose` is one frame (for an animation, its first).
 pub fn detect_facing(
     backend: &mut dyn Backend,
@@ -250,6 +271,8 @@ pub fn score_facings(
                 pose_distance: None,
                 identity_self: 0.0,
                 pose_self,
+                identity_rival: None,
+                pose_rival: None,
             });
         return Ok(scored.collect());
     }
@@ -276,6 +299,8 @@ pub fn score_facings(
                 )))),
                 identity_self,
                 pose_self,
+                identity_rival: None,
+                pose_rival: None,
             });
         }
     }
@@ -309,7 +334,9 @@ pub fn self_transfer_error(
 
 /// The choice among scored candidates ([`score_facings`]'s): per identity candidate, its best pose candidate by
 /// [`FacingFound::pose_score`], and its own score, [`FacingFound::identity_score`] averaged over
-/// every pose candidate (steadier than one result's); then the best identity candidate.
+/// every pose candidate (steadier than one result's); then the best identity candidate. A side
+/// whose convention is kept although a turn scored better (by less than [`FACING_TURN_MARGIN`])
+/// names that turn as its rival.
 pub fn choose_facing(
     scored: &[FacingFound],
     identity_choice: FacingChoice,
@@ -328,25 +355,36 @@ pub fn choose_facing(
         }
         let identity_score =
             of_idf.iter().map(FacingFound::identity_score).sum::<f64>() / of_idf.len() as f64;
-        if let Some(best) = choose(&of_idf, |f| f.pose == pose_default, FacingFound::pose_score) {
-            per_identity.push((*best, identity_score));
+        let picked = choose(&of_idf, |f| f.pose == pose_default, FacingFound::pose_score);
+        if let Some((best, rival)) = picked {
+            let mut best = *best;
+            best.pose_rival = rival.map(|r| r.pose);
+            per_identity.push((best, identity_score));
         }
     }
     let identity_default = identity_choice.or_convention();
-    choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1).map(|f| f.0)
+    let (best, rival) = choose(&per_identity, |f| f.0.identity == identity_default, |f| f.1)?;
+    let mut found = best.0;
+    found.identity_rival = rival.map(|r| r.0.identity);
+    Some(found)
 }
 
-/// The item with the lowest `score`, unless the default one is within [`FACING_MARGIN`] of it.
+/// The item with the lowest `score`, unless the default one is within [`FACING_TURN_MARGIN`] of
+/// it; beside it, the better-scoring item kept from being chosen when it beat the default by more
+/// than [`FACING_MARGIN`] (a doubtful default).
 fn choose<T>(
     items: &[T],
     is_default: impl Fn(&T) -> bool,
     score: impl Fn(&T) -> f64,
-) -> Option<&T> {
+) -> Option<(&T, Option<&T>)> {
     let best = items.iter().min_by(|a, b| score(a).total_cmp(&score(b)))?;
     // Scores are finite or +inf (never NaN), so "not clearly better" is a plain comparison.
     match items.iter().find(|f| is_default(f)) {
-        Some(d) if score(best) >= score(d) * FACING_MARGIN => Some(d),
-        _ => Some(best),
+        Some(d) if score(best) >= score(d) * FACING_TURN_MARGIN => {
+            let doubtful = score(best) < score(d) * FACING_MARGIN;
+            Some((d, doubtful.then_some(best)))
+        }
+        _ => Some((best, None)),
     }
 }
 
