@@ -3,8 +3,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use npt_core::mesh::gltf::{parse_gltf, parse_gltf_sequence, Compression};
-use npt_core::mesh::SequenceOptions;
+use npt_mesh::gltf::{parse_gltf, parse_gltf_sequence, Compression};
+use npt_mesh::SequenceOptions;
 use std::path::Path;
 
 // External buffers resolve next to this path, which does not exist: only embedded data is read.
@@ -15,7 +15,7 @@ fuzz_target!(|data: &[u8]| {
         assert!(mesh.check().is_ok());
         // Both output encodings: plain floats and KHR_mesh_quantization (what animations default to).
         for compress in [Compression::None, Compression::Quantize] {
-            let glb = npt_core::mesh::gltf::to_gltf_bytes(&mesh, true, compress);
+            let glb = npt_mesh::gltf::to_gltf_bytes(&mesh, true, compress);
             let again =
                 parse_gltf(&glb, Path::new(PATH), None).expect("a mesh npt wrote reads back");
             assert_eq!(again.positions.len(), mesh.positions.len());

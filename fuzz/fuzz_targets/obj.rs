@@ -3,13 +3,13 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use npt_core::mesh::parse_obj;
+use npt_mesh::parse_obj;
 use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(mesh) = parse_obj(data, Path::new("fuzz.obj")) {
         assert!(mesh.check().is_ok());
-        let text = npt_core::mesh::to_obj_string(&mesh);
+        let text = npt_mesh::to_obj_string(&mesh);
         let again = parse_obj(text.as_bytes(), Path::new("again.obj"))
             .expect("a mesh npt wrote reads back");
         assert_eq!(again.positions.len(), mesh.positions.len());

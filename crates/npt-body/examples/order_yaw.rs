@@ -1,11 +1,11 @@
-//! Prints the robust vertex-order yaw fit (`npt_core::facing::yaw_by_order`) for every benchmark
+//! Prints the robust vertex-order yaw fit (`npt_geom::facing::yaw_by_order`) for every benchmark
 //! pair of the kit, with the pose turned each quarter way: how clearly the fit names the turn.
 //!
 //!     cargo run --release -p npt-body --example order_yaw -- [KIT]
 
 use glam::Vec3;
 use npt_body::Kit;
-use npt_core::facing::{quarter_turns, yaw_by_order_with};
+use npt_geom::facing::{quarter_turns, yaw_by_order_with};
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -12,7 +12,7 @@ use crate::error::KitError;
 use crate::kit::Kit;
 use crate::skinning::{rotvec_to_matrix, IdentityRig};
 use glam::{DMat3, DQuat, Vec3};
-use npt_core::mesh::gltf::GltfBuilder;
+use npt_mesh::gltf::GltfBuilder;
 use serde_json::json;
 
 /// One key of the exported animation: a stored pose at a time (seconds).
@@ -92,7 +92,7 @@ impl Kit {
     fn skin_attributes(
         &self,
         b: &mut GltfBuilder,
-        mesh: &npt_core::Mesh,
+        mesh: &npt_mesh::Mesh,
     ) -> serde_json::Map<String, serde_json::Value> {
         let inf = self.influences();
         let n = mesh.positions.len();

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use glam::{DMat3, DVec3, Vec3};
-use npt_core::mesh::Mesh;
+use npt_mesh::Mesh;
 use rayon::prelude::*;
 
 use crate::benchmark::{parse_table, BenchmarkPair, PoseKind, PoseRef, PoseSet};

@@ -5,8 +5,8 @@ use crate::benchmark::{BenchmarkPair, BenchmarkSet};
 use crate::error::KitError;
 use crate::kit::Kit;
 use glam::Vec3;
-use npt_core::metrics::{edge_distortion, mean_vertex_distance, pmd};
-use npt_core::Mesh;
+use npt_geom::metrics::{edge_distortion, mean_vertex_distance, pmd};
+use npt_mesh::Mesh;
 use std::collections::BTreeMap;
 
 /// The meshes of one benchmark pair, posed from the kit.

@@ -2,8 +2,8 @@
 //! reproduce the kit's own posing: two independent paths from the same pose parameters.
 
 use npt_body::{Keyframe, Kit, PoseRef, PoseSet};
-use npt_core::mesh::{load_pose_sequence, SequenceOptions};
-use npt_core::transfer::UpAxis;
+use npt_mesh::UpAxis;
+use npt_mesh::{load_pose_sequence, SequenceOptions};
 use std::path::PathBuf;
 
 fn kit() -> Kit {

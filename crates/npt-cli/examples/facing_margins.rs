@@ -8,8 +8,9 @@
 
 use glam::Vec3;
 use npt_body::Kit;
-use npt_core::facing::{quarter_turns, score_facings, Facing, FacingChoice, FacingFound};
+use npt_core::facing::{score_facings, FacingFound};
 use npt_core::transfer::TransferOptions;
+use npt_geom::facing::{quarter_turns, Facing, FacingChoice};
 use npt_runtime::{load_weights, open_backend, BackendKind};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -7,13 +7,14 @@ use crate::weights::ModelArgs;
 use anyhow::{bail, Context, Result};
 use glam::Vec3;
 use npt_core::correspondence::Correspondence;
-use npt_core::mesh::gltf::sequence_to_gltf_bytes;
-use npt_core::mesh::{
+use npt_core::transfer::output_mesh;
+use npt_deform::refine::DEFAULT_SMOOTHING;
+use npt_mesh::gltf::sequence_to_gltf_bytes;
+use npt_mesh::UpAxis;
+use npt_mesh::{
     extension_of, moved_aside_sibling, save_mesh_with, sync_parent, temporary_sibling,
     write_atomic, Compression, Mesh, PoseSequence,
 };
-use npt_core::transfer::{output_mesh, UpAxis};
-use npt_deform::refine::DEFAULT_SMOOTHING;
 use npt_runtime::pipeline::{Engines, Pipeline, Settings};
 use std::path::{Path, PathBuf};
 
@@ -394,7 +395,7 @@ impl Converter {
 /// Folders cannot be swapped in one rename: between the two renames `dir` is absent for an
 /// instant, and a process killed just then leaves the previous output whole in
 /// `.NAME.old-HOST-PID` beside it (never a half-written `dir`: the new one only arrives complete);
-/// the next run puts it back (`npt_core::mesh::temporaries::clean_stale_leftovers`).
+/// the next run puts it back (`npt_mesh::temporaries::clean_stale_leftovers`).
 fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
     let old = moved_aside_sibling(dir);
     let had_old = dir.exists();
@@ -418,7 +419,7 @@ fn replace_dir(new: &Path, dir: &Path) -> Result<()> {
 /// Cleans what killed runs on this machine left in `folders` (temporaries of dead processes; a
 /// folder output they had moved aside comes back when its replacement never arrived), before
 /// anything checks which outputs exist, and says what it did on stderr. Another host's files and
-/// a live job's are left alone (`npt_core::mesh::temporaries`).
+/// a live job's are left alone (`npt_mesh::temporaries`).
 pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
     let mut folders: Vec<PathBuf> = folders
         .into_iter()
@@ -433,7 +434,7 @@ pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
     folders.sort();
     folders.dedup();
     for dir in folders {
-        let done = npt_core::mesh::temporaries::clean_stale_leftovers(&dir);
+        let done = npt_mesh::temporaries::clean_stale_leftovers(&dir);
         for p in &done.removed {
             eprintln!(
                 "removed {} (left by a process that is no longer running)",

@@ -2,9 +2,10 @@
 
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
-use npt_core::facing::{Facing, FacingChoice};
-use npt_core::mesh::{extension_of, load_gltf, load_mesh, Mesh, SequenceOptions};
-use npt_core::transfer::{ScaleMode, UpAxis};
+use npt_core::transfer::ScaleMode;
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_mesh::UpAxis;
+use npt_mesh::{extension_of, load_gltf, load_mesh, Mesh, SequenceOptions};
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

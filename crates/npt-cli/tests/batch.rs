@@ -2,9 +2,9 @@
 //! by the Khronos validator), batches that survive bad inputs, skip what exists, and shard.
 
 use glam::Vec3;
-use npt_core::mesh::{load_mesh, save_mesh, Image, Material, Surface};
-use npt_core::metrics::mean_vertex_distance;
-use npt_core::transfer::UpAxis;
+use npt_geom::metrics::mean_vertex_distance;
+use npt_mesh::UpAxis;
+use npt_mesh::{load_mesh, save_mesh, Image, Material, Surface};
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
@@ -120,7 +120,7 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     let anim = &json["animations"][0];
     assert_eq!(anim["channels"][0]["target"]["path"], "weights");
     assert_eq!(anim["samplers"][0]["interpolation"], "STEP");
-    let base = npt_core::mesh::load_gltf(&out, None).unwrap();
+    let base = npt_mesh::load_gltf(&out, None).unwrap();
     let rest: Vec<Vec3> = base
         .positions
         .iter()
@@ -136,7 +136,7 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     // `--compress none`: float32, exact, valid too, and bigger by about 2x.
     let exact = transfer("exact.glb", &["--compress", "none"]);
     assert!(glb_json(&exact).get("extensionsRequired").is_none());
-    let rest_exact: Vec<Vec3> = npt_core::mesh::load_gltf(&exact, None)
+    let rest_exact: Vec<Vec3> = npt_mesh::load_gltf(&exact, None)
         .unwrap()
         .positions
         .iter()
@@ -151,9 +151,9 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
         size(&exact),
         size(&out)
     );
-    let exact_frames = npt_core::mesh::load_pose_sequence(
+    let exact_frames = npt_mesh::load_pose_sequence(
         &exact,
-        &npt_core::mesh::SequenceOptions {
+        &npt_mesh::SequenceOptions {
             fps: Some(2.0),
             ..Default::default()
         },
@@ -162,9 +162,9 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
 
     // Frame 2 (t = 1 s) is the second key pose exactly: the same transfer from a static OBJ of
     // that pose must agree, through the Y-up glTF path and the Z-up OBJ path alike.
-    let frames = npt_core::mesh::load_pose_sequence(
+    let frames = npt_mesh::load_pose_sequence(
         &out,
-        &npt_core::mesh::SequenceOptions {
+        &npt_mesh::SequenceOptions {
             fps: Some(2.0),
             ..Default::default()
         },
@@ -293,13 +293,13 @@ fn a_smooth_animation_quantizes_below_045x_and_plays_the_same_in_three_js() {
         .filter(|n| n.as_str().unwrap().ends_with("_residual"))
         .count();
     assert!(in_between >= 10, "{names}");
-    let opts = npt_core::mesh::SequenceOptions {
+    let opts = npt_mesh::SequenceOptions {
         fps: Some(30.0),
         ..Default::default()
     };
     let (q, f) = (
-        npt_core::mesh::load_pose_sequence(&small, &opts).unwrap(),
-        npt_core::mesh::load_pose_sequence(&exact, &opts).unwrap(),
+        npt_mesh::load_pose_sequence(&small, &opts).unwrap(),
+        npt_mesh::load_pose_sequence(&exact, &opts).unwrap(),
     );
     assert_eq!(q.frames.len(), f.frames.len());
     for (k, (a, b)) in q.frames.iter().zip(&f.frames).enumerate() {

@@ -1,7 +1,7 @@
 //! The `npt` binary end to end: on the shipped samples and kit, with a small random model.
 
-use npt_core::mesh::load_mesh;
 use npt_core::{ModelConfig, Network, Variant};
+use npt_mesh::load_mesh;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -115,7 +115,7 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
     let (refined, reported_refined) = run("refined.obj", &[]);
     let (raw, reported_raw) = run("raw.obj", &["--no-refine"]);
     let distortion = |p: &[glam::Vec3]| {
-        npt_core::metrics::edge_distortion(&identity.triangles, p, &identity.positions).unwrap()
+        npt_geom::metrics::edge_distortion(&identity.triangles, p, &identity.positions).unwrap()
     };
     let (d_refined, d_raw) = (distortion(&refined), distortion(&raw));
     assert!(

@@ -4,8 +4,8 @@
 mod common;
 use common::{kit_pose, ok, root, text, tmpdir, transfer};
 use glam::{Quat, Vec3};
-use npt_core::mesh::{load_mesh, save_mesh};
-use npt_core::metrics::{mean_vertex_distance, pmd};
+use npt_geom::metrics::{mean_vertex_distance, pmd};
+use npt_mesh::{load_mesh, save_mesh};
 
 #[test]
 fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {

@@ -4,8 +4,8 @@
 mod common;
 use common::{kit_pose, ok, tmpdir};
 use glam::{Quat, Vec3};
-use npt_core::mesh::{load_mesh, save_mesh};
-use npt_core::metrics::mean_vertex_distance;
+use npt_geom::metrics::mean_vertex_distance;
+use npt_mesh::{load_mesh, save_mesh};
 use std::path::{Path, PathBuf};
 
 /// Turns a mesh file's body by `degrees` about its up axis (Z for OBJ, Y for glTF).
@@ -181,12 +181,9 @@ fn a_stylized_body_turned_sideways_is_found_by_its_shape() {
         };
         // The shape alone decides (no network call for the identity's facing)...
         let m = load_mesh(&identity).unwrap();
-        let found = npt_core::facing::facing_from_shape(
-            &m.positions,
-            &m.triangles,
-            npt_core::transfer::UpAxis::Z,
-        )
-        .expect("a standing body is decided by its shape");
+        let found =
+            npt_geom::facing::facing_from_shape(&m.positions, &m.triangles, npt_mesh::UpAxis::Z)
+                .expect("a standing body is decided by its shape");
         assert_eq!(found.facing.name(), want, "turned {degrees}: {found:?}");
         // ... and the transfer uses it.
         let report = transfer(&pose, &identity, &dir.join(format!("r{degrees}.obj")), &[]);

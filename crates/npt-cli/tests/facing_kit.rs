@@ -8,12 +8,13 @@
 use glam::Vec3;
 use npt_body::{Kit, PoseRef, PoseSet};
 use npt_core::correspondence::Correspondence;
-use npt_core::facing::{yaw_by_order, Facing, FacingChoice};
-use npt_core::metrics::pmd;
-use npt_core::perturb::{permute_points, permute_triangles};
-use npt_core::resample::SplitMix64;
-use npt_core::transfer::{ScaleMode, UpAxis};
+use npt_core::transfer::ScaleMode;
 use npt_deform::refine::DEFAULT_SMOOTHING;
+use npt_geom::facing::{yaw_by_order, Facing, FacingChoice};
+use npt_geom::metrics::pmd;
+use npt_geom::perturb::{permute_points, permute_triangles};
+use npt_mesh::random::SplitMix64;
+use npt_mesh::UpAxis;
 use npt_runtime::{load_weights, open_backend, BackendKind, Engines, Pipeline, Route, Settings};
 use std::path::Path;
 

@@ -7,7 +7,7 @@
 
 mod common;
 use common::{kit_pose, npt, npt_command, root, text, tmpdir};
-use npt_core::mesh::claim::claim;
+use npt_mesh::claim::claim;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -168,7 +168,7 @@ fn two_jobs_at_once_on_one_folder_write_every_output_once() {
             a[k], b[k]
         );
         let made = out.join(format!("p{k}.glb"));
-        npt_core::mesh::load_mesh(&made).unwrap_or_else(|e| panic!("{}: {e}", made.display()));
+        npt_mesh::load_mesh(&made).unwrap_or_else(|e| panic!("{}: {e}", made.display()));
     }
     assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
     eprintln!(
@@ -275,7 +275,7 @@ fn a_full_disk_fails_the_items_that_do_not_fit_and_keeps_the_rest_whole() {
         .collect();
     assert_eq!(names, ["p0.glb"], "{listing}");
     assert_eq!(std::fs::metadata(kept.join("p0.glb")).unwrap().len(), size);
-    npt_core::mesh::load_mesh(&kept.join("p0.glb")).unwrap();
+    npt_mesh::load_mesh(&kept.join("p0.glb")).unwrap();
 }
 
 #[test]

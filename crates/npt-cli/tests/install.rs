@@ -221,8 +221,8 @@ fn a_copied_binary_poses_a_kit_body_and_transfers_with_its_built_in_model() {
         report.contains("embedded copy of npt-mid-maxpool.safetensors"),
         "the report names the built-in model: {report}"
     );
-    let result = npt_core::mesh::load_mesh(&inst.work.path().join("result.obj")).unwrap();
-    let rest = npt_core::mesh::load_mesh(&identity).unwrap();
+    let result = npt_mesh::load_mesh(&inst.work.path().join("result.obj")).unwrap();
+    let rest = npt_mesh::load_mesh(&identity).unwrap();
     assert_eq!(result.positions.len(), rest.positions.len());
     assert!(result.positions.iter().all(|p| p.is_finite()));
 }

@@ -3,8 +3,8 @@
 
 mod common;
 use common::{kit_pose, npt, root, text, tmpdir};
-use npt_core::mesh::{load_mesh, save_mesh};
-use npt_core::metrics::mean_vertex_distance;
+use npt_geom::metrics::mean_vertex_distance;
+use npt_mesh::{load_mesh, save_mesh};
 use serde_json::Value;
 use std::path::Path;
 
@@ -243,7 +243,7 @@ fn jobs_that_would_do_nothing_exit_nonzero() {
 
 #[test]
 fn leftovers_of_killed_runs_are_cleaned_and_live_ones_kept() {
-    use npt_core::mesh::temporaries::host_tag;
+    use npt_mesh::temporaries::host_tag;
     let tmp = tmpdir("leftovers");
     let dir = tmp.path();
     let pose = dir.join("walk.obj");

@@ -35,14 +35,13 @@ pub trait Backend {
 
 /// Checks inputs the same way for every backend.
 pub fn check_inputs(identity: &[Vec3], poses: &[&[Vec3]]) -> Result<(), BackendError> {
-    crate::mesh::validate_points(identity)
+    npt_mesh::validate_points(identity)
         .map_err(|e| BackendError::Input(format!("identity: {e}")))?;
     let Some(first) = poses.first() else {
         return Err(BackendError::Input("no pose meshes given".into()));
     };
     for (k, p) in poses.iter().enumerate() {
-        crate::mesh::validate_points(p)
-            .map_err(|e| BackendError::Input(format!("pose {k}: {e}")))?;
+        npt_mesh::validate_points(p).map_err(|e| BackendError::Input(format!("pose {k}: {e}")))?;
         if p.len() != first.len() {
             return Err(BackendError::Input(format!(
                 "pose {k} has {} vertices but pose 0 has {}; poses in one batch must share a vertex count",

@@ -9,11 +9,11 @@
 //! reports a confidence per vertex and the solver treats doubtful vertices apart.
 
 use crate::backend::BackendError;
-use crate::facing::{yaw_by_order, Facing, OrderYaw};
 use crate::transfer::{finite_in_network, Placement, TransferOptions};
 use glam::Vec3;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
+use npt_geom::facing::{yaw_by_order, Facing, OrderYaw};
 use std::num::NonZero;
 
 /// How a transfer finds where the identity's vertices are on the pose mesh.
@@ -339,8 +339,9 @@ fn nearest_blend<const D: usize>(queries: &[[f32; D]], points: &[[f32; D]]) -> O
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::facing::Facing;
-    use crate::transfer::{ScaleMode, UpAxis};
+    use crate::transfer::ScaleMode;
+    use npt_geom::facing::Facing;
+    use npt_mesh::UpAxis;
 
     #[test]
     fn modes_round_trip_through_text() {
@@ -409,7 +410,7 @@ mod tests {
             // The body turned so that it faces `f`: the facing found is `f`.
             let pose: Vec<Vec3> = identity
                 .iter()
-                .map(|&p| crate::facing::quarter_turns(p, 4 - f.turns()))
+                .map(|&p| npt_geom::facing::quarter_turns(p, 4 - f.turns()))
                 .collect();
             let found = pose_facing_by_order(&identity, &pose, &[], &opts);
             assert_eq!(found.facing, f, "{found:?}");

@@ -15,7 +15,7 @@ pub struct Conv {
 impl Conv {
     /// Seeded random weights, N(0, 1/fan_in), and small biases, N(0, 0.1): every layer's signal stays
     /// alive, so a broken backend cannot match by outputting ~0.
-    pub(crate) fn random(rng: &mut crate::resample::SplitMix64, inp: usize, out: usize) -> Self {
+    pub(crate) fn random(rng: &mut npt_mesh::random::SplitMix64, inp: usize, out: usize) -> Self {
         let scale = 1.0 / (inp as f64).sqrt();
         let weight = (0..inp * out)
             .map(|_| (rng.normal() * scale) as f32)
@@ -77,7 +77,7 @@ impl Network {
     /// A network with seeded random weights (N(0, 1/fan_in) weights, small biases): for tests,
     /// benchmarks and the clearly-labelled untrained sample model.
     pub fn random(config: ModelConfig, seed: u64) -> Self {
-        let mut rng = crate::resample::SplitMix64::new(seed);
+        let mut rng = npt_mesh::random::SplitMix64::new(seed);
         let result: Result<Self, std::convert::Infallible> =
             Self::build(config, |_, inp, out| Ok(Conv::random(&mut rng, inp, out)));
         match result {

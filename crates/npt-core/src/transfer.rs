@@ -3,61 +3,16 @@
 //! frame and units.
 
 use crate::backend::{Backend, BackendError};
-use crate::facing::{quarter_turns, Facing};
-use crate::mesh::Welded;
-use crate::normalize::bounds;
 use glam::Vec3;
+use npt_geom::facing::{quarter_turns, Facing};
+use npt_mesh::bounds::bounds;
+use npt_mesh::UpAxis;
+use npt_mesh::Welded;
 
 /// Height of the training bodies (metres), what `ScaleMode::Fit` scales to.
 pub const TRAINING_HEIGHT: f32 = 1.7;
 /// Heights `ScaleMode::Auto` accepts as metres; outside it the mesh is scaled to the training height.
 pub const PLAUSIBLE_HEIGHT: std::ops::RangeInclusive<f32> = 0.5..=3.0;
-
-/// Which axis points up in a mesh file. The network's frame is Z up (the Anny body model's), which
-/// is also how npt's OBJ samples are stored; glTF is Y up by specification.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum UpAxis {
-    Y,
-    #[default]
-    Z,
-}
-
-impl UpAxis {
-    /// The convention of a file type: Y for glTF (its specification), Z for everything else (OBJ:
-    /// npt's samples and kit exports, as Anny; Blender writes OBJ Y up, which users pass explicitly).
-    pub fn of_file(path: &std::path::Path) -> Self {
-        match crate::mesh::extension_of(path).as_str() {
-            "gltf" | "glb" => UpAxis::Y,
-            _ => UpAxis::Z,
-        }
-    }
-
-    /// Points of a mesh with this up axis, rearranged for writing to `output`: glTF files are Y up
-    /// whatever the mesh's axes; other formats keep them.
-    pub fn points_for_output(self, points: &mut [Vec3], output: &std::path::Path) {
-        if UpAxis::of_file(output) == UpAxis::Y && self == UpAxis::Z {
-            for p in points {
-                *p = UpAxis::Y.from_network(*p);
-            }
-        }
-    }
-
-    /// Rotates a point of a mesh with this up axis into the network's Z-up frame.
-    pub fn to_network(self, p: Vec3) -> Vec3 {
-        match self {
-            UpAxis::Z => p,
-            // +90 degrees about X: up (Y) becomes Z, the glTF front (+Z) becomes -Y.
-            UpAxis::Y => Vec3::new(p.x, -p.z, p.y),
-        }
-    }
-
-    pub fn from_network(self, p: Vec3) -> Vec3 {
-        match self {
-            UpAxis::Z => p,
-            UpAxis::Y => Vec3::new(p.x, p.z, -p.y),
-        }
-    }
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum ScaleMode {
@@ -258,11 +213,11 @@ pub(crate) fn finite_in_network(points: Vec<Vec3>, what: &str) -> Result<Vec<Vec
 /// recomputed so viewers and DCC tools shade it right away. Faces, UVs and materials are the
 /// identity's. The one place `npt transfer` and the viewer's export make a result mesh.
 pub fn output_mesh(
-    identity: &crate::mesh::Mesh,
+    identity: &npt_mesh::Mesh,
     mut positions: Vec<Vec3>,
     up: UpAxis,
     output: &std::path::Path,
-) -> crate::mesh::Mesh {
+) -> npt_mesh::Mesh {
     up.points_for_output(&mut positions, output);
     let mut m = identity.with_positions(positions);
     m.normals = Some(m.compute_normals());
@@ -272,7 +227,7 @@ pub fn output_mesh(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::normalize::bbox_center;
+    use npt_mesh::bounds::bbox_center;
 
     #[test]
     fn coordinates_near_the_float_limit_are_an_error_not_infinities() {

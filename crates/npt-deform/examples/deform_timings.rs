@@ -9,10 +9,10 @@ use std::time::Instant;
 
 use glam::{DVec3, Vec3};
 use npt_body::{Kit, PoseRef, PoseSet};
-use npt_core::metrics::unique_edges;
 use npt_deform::factor::{Method, SpdSystem};
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
+use npt_geom::metrics::unique_edges;
 
 /// The median of `runs` timings of `f`, in milliseconds.
 fn median_ms<T>(runs: usize, mut f: impl FnMut() -> T) -> f64 {

@@ -1,5 +1,5 @@
 //! Deformation Transfer on the body kit's benchmark: the first pairs of each set (8 unless told),
-//! PMD × 1e-4 (`npt_core::metrics::pmd`: both meshes centred on their bounding-box centres) and
+//! PMD × 1e-4 (`npt_geom::metrics::pmd`: both meshes centred on their bounding-box centres) and
 //! timings.
 //!
 //! `cargo run --release -p npt-deform --example dt_kit [kit] [pairs per set]`

@@ -14,9 +14,9 @@ use std::path::PathBuf;
 
 use glam::Vec3;
 use npt_body::{Kit, PoseRef, PoseSet};
-use npt_core::metrics::{edge_distortion, pmd};
-use npt_core::resample::SplitMix64;
 use npt_deform::rotation::{RotationOptions, RotationTransfer, MAX_RINGS};
+use npt_geom::metrics::{edge_distortion, pmd};
+use npt_mesh::random::SplitMix64;
 
 const SMOOTHING: [f64; 10] = [0.05, 0.1, 0.15, 0.3, 0.5, 1.0, 2.0, 5.0, 20.0, 100.0];
 

@@ -68,7 +68,7 @@ pub struct SpdSystem {
 impl SpdSystem {
     /// `L + diag(diagonal)` on `n` unknowns, `L` the graph Laplacian of `edges` (each edge's two
     /// ends get +1 on the diagonal and -1 off it). `edges` must be unique, each `[low, high]`
-    /// below `n` (as `npt_core::metrics::unique_edges` gives them).
+    /// below `n` (as `npt_geom::metrics::unique_edges` gives them).
     pub fn laplacian(
         n: usize,
         edges: &[[u32; 2]],

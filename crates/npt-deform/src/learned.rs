@@ -15,9 +15,10 @@ use crate::rotation::{RotationOptions, RotationTransfer};
 use glam::Vec3;
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{match_canonical, match_joint, pose_in_identity_frame, Matches};
-use npt_core::facing::Facing;
-use npt_core::transfer::{Placement, TransferOptions, UpAxis};
+use npt_core::transfer::{Placement, TransferOptions};
 use npt_core::BackendError;
+use npt_geom::facing::Facing;
+use npt_mesh::UpAxis;
 use rayon::prelude::*;
 
 /// Canonical distance (metres of the kit template) up to which a match is sure; confidence falls

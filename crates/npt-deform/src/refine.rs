@@ -122,8 +122,8 @@ impl Refiner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use npt_core::metrics::edge_distortion;
-    use npt_core::resample::SplitMix64;
+    use npt_geom::metrics::edge_distortion;
+    use npt_mesh::random::SplitMix64;
 
     /// A closed, bumpy tube: rings around Z, with a lump so that rotations are visible.
     fn tube(rings: u32, around: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {

@@ -3,8 +3,8 @@
 //! data term.
 
 use glam::{DQuat, DVec3, Vec3};
-use npt_core::mesh::Welded;
-use npt_core::metrics::unique_edges;
+use npt_geom::metrics::unique_edges;
+use npt_mesh::Welded;
 
 use crate::error::{DeformError, Input};
 use crate::factor::{Method, SpdSystem};

@@ -11,10 +11,10 @@
 mod kit;
 
 use glam::{DMat3, DQuat, DVec3, Vec3};
-use npt_core::mesh::Welded;
-use npt_core::metrics::{edge_distortion, unique_edges};
-use npt_core::resample::SplitMix64;
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
+use npt_geom::metrics::{edge_distortion, unique_edges};
+use npt_mesh::random::SplitMix64;
+use npt_mesh::Welded;
 
 /// How a rotation is fitted to a covariance, from the last alternation's rotation.
 type Fit = fn(&DMat3, DQuat) -> DQuat;

@@ -4,11 +4,11 @@
 mod kit;
 
 use glam::{Quat, Vec3};
-use npt_core::metrics::{edge_distortion, pmd};
-use npt_core::resample::SplitMix64;
 use npt_deform::error::Input;
 use npt_deform::rotation::{RotationOptions, RotationTransfer, MAX_RINGS};
 use npt_deform::DeformError;
+use npt_geom::metrics::{edge_distortion, pmd};
+use npt_mesh::random::SplitMix64;
 
 fn max_distance(a: &[Vec3], b: &[Vec3]) -> f32 {
     a.iter()

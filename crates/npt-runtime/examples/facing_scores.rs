@@ -3,9 +3,11 @@
 //!
 //!     cargo run --release -p npt-runtime --example facing_scores -- IDENTITY POSE [WEIGHTS]
 
-use npt_core::facing::{choose_facing, score_facings, FacingChoice};
-use npt_core::mesh::load_mesh;
-use npt_core::transfer::{TransferOptions, UpAxis};
+use npt_core::facing::{choose_facing, score_facings};
+use npt_core::transfer::TransferOptions;
+use npt_geom::facing::FacingChoice;
+use npt_mesh::load_mesh;
+use npt_mesh::UpAxis;
 use npt_runtime::{load_weights, open_backend, BackendKind};
 use std::path::PathBuf;
 

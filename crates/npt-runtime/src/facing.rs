@@ -3,9 +3,10 @@
 
 use glam::Vec3;
 use npt_core::correspondence::pose_facing_by_order;
-use npt_core::facing::{detect_facing, facing_from_shape, Facing, FacingChoice};
+use npt_core::facing::detect_facing;
 use npt_core::transfer::TransferOptions;
 use npt_core::{Backend, BackendError};
+use npt_geom::facing::{facing_from_shape, Facing, FacingChoice};
 
 /// The facings a route settled on, and why one stayed doubtful (for the report line).
 #[derive(Debug, Clone, PartialEq)]
@@ -32,7 +33,7 @@ pub fn by_shape(
     choice: FacingChoice,
     points: &[Vec3],
     triangles: &[[u32; 3]],
-    opts_up: npt_core::transfer::UpAxis,
+    opts_up: npt_mesh::UpAxis,
 ) -> FacingChoice {
     match choice {
         FacingChoice::Auto => facing_from_shape(points, triangles, opts_up)

@@ -26,14 +26,15 @@ use crate::weights::resolve_corr_weights;
 use glam::Vec3;
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
-use npt_core::facing::{Facing, FacingChoice};
-use npt_core::metrics::{edge_distortion, surface_fit};
-use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions, UpAxis};
+use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions};
 use npt_core::{Backend, BackendError};
 use npt_deform::learned::{LearnedError, LearnedTransfer, PoseMatch, DEFAULT_JOINT_WEIGHT};
 use npt_deform::refine::Refiner;
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
 use npt_deform::DeformError;
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_geom::metrics::{edge_distortion, surface_fit};
+use npt_mesh::UpAxis;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -435,7 +436,7 @@ impl Pipeline {
     }
 
     /// Resolves `auto` facings on a source's first frame: first from the meshes' own shape (a
-    /// standing body faces where its feet point, [`npt_core::facing::facing_from_shape`]), then, for a side the
+    /// standing body faces where its feet point, [`npt_geom::facing::facing_from_shape`]), then, for a side the
     /// shape leaves undecided, by the network's plausibility ([`npt_core::facing::detect_facing`]). The identity's is
     /// found once per pipeline. `pose_triangles` are the frame's (empty: no shape judgement).
     fn resolve_facing(

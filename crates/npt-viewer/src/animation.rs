@@ -4,8 +4,8 @@
 use crate::worker::Posed;
 use glam::Vec3;
 use npt_body::{Kit, PoseRef};
-use npt_core::mesh::{load_pose_sequence, SequenceOptions};
-use npt_core::transfer::UpAxis;
+use npt_mesh::UpAxis;
+use npt_mesh::{load_pose_sequence, SequenceOptions};
 use std::path::Path;
 use std::time::Duration;
 

@@ -5,7 +5,7 @@
 
 use glam::{Mat4, Vec3};
 
-pub use npt_core::transfer::UpAxis;
+pub use npt_mesh::UpAxis;
 
 /// What the camera needs of an up axis (the type is the transfer's, so display and network agree).
 pub trait UpAxisExt {

@@ -4,9 +4,9 @@
 //! disk, a large glTF or a modal dialog never stalls the UI.
 
 use crate::animation::Sequence;
-use npt_core::mesh::load_mesh;
-use npt_core::transfer::UpAxis;
-use npt_core::Mesh;
+use npt_mesh::load_mesh;
+use npt_mesh::Mesh;
+use npt_mesh::UpAxis;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{self, Receiver, Sender};
 
@@ -64,7 +64,7 @@ impl Input {
 #[derive(Debug, thiserror::Error)]
 pub enum InputError {
     #[error(transparent)]
-    Mesh(#[from] npt_core::MeshError),
+    Mesh(#[from] npt_mesh::MeshError),
 }
 
 /// Loads a mesh file, so a bad file becomes a message instead of a later panic: the OBJ and glTF
@@ -225,7 +225,7 @@ impl Loader {
 /// keep the identity's axes.
 pub fn export_mesh(mesh: &Mesh, up: UpAxis, path: &Path) -> Result<(), String> {
     let m = npt_core::transfer::output_mesh(mesh, mesh.positions.clone(), up, path);
-    npt_core::mesh::save_mesh(&m, path).map_err(|e| crate::worker::chain(&e))
+    npt_mesh::save_mesh(&m, path).map_err(|e| crate::worker::chain(&e))
 }
 
 #[cfg(test)]

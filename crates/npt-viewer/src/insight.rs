@@ -1,6 +1,6 @@
 //! Colours for the paper's experiments, live: vertex-index colours (Fig. 8) and the error heat
 //! map. The shuffles, pose noise and per-vertex error themselves are npt-core's
-//! (`npt_core::perturb`, `npt_core::metrics::vertex_errors`), shared with `npt eval`.
+//! (`npt_geom::perturb`, `npt_geom::metrics::vertex_errors`), shared with `npt eval`.
 
 /// Rainbow by vertex index (the paper's Fig. 8): neighbouring indices get neighbouring hues.
 pub fn index_colors(n: usize) -> Vec<[f32; 3]> {

@@ -80,7 +80,7 @@ impl Samples {
                 Self::pose_label(body.pose)
             ),
             kit: Some(body),
-            up: npt_core::transfer::UpAxis::Z,
+            up: npt_mesh::UpAxis::Z,
         })
     }
 

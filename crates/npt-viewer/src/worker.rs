@@ -11,9 +11,10 @@
 
 use glam::Vec3;
 use npt_core::correspondence::Correspondence;
-use npt_core::facing::{Facing, FacingChoice};
-use npt_core::transfer::{TransferOptions, UpAxis};
+use npt_core::transfer::TransferOptions;
 use npt_deform::refine::DEFAULT_SMOOTHING;
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_mesh::UpAxis;
 use npt_runtime::{
     load_weights, open_backend, BackendKind, Engines, Pipeline, PipelineError, Route, Settings,
     Transferred,

@@ -341,7 +341,7 @@ fn dropped_files_load_by_viewport_and_bad_files_show_an_error() {
     );
     drop_file(&mut h, 1, sample.into());
     let app = h.state();
-    let expected = npt_core::mesh::load_mesh(std::path::Path::new(sample)).expect("sample loads");
+    let expected = npt_mesh::load_mesh(std::path::Path::new(sample)).expect("sample loads");
     let identity = app.network_identity().expect("identity");
     assert_eq!(
         identity.positions, expected.positions,
@@ -398,7 +398,7 @@ fn pose_noise_perturbs_the_pose_by_the_chosen_sigma_and_reruns_the_transfer() {
     settle(&mut h);
     let app = h.state();
     let noisy = &app.network_pose().expect("pose").positions;
-    let (lo, hi) = npt_core::normalize::bounds(&clean);
+    let (lo, hi) = npt_mesh::bounds::bounds(&clean);
     let sigma = (hi - lo).length() * 0.02;
     let rms = (noisy
         .iter()
@@ -426,7 +426,7 @@ fn pose_noise_perturbs_the_pose_by_the_chosen_sigma_and_reruns_the_transfer() {
 
 #[test]
 fn auto_facing_is_found_once_and_a_forced_wrong_one_reads_as_implausible() {
-    use npt_core::facing::{Facing, FacingChoice};
+    use npt_geom::facing::{Facing, FacingChoice};
     use npt_viewer::app::{Level, IDENTITY};
     // The network's facing search (by vertex order the pose is lined up with the identity
     // whichever way the identity is said to face).

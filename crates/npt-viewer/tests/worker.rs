@@ -2,8 +2,8 @@
 
 use glam::Vec3;
 use npt_core::correspondence::Correspondence;
-use npt_core::facing::{Facing, FacingChoice};
-use npt_core::Mesh;
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_mesh::Mesh;
 use npt_runtime::{BackendKind, Route};
 use npt_viewer::worker::{Job, JobSettings, Reply, Request, Worker};
 use npt_viewer::WorkerConfig;
@@ -18,7 +18,7 @@ fn sample(name: &str) -> Mesh {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../assets/samples")
         .join(name);
-    npt_core::mesh::load_mesh(&path).expect("shipped sample loads")
+    npt_mesh::load_mesh(&path).expect("shipped sample loads")
 }
 
 fn worker(config: WorkerConfig) -> Worker {

@@ -4,11 +4,9 @@ use super::shard::{self, Shard, ShardArg};
 use crate::convert::{Converter, JobArgs, Layout, Route};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use npt_core::facing::Facing;
-use npt_core::mesh::claim::{claim, Claim, ClaimError};
-use npt_core::mesh::{
-    extension_of, load_pose_sequence, write_atomic, PoseSequence, SequenceOptions,
-};
+use npt_geom::facing::Facing;
+use npt_mesh::claim::{claim, Claim, ClaimError};
+use npt_mesh::{extension_of, load_pose_sequence, write_atomic, PoseSequence, SequenceOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 

@@ -38,7 +38,7 @@ pub fn run(a: Args) -> Result<()> {
         "slim" => ModelConfig::slim(a.variant),
         other => bail!("unknown config {other:?} (expected paper or slim)"),
     };
-    if a.vertices < npt_core::mesh::MIN_VERTICES || a.batch == 0 || a.repeats == 0 {
+    if a.vertices < npt_mesh::MIN_VERTICES || a.batch == 0 || a.repeats == 0 {
         bail!("--vertices, --batch and --repeats must be positive");
     }
     let net = Network::random(config, 1);

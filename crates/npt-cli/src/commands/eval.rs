@@ -6,17 +6,17 @@ use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use npt_body::{BenchmarkPair, BenchmarkSet, Kit, PairMeshes, Score, SetScores};
 use npt_core::correspondence::pose_in_identity_frame;
-use npt_core::facing::{Facing, FacingChoice};
-use npt_core::mesh::density::{plane_subset, subdivide};
-use npt_core::mesh::save_mesh;
-use npt_core::perturb::{
-    add_noise, normal_field, permute_points, permute_triangles, unpermute_points,
-};
-use npt_core::resample::SplitMix64;
 use npt_core::transfer::{transfer_with, TransferOptions};
 use npt_deform::learned::LearnedTransfer;
 use npt_deform::refine::{Refiner, DEFAULT_SMOOTHING};
 use npt_deform::rotation::{RotationOptions, RotationTransfer};
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_geom::perturb::{
+    add_noise, normal_field, permute_points, permute_triangles, unpermute_points,
+};
+use npt_mesh::density::{plane_subset, subdivide};
+use npt_mesh::random::SplitMix64;
+use npt_mesh::save_mesh;
 use npt_runtime::facing::{network_facings, order_facings, Facings};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -509,7 +509,7 @@ fn learned_rows(
 }
 
 /// What the choice figures of a pair read: the pose in its shuffled order, and both meshes' canonical
-/// coordinates ([`npt_core::metrics::semantic_fit`]).
+/// coordinates ([`npt_geom::metrics::semantic_fit`]).
 struct Semantic {
     identity_canonical: Vec<Vec3>,
     /// The pose mesh in the order the coordinates are in (shuffled).
@@ -529,7 +529,7 @@ fn choose(
     candidates: [&[Vec3]; 3],
     per_pair: bool,
 ) -> Result<()> {
-    use npt_core::metrics::{edge_distortion, pmd, semantic_fit, surface_fit};
+    use npt_geom::metrics::{edge_distortion, pmd, semantic_fit, surface_fit};
     let gt = &m.ground_truth.positions;
     let identity = &m.identity.positions;
     // The surface fit reads no vertex order: the shuffled pose serves both figures.

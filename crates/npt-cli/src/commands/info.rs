@@ -117,7 +117,7 @@ fn uses(json: bool) -> Result<()> {
 
 fn file_info(a: &File) -> Result<()> {
     if matches!(
-        npt_core::mesh::extension_of(&a.weights).as_str(),
+        npt_mesh::extension_of(&a.weights).as_str(),
         "obj" | "gltf" | "glb"
     ) {
         return mesh_info(a);
@@ -181,18 +181,18 @@ fn file_info(a: &File) -> Result<()> {
 
 fn mesh_info(a: &File) -> Result<()> {
     let path = &a.weights;
-    let ext = npt_core::mesh::extension_of(path);
+    let ext = npt_mesh::extension_of(path);
     let (meshes, animations) = if ext == "obj" {
         (Vec::new(), Vec::new())
     } else {
-        let meshes = npt_core::mesh::gltf::list_meshes(path)
+        let meshes = npt_mesh::gltf::list_meshes(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
-        let anims = npt_core::mesh::gltf::list_animations(path)
+        let anims = npt_mesh::gltf::list_animations(path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         (meshes, anims)
     };
-    let mesh = npt_core::mesh::load_mesh(path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    let mesh =
+        npt_mesh::load_mesh(path).with_context(|| format!("cannot read {}", path.display()))?;
     let (lo, hi) = mesh.bounds();
     let materials: Vec<String> = mesh
         .surface

@@ -2,8 +2,8 @@
 
 use anyhow::{bail, Context, Result};
 use npt_body::{Keyframe, Kit, PoseRef, PoseSet};
-use npt_core::mesh::{extension_of, save_mesh, write_atomic};
-use npt_core::transfer::UpAxis;
+use npt_mesh::UpAxis;
+use npt_mesh::{extension_of, save_mesh, write_atomic};
 use std::path::PathBuf;
 
 /// Inspect the Anny body kit or export one of its bodies in one of its poses.

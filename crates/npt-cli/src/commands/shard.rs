@@ -6,7 +6,7 @@
 
 use super::batch::{ItemReport, Unlisted};
 use anyhow::{bail, Context, Result};
-use npt_core::mesh::write_atomic;
+use npt_mesh::write_atomic;
 use std::path::{Path, PathBuf};
 
 /// Shard `index` of `count` (0 <= index < count).

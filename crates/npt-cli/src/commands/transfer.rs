@@ -3,7 +3,7 @@
 use crate::convert::{Converter, JobArgs, Layout};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use npt_core::mesh::load_pose_sequence;
+use npt_mesh::load_pose_sequence;
 use std::path::PathBuf;
 use std::time::Instant;
 

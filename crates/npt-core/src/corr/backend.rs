@@ -15,14 +15,13 @@ pub trait CorrBackend {
 }
 
 /// Checks inputs the same way for every engine: at least one mesh, and each one a point set the
-/// network can see ([`crate::mesh::validate_points`]: enough vertices, all finite).
+/// network can see ([`npt_mesh::validate_points`]: enough vertices, all finite).
 pub fn check_meshes(meshes: &[&[Vec3]]) -> Result<(), BackendError> {
     if meshes.is_empty() {
         return Err(BackendError::Input("no meshes given".into()));
     }
     for (k, m) in meshes.iter().enumerate() {
-        crate::mesh::validate_points(m)
-            .map_err(|e| BackendError::Input(format!("mesh {k}: {e}")))?;
+        npt_mesh::validate_points(m).map_err(|e| BackendError::Input(format!("mesh {k}: {e}")))?;
     }
     Ok(())
 }

@@ -17,7 +17,7 @@ pub struct CorrNetwork {
 impl CorrNetwork {
     /// A network with seeded random weights (as [`crate::Network::random`]): for tests and benchmarks.
     pub fn random(config: CorrConfig, seed: u64) -> Self {
-        let mut rng = crate::resample::SplitMix64::new(seed);
+        let mut rng = npt_mesh::random::SplitMix64::new(seed);
         let result: Result<Self, std::convert::Infallible> =
             Self::build(config, |_, inp, out| Ok(Conv::random(&mut rng, inp, out)));
         match result {

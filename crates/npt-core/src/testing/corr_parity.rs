@@ -5,8 +5,8 @@
 use super::{max_abs_err, max_rel_err};
 use crate::corr::{canonical_one, CorrArchitecture, CorrBackend, CorrConfig, CorrNetwork};
 use crate::resample::body_cloud as cloud;
-use crate::resample::SplitMix64;
 use glam::Vec3;
+use npt_mesh::random::SplitMix64;
 
 /// Builds an engine for a network.
 pub type MakeCorr<'a> = dyn FnMut(&CorrNetwork) -> Box<dyn CorrBackend> + 'a;

@@ -5,9 +5,10 @@
 use super::{max_abs_err, max_rel_err};
 use crate::reference::forward_one;
 use crate::resample::body_cloud as cloud;
-use crate::resample::{SplitMix64, DEFAULT_SEED};
+use crate::resample::DEFAULT_SEED;
 use crate::{Backend, ModelConfig, Network, Variant};
 use glam::Vec3;
+use npt_mesh::random::SplitMix64;
 
 /// Builds a backend for a network with a given resampling seed.
 pub type Make<'a> = dyn FnMut(&Network, u64) -> Box<dyn Backend> + 'a;

@@ -150,7 +150,7 @@ mod tests {
     use crate::engine::{read_buffer, submit_dispatches};
     use crate::upload::conv;
     use npt_core::network::Conv;
-    use npt_core::resample::SplitMix64;
+    use npt_mesh::random::SplitMix64;
 
     /// `pooled_bias.wgsl` against the same fold in f64 on the CPU, at sizes that fill no workgroup
     /// evenly: 3 meshes, a 67-channel code into 70 channels (210 threads in 64-wide groups).

@@ -6,10 +6,10 @@ use crate::camera::UpAxis;
 use crate::samples::KitSelection;
 use crate::worker::{JobSettings, Posed, Request};
 use glam::Vec3;
-use npt_core::facing::FacingChoice;
-use npt_core::perturb::{add_noise, normal_field, permute_mesh, permute_points, unpermute_points};
-use npt_core::resample::SplitMix64;
-use npt_core::Mesh;
+use npt_geom::facing::FacingChoice;
+use npt_geom::perturb::{add_noise, normal_field, permute_mesh, permute_points, unpermute_points};
+use npt_mesh::random::SplitMix64;
+use npt_mesh::Mesh;
 use std::sync::Arc;
 
 /// The inputs as the network sees them: after shuffles and noise.

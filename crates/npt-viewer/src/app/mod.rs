@@ -25,9 +25,9 @@ use crate::samples::Samples;
 use crate::screenshot::Screenshots;
 use crate::worker::{Placement, Worker};
 use derive::Derived;
-use npt_core::facing::Facing;
-use npt_core::resample::SplitMix64;
-use npt_core::Mesh;
+use npt_geom::facing::Facing;
+use npt_mesh::random::SplitMix64;
+use npt_mesh::Mesh;
 use std::time::{Duration, Instant};
 use view::View;
 

@@ -4,7 +4,7 @@
 use crate::camera::UpAxis;
 use crate::worker::WorkerConfig;
 use npt_core::correspondence::Correspondence;
-use npt_core::facing::FacingChoice;
+use npt_geom::facing::FacingChoice;
 use std::path::PathBuf;
 
 #[derive(Debug, thiserror::Error)]

@@ -6,7 +6,7 @@ use crate::animation::{Animation, Sequence};
 use crate::inputs::{Input, Loaded, Slot};
 use crate::samples::KitSelection;
 use crate::worker::Job;
-use npt_core::Mesh;
+use npt_mesh::Mesh;
 use std::time::Duration;
 
 impl ViewerApp {

@@ -1,7 +1,7 @@
 //! What the app reports to panels and tests: backend status, message levels, the last result
 //! and the last frame's layout.
 
-use npt_core::Mesh;
+use npt_mesh::Mesh;
 use npt_runtime::Route;
 use std::time::Duration;
 

@@ -6,7 +6,7 @@ use crate::insight;
 use crate::worker::{Job, Placement, Posed, Reply};
 use glam::Vec3;
 use npt_core::correspondence::Correspondence;
-use npt_core::Mesh;
+use npt_mesh::Mesh;
 use npt_runtime::Route;
 use std::sync::Arc;
 use std::time::Duration;
@@ -103,12 +103,12 @@ impl ViewerApp {
         }
         let mesh = identity.with_positions(positions);
         let gt = self.derived.ground_truth.as_deref();
-        let errors = gt.and_then(|g| npt_core::metrics::vertex_errors(&mesh.positions, g));
-        let pmd = gt.and_then(|g| npt_core::metrics::pmd(&mesh.positions, g));
+        let errors = gt.and_then(|g| npt_geom::metrics::vertex_errors(&mesh.positions, g));
+        let pmd = gt.and_then(|g| npt_geom::metrics::pmd(&mesh.positions, g));
         let mean_distance =
-            gt.and_then(|g| npt_core::metrics::mean_vertex_distance(&mesh.positions, g));
+            gt.and_then(|g| npt_geom::metrics::mean_vertex_distance(&mesh.positions, g));
         let error_scale = errors.as_deref().map_or(0.0, insight::error_scale);
-        let shown_edge_distortion = npt_core::metrics::edge_distortion(
+        let shown_edge_distortion = npt_geom::metrics::edge_distortion(
             &identity.triangles,
             &mesh.positions,
             &identity.positions,
@@ -239,7 +239,7 @@ impl ViewerApp {
             return;
         };
         let auto =
-            |c: npt_core::facing::FacingChoice| if c.known().is_some() { "" } else { " (auto)" };
+            |c: npt_geom::facing::FacingChoice| if c.known().is_some() { "" } else { " (auto)" };
         let line = format!(
             "facing: identity {identity}{} · pose {pose}{}",
             auto(self.settings.identity_facing),
@@ -263,7 +263,7 @@ impl ViewerApp {
         let identity = self.identity.as_ref()?;
         let positions = match &self.derived.identity_perm {
             Some(p) if p.len() == r.mesh.positions.len() => {
-                npt_core::perturb::unpermute_points(&r.mesh.positions, p)
+                npt_geom::perturb::unpermute_points(&r.mesh.positions, p)
             }
             _ => r.mesh.positions.clone(),
         };

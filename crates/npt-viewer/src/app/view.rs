@@ -5,7 +5,7 @@ use super::{ViewerApp, IDENTITY, POSE, RESULT};
 use crate::camera::{OrbitCamera, UpAxisExt};
 use crate::insight;
 use crate::render::DrawMesh;
-use npt_core::Mesh;
+use npt_mesh::Mesh;
 use std::sync::Arc;
 
 #[derive(Default)]

@@ -6,7 +6,7 @@ use crate::inputs::{KitBody, Slot};
 use crate::samples::Samples;
 use npt_body::{PoseRef, PoseSet};
 use npt_core::correspondence::Correspondence;
-use npt_core::facing::{Facing, FacingChoice};
+use npt_geom::facing::{Facing, FacingChoice};
 use npt_runtime::Route;
 use std::path::PathBuf;
 

@@ -21,7 +21,7 @@ pub fn show(app: &ViewerApp, ui: &mut egui::Ui) {
             ui.label(format!("transfer {:.0} ms", r.elapsed.as_secs_f64() * 1e3));
             ui.separator();
         }
-        let count = |m: Option<&npt_core::Mesh>| {
+        let count = |m: Option<&npt_mesh::Mesh>| {
             m.map_or("-".to_string(), |m| m.vertex_count().to_string())
         };
         ui.label(format!(

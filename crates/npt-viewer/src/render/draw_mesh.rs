@@ -3,7 +3,8 @@
 use crate::camera::{UpAxis, UpAxisExt};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use npt_core::{metrics::unique_edges, Mesh};
+use npt_geom::metrics::unique_edges;
+use npt_mesh::Mesh;
 use std::sync::atomic::{AtomicU64, Ordering};
 
 #[repr(C)]

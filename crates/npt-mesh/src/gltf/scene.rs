@@ -1,7 +1,7 @@
 //! The node tree of one scene: parents, local transforms, world matrices.
 
 use super::Source;
-use crate::mesh::MeshError;
+use crate::MeshError;
 use glam::{Mat4, Quat, Vec3};
 
 /// A node's local transform as translation, rotation, scale (what animations drive).

@@ -1,7 +1,7 @@
 //! Pose sources with many frames: an animated glTF sampled at a frame rate, or one mesh.
 
 use super::{extension_of, gltf, load_mesh, MeshError};
-use crate::transfer::UpAxis;
+use crate::UpAxis;
 use glam::Vec3;
 use std::path::Path;
 

@@ -8,8 +8,8 @@
 //! morph targets as normalized int8; how an animation's frames become targets is `morph.rs`'s.
 
 use super::morph::FrameTargets;
-use crate::mesh::material::{Material, MaterialGroup};
-use crate::mesh::Mesh;
+use crate::material::{Material, MaterialGroup};
+use crate::Mesh;
 use base64::Engine as _;
 use glam::Vec3;
 use serde_json::{json, Value};

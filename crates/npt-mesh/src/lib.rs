@@ -1,10 +1,22 @@
-//! Triangle meshes: the in-memory type and its file formats.
+//! npt-mesh: triangle meshes and everything about their files, with no network in sight.
+//!
+//! - [`Mesh`] and its checks ([`validate_points`]), welding of seams ([`Welded`]);
+//! - OBJ ([`load_obj`], [`save_obj`]) and glTF ([`gltf`]: read, write, morph-target and
+//!   `KHR_mesh_quantization` animations, skinned animated sources, materials and images);
+//! - pose sources as frame sequences ([`load_pose_sequence`]), a file's up axis ([`UpAxis`]);
+//! - density changes for tests and benchmarks ([`density`]), bounding boxes ([`bounds`]), a
+//!   seedable generator ([`random`]);
+//! - safe writing: [`write_atomic`], output claims ([`claim`]), leftovers of killed runs
+//!   ([`temporaries`]).
 
+mod axis;
+pub mod bounds;
 pub mod claim;
 pub mod density;
 pub mod gltf;
 pub mod material;
 mod obj;
+pub mod random;
 mod sequence;
 pub mod temporaries;
 mod validate;
@@ -13,6 +25,7 @@ mod weld;
 use glam::{Vec2, Vec3};
 use std::path::{Path, PathBuf};
 
+pub use axis::UpAxis;
 pub use gltf::{load_gltf, Compression};
 pub use material::{Image, Material, MaterialGroup, Surface};
 pub use obj::{load_obj, parse_obj, save_obj, to_obj_string};
@@ -144,7 +157,7 @@ impl Mesh {
 
     /// Axis-aligned bounding box (min, max). Empty meshes give (0, 0).
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        crate::normalize::bounds(&self.positions)
+        crate::bounds::bounds(&self.positions)
     }
 }
 

@@ -4,7 +4,7 @@
 //! and from `npt --compress quantize`).
 
 use super::Source;
-use crate::mesh::MeshError;
+use crate::MeshError;
 use glam::Vec3;
 use gltf::accessor::{DataType, Dimensions};
 use gltf::Semantic;

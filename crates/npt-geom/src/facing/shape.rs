@@ -10,8 +10,8 @@
 //! were judged wrongly with confidence.
 
 use super::{quarter_turns, Facing};
-use crate::transfer::UpAxis;
 use glam::Vec3;
+use npt_mesh::UpAxis;
 
 /// Height bands (fractions of the body's height from its lowest point): the feet, then three
 /// stacked leg bands whose centres must lie on one vertical line for the body to count as standing.

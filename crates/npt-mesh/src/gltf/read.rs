@@ -4,8 +4,8 @@
 use super::accessors::read_vec3;
 use super::scene::SceneGraph;
 use super::{images, Source};
-use crate::mesh::material::{Material, Surface};
-use crate::mesh::{Mesh, MeshError};
+use crate::material::{Material, Surface};
+use crate::{Mesh, MeshError};
 use glam::{Mat4, Vec2, Vec3};
 use gltf::mesh::Mode;
 use std::path::Path;

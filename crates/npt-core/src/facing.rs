@@ -3,100 +3,14 @@
 //! The network only ever saw bodies facing its front (-Y, Z up: Anny's frame), turned by at most
 //! 15 degrees; a body that faces sideways comes out torn. Files from other tools face any of the four
 //! horizontal directions, so each mesh is turned by quarter turns about the up axis into the
-//! network's front before the network runs, and the result is turned back.
-
-mod order;
-mod shape;
-
-pub use order::{yaw_by_order, yaw_by_order_with, OrderYaw, ORDER_MARGIN, QUARTER_TOLERANCE_DEG};
-pub use shape::{facing_from_shape, ShapeFacing};
+//! network's front before the network runs, and the result is turned back. Here: the search by the
+//! network's plausibility, for what the geometry (`npt_geom::facing`) leaves open.
 
 use crate::backend::{Backend, BackendError};
-use crate::metrics::edge_distortion;
 use crate::transfer::{finite_in_network, Placement, TransferOptions};
 use glam::Vec3;
-
-/// The direction a body faces, named in glTF's axes (Y up, +Z is glTF's front). A Z-up file uses the
-/// names of its axes once mapped to Y up (the same map the up axis applies), so Anny's and the kit's
-/// front (-Y with Z up) is `PlusZ` too: the default everywhere.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
-pub enum Facing {
-    #[default]
-    PlusZ,
-    MinusZ,
-    PlusX,
-    MinusX,
-}
-
-impl Facing {
-    pub const ALL: [Facing; 4] = [Facing::PlusZ, Facing::PlusX, Facing::MinusZ, Facing::MinusX];
-
-    /// Counter-clockwise quarter turns about the network's up axis (seen from above) that bring a
-    /// body facing this way to the network's front.
-    pub fn turns(self) -> u8 {
-        match self {
-            Facing::PlusZ => 0,
-            Facing::MinusX => 1,
-            Facing::MinusZ => 2,
-            Facing::PlusX => 3,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Facing::PlusZ => "+z",
-            Facing::MinusZ => "-z",
-            Facing::PlusX => "+x",
-            Facing::MinusX => "-x",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|f| f.name() == s)
-    }
-}
-
-impl std::fmt::Display for Facing {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-/// `p` turned by `turns` counter-clockwise quarter turns about Z. Exact in floating point (only
-/// swaps and sign changes), so a turned mesh turned back is bit-identical.
-pub fn quarter_turns(p: Vec3, turns: u8) -> Vec3 {
-    match turns % 4 {
-        0 => p,
-        1 => Vec3::new(-p.y, p.x, p.z),
-        2 => Vec3::new(-p.x, -p.y, p.z),
-        _ => Vec3::new(p.y, -p.x, p.z),
-    }
-}
-
-/// Whether a side's facing is known or to be found.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum FacingChoice {
-    /// Find it: see [`detect_facing`].
-    #[default]
-    Auto,
-    Fixed(Facing),
-}
-
-impl FacingChoice {
-    /// The facing when it is given.
-    pub fn known(self) -> Option<Facing> {
-        match self {
-            FacingChoice::Fixed(f) => Some(f),
-            FacingChoice::Auto => None,
-        }
-    }
-
-    /// The facing when given, else the files' convention (`+z`): what a side keeps unless
-    /// detection finds a clearly better turn.
-    pub fn or_convention(self) -> Facing {
-        self.known().unwrap_or_default()
-    }
-}
+use npt_geom::facing::{Facing, FacingChoice};
+use npt_geom::metrics::edge_distortion;
 
 /// What [`detect_facing`] chose, with the figures it chose by (one scored candidate pair).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -318,8 +232,8 @@ pub fn self_transfer_error(
     let Some(out) = out.first() else {
         return Ok(f64::INFINITY);
     };
-    let (lo, hi) = crate::normalize::bounds(points);
-    let (olo, ohi) = crate::normalize::bounds(out);
+    let (lo, hi) = npt_mesh::bounds::bounds(points);
+    let (olo, ohi) = npt_mesh::bounds::bounds(out);
     let shift = (olo + ohi) * 0.5 - (lo + hi) * 0.5;
     let height = f64::from((hi - lo).z).max(1e-6);
     let sum: f64 = out
@@ -395,7 +309,7 @@ fn finite_or_inf(x: Option<f64>) -> f64 {
 /// Symmetric mean nearest-point distance between the result and the pose mesh, over the pose's
 /// height: how far the result is from standing in the pose's pose (bodies differ, so never 0).
 fn relative_surface_distance(result: &[Vec3], pose: &[Vec3]) -> f64 {
-    let (lo, hi) = crate::normalize::bounds(pose);
+    let (lo, hi) = npt_mesh::bounds::bounds(pose);
     let height = f64::from((hi - lo).z).max(1e-6);
     chamfer(result, pose) / height
 }
@@ -448,25 +362,7 @@ fn face_sample(points: &[Vec3], triangles: &[[u32; 3]], max: usize) -> (Vec<Vec3
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn quarter_turns_bring_each_facing_to_the_network_front() {
-        // The network's front is -Y; a body facing `f` has its front along these network axes
-        // (glTF names, mapped from Y up: +Z -> -Y, +X -> +X).
-        let front_of = |f: Facing| match f {
-            Facing::PlusZ => Vec3::NEG_Y,
-            Facing::MinusZ => Vec3::Y,
-            Facing::PlusX => Vec3::X,
-            Facing::MinusX => Vec3::NEG_X,
-        };
-        for f in Facing::ALL {
-            assert_eq!(quarter_turns(front_of(f), f.turns()), Vec3::NEG_Y, "{f}");
-            let p = Vec3::new(0.3, -1.7, 0.9);
-            assert_eq!(quarter_turns(quarter_turns(p, f.turns()), 4 - f.turns()), p);
-            assert_eq!(Facing::parse(f.name()), Some(f));
-        }
-        assert_eq!(Facing::parse("+y"), None);
-    }
+    use npt_geom::facing::quarter_turns;
 
     /// A tube standing on Z with a nose on its front (-Y) and 3 extra ridges so no turn looks alike.
     fn body(width: f32) -> (Vec<Vec3>, Vec<[u32; 3]>) {

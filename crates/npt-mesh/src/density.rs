@@ -3,7 +3,7 @@
 //! and the tests build their inputs here.
 
 use super::Mesh;
-use crate::resample::SplitMix64;
+use crate::random::SplitMix64;
 use glam::Vec3;
 use std::collections::HashMap;
 

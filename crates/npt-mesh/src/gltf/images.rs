@@ -1,7 +1,7 @@
 //! Encoded image bytes of a glTF image, wherever the file keeps them (buffer view, data URI, file).
 
 use super::Source;
-use crate::mesh::material::Image;
+use crate::material::Image;
 use base64::Engine as _;
 
 /// The image's encoded bytes and MIME type; `None` when they cannot be found (the texture is then

@@ -1,7 +1,7 @@
 //! Error metrics exactly as the reference evaluates them.
 
-use crate::normalize::centered;
 use glam::Vec3;
+use npt_mesh::bounds::centered;
 
 /// `pred - gt` per vertex after centring both on their bounding-box centres (the alignment PMD
 /// uses). `None` when the vertex counts differ or are zero.

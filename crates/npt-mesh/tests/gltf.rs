@@ -1,18 +1,15 @@
 //! glTF and OBJ beyond static positions: materials, welding, animation sampling, and bad files.
 
 use glam::{Quat, Vec3};
-use npt_core::mesh::gltf::{load_gltf_sequence, GltfBuilder};
-use npt_core::mesh::{load_mesh, save_mesh, Material, Mesh, SequenceOptions, Surface};
-use npt_core::reference::CpuReference;
-use npt_core::transfer::{transfer_with, TransferOptions};
-use npt_core::{ModelConfig, Network, Variant};
+use npt_mesh::gltf::{load_gltf_sequence, GltfBuilder};
+use npt_mesh::{load_mesh, save_mesh, Material, Mesh, SequenceOptions, Surface};
 use serde_json::json;
 use std::path::Path;
 
 /// A fresh directory for one test, removed when the returned guard drops.
 fn tmpdir() -> tempfile::TempDir {
     tempfile::Builder::new()
-        .prefix("npt-core-gltf-")
+        .prefix("npt-mesh-gltf-")
         .tempdir()
         .unwrap()
 }
@@ -42,7 +39,7 @@ pub fn dressed() -> Mesh {
         base_color_factor: [0.9, 0.7, 0.6, 1.0],
         roughness_factor: 0.6,
         metallic_factor: 0.0,
-        base_color_texture: Some(npt_core::mesh::Image {
+        base_color_texture: Some(npt_mesh::Image {
             bytes: PNG.to_vec(),
             mime_type: "image/png".into(),
         }),
@@ -99,75 +96,6 @@ fn obj_material_runs_and_library_are_kept() {
     assert_eq!(text.matches("usemtl skin").count(), 2);
     let again = load_mesh(&out).unwrap();
     assert_eq!(again.surface.groups, m.surface.groups);
-}
-
-fn small_net() -> Network {
-    let cfg = ModelConfig {
-        variant: Variant::MaxPool,
-        encoder_widths: [8, 16, 32],
-        decoder_widths: [35, 16, 8],
-    };
-    Network::random(cfg, 9)
-}
-
-#[test]
-fn welding_gives_duplicates_one_result_and_matches_the_unsplit_mesh() {
-    let mut rng = npt_core::resample::SplitMix64::new(5);
-    let base: Vec<Vec3> = (0..40)
-        .map(|_| {
-            Vec3::new(
-                rng.uniform() as f32,
-                rng.uniform() as f32,
-                rng.uniform() as f32 * 1.7,
-            )
-        })
-        .collect();
-    // The same points with every fourth one repeated at the end, as a glTF UV seam would do.
-    let mut split = base.clone();
-    split.extend(base.iter().step_by(4));
-    let mut be = CpuReference::new(small_net());
-    let pose = base.iter().map(|p| *p * 1.1).collect::<Vec<_>>();
-    let opts = TransferOptions::default();
-    let plain = transfer_with(&mut be, &base, &[&pose], &opts)
-        .unwrap()
-        .remove(0);
-    let welded = transfer_with(&mut be, &split, &[&pose], &opts)
-        .unwrap()
-        .remove(0);
-    assert_eq!(welded.len(), split.len());
-    for (k, i) in (0..base.len()).step_by(4).enumerate() {
-        assert_eq!(
-            welded[base.len() + k],
-            welded[i],
-            "a copy gets its original's result"
-        );
-    }
-    let err = plain
-        .iter()
-        .zip(&welded)
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0f32, f32::max);
-    assert!(err < 1e-5, "welded seams change nothing ({err})");
-    let unwelded = transfer_with(
-        &mut be,
-        &split,
-        &[&pose],
-        &TransferOptions {
-            weld: false,
-            ..opts
-        },
-    )
-    .unwrap()
-    .remove(0);
-    let diff = plain
-        .iter()
-        .zip(&unwelded)
-        .map(|(a, b)| (*a - *b).length())
-        .fold(0.0f32, f32::max);
-    assert!(
-        diff > 1e-6,
-        "without welding the duplicates shift the statistics ({diff})"
-    );
 }
 
 /// One triangle under node 1, which is animated (translation LINEAR, rotation STEP, scale
@@ -366,7 +294,7 @@ fn sample_body() -> (Mesh, Vec3, Vec3) {
 
 #[test]
 fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
-    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, to_gltf_bytes, Compression};
+    use npt_mesh::gltf::{sequence_to_gltf_bytes, to_gltf_bytes, Compression};
     let (base, lo, hi) = sample_body();
     let centre = (lo + hi) * 0.5;
     // Frame 0: a small sway (normal deltas fit int8); frame 1: the body turned round (normals
@@ -475,7 +403,7 @@ fn quantized_glb_reads_back_within_its_step_and_keeps_turned_normals_exact() {
 /// a third of a full frame's bytes and a full frame's precision; jerky motion keeps full frames.
 #[test]
 fn smooth_animation_stores_in_between_frames_compactly_at_full_precision() {
-    use npt_core::mesh::gltf::{sequence_to_gltf_bytes, Compression};
+    use npt_mesh::gltf::{sequence_to_gltf_bytes, Compression};
     let (base, lo, hi) = sample_body();
     let centre = (lo + hi) * 0.5;
     // 33 frames at 32 fps (key times exact in binary): a twist about the body's (Z) axis that

@@ -1,10 +1,10 @@
 //! Vertex-order shuffles and pose noise: the evaluation protocol's independent shuffles of both
 //! meshes, and the paper's noise experiment (Fig. 12). Shared by `npt eval` and the viewer.
 
-use crate::mesh::Mesh;
-use crate::normalize::bbox_diagonal;
-use crate::resample::SplitMix64;
 use glam::Vec3;
+use npt_mesh::bounds::bbox_diagonal;
+use npt_mesh::random::SplitMix64;
+use npt_mesh::Mesh;
 
 /// `points` in a new order: `out[new] = points[perm[new]]`.
 pub fn permute_points(points: &[Vec3], perm: &[u32]) -> Vec<Vec3> {

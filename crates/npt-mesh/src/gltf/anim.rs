@@ -4,9 +4,9 @@
 use super::read::{Instance, RawMesh};
 use super::scene::{SceneGraph, Trs};
 use super::Source;
-use crate::mesh::sequence::{PoseSequence, SequenceOptions};
-use crate::mesh::MeshError;
-use crate::transfer::UpAxis;
+use crate::sequence::{PoseSequence, SequenceOptions};
+use crate::MeshError;
+use crate::UpAxis;
 use glam::{Quat, Vec3, Vec4};
 use gltf::animation::{Interpolation, Property};
 use std::path::Path;
@@ -247,7 +247,7 @@ pub fn load_gltf_pose_source(
         return sample(&src, opts);
     }
     let mesh = super::read::static_mesh(&src, opts.mesh.as_deref())?;
-    Ok(crate::mesh::sequence::single(mesh, UpAxis::Y))
+    Ok(crate::sequence::single(mesh, UpAxis::Y))
 }
 
 /// Samples an animation of a glTF file into one posed mesh per frame (CPU skinning with the file's
@@ -341,7 +341,7 @@ fn sample(src: &Source, opts: &SequenceOptions) -> Result<PoseSequence, MeshErro
             .map(Vec::as_slice)
             .or(raw.default_weights.as_deref());
         let mesh = raw.pose(src, &inst, &world, weights)?;
-        crate::mesh::validate_points(&mesh.positions)
+        crate::validate_points(&mesh.positions)
             .map_err(|e| src.invalid(format!("frame {f} (t = {t} s): {e}")))?;
         frames.push(mesh.positions);
         times.push(t - start);
