@@ -88,7 +88,7 @@ class Glb:
     def position_accessors(self, mesh_index: int = 0) -> list[int]:
         """POSITION accessors of a mesh's triangle primitives, each once, in first-use order.
 
-        This is the order npt merges primitives in (npt_core::mesh::gltf::read, `append`), so
+        This is the order npt merges primitives in (npt_mesh::gltf::read, `append`), so
         vertex i of npt's result is row i of these accessors stacked.
         """
         seen: list[int] = []

@@ -6,7 +6,7 @@ by a rule; the PMD only scores it).
     python -m npt_train.choice_rules /tmp/pairs.jsonl
 
 Each line holds a pair's set and its candidates (refined, learned, learned_network_guess) with
-PMD x1e-4, surface fit (m, `npt_core::metrics::surface_fit`), semantic fit (m, when present) and
+PMD x1e-4, surface fit (m, `npt_geom::metrics::surface_fit`), semantic fit (m, when present) and
 edge distortion. Printed: each rule's mean PMD x1e-4 and edge distortion per set, and how often it
 took each candidate. The shipped rule is `npt_runtime::pipeline::choose_by_fit` (margin 1.3 on the
 surface fit).

@@ -1,6 +1,4 @@
-//! Pose-set references and the benchmark manifest.
-
-use crate::error::KitError;
+//! Pose-set references and the benchmark manifest's types (read from the kit by `manifest`).
 
 /// The kit's pose sets, in the order of their codes in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -96,7 +94,7 @@ impl BenchmarkSet {
         }
     }
 
-    fn from_code(code: i32) -> Option<Self> {
+    pub(crate) fn from_code(code: i32) -> Option<Self> {
         usize::try_from(code)
             .ok()
             .and_then(|c| Self::ALL.get(c).copied())
@@ -123,40 +121,4 @@ impl BenchmarkPair {
     pub fn third_mesh(&self) -> (usize, PoseRef) {
         (self.pose_identity, self.identity_pose)
     }
-}
-
-/// Parses the `benchmark` table ([n, 7] rows: set, identity, identity_pose set/index, pose_identity,
-/// pose set/index), checking every index against the kit's sizes.
-pub(crate) fn parse_table(
-    rows: &[i32],
-    identity_count: usize,
-    pose_len: impl Fn(PoseSet) -> usize,
-) -> Result<Vec<BenchmarkPair>, KitError> {
-    const NAME: &str = "benchmark";
-    let index = |v: i32, bound: usize, what: &str| -> Result<usize, KitError> {
-        usize::try_from(v)
-            .ok()
-            .filter(|&i| i < bound)
-            .ok_or_else(|| {
-                KitError::invalid(NAME, format!("{what} {v} is out of range (< {bound})"))
-            })
-    };
-    let pose = |s: i32, i: i32| -> Result<PoseRef, KitError> {
-        let set = PoseSet::from_code(s)
-            .ok_or_else(|| KitError::invalid(NAME, format!("unknown pose set code {s}")))?;
-        Ok(PoseRef::new(set, index(i, pose_len(set), set.as_str())?))
-    };
-    rows.chunks_exact(7)
-        .map(|r| {
-            Ok(BenchmarkPair {
-                set: BenchmarkSet::from_code(r[0]).ok_or_else(|| {
-                    KitError::invalid(NAME, format!("unknown benchmark set code {}", r[0]))
-                })?,
-                identity: index(r[1], identity_count, "identity")?,
-                identity_pose: pose(r[2], r[3])?,
-                pose_identity: index(r[4], identity_count, "pose identity")?,
-                pose: pose(r[5], r[6])?,
-            })
-        })
-        .collect()
 }

@@ -7,8 +7,9 @@ use glam::{DMat3, DVec3, Vec3};
 use npt_mesh::Mesh;
 use rayon::prelude::*;
 
-use crate::benchmark::{parse_table, BenchmarkPair, PoseKind, PoseRef, PoseSet};
+use crate::benchmark::{BenchmarkPair, PoseKind, PoseRef, PoseSet};
 use crate::error::KitError;
+use crate::manifest::parse_table;
 use crate::skinning::{bone_transforms, skin, IdentityRig, Influences, Rig};
 use npt_core::tensors::Safetensors;
 

@@ -18,6 +18,7 @@ mod benchmark;
 mod error;
 mod gltf_export;
 mod kit;
+mod manifest;
 mod scoring;
 mod skinning;
 

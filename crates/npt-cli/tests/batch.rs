@@ -71,6 +71,35 @@ fn glb_json(path: &Path) -> Value {
     serde_json::to_value(g.document.into_json()).unwrap()
 }
 
+/// three.js plays both files (float `exact`, int16 `quantized`; `n` vertices) as npt meant
+/// them: at 1.25 s (`frame`, keys every 0.5 s) the same points (npt's float reading is the
+/// reference) and the quantized file's normals within a few degrees of the float file's, over
+/// vertices spread across the body.
+fn three_js_plays_both(exact: &Path, quantized: &Path, n: usize, frame: &[Vec3]) {
+    let picks = spread(n);
+    let mut float_normals = Vec::new();
+    for (file, typed) in [(exact, "Float32Array"), (quantized, "Int16Array")] {
+        let t = three_load(file, 1.25, &picks);
+        assert_eq!(t["vertices"], n, "{t}");
+        assert_eq!(t["positionType"], typed, "{t}");
+        assert!(t["positionTargets"].as_u64().unwrap() >= 5, "{t}");
+        assert!(t["activeTargets"].as_u64().unwrap() >= 1, "{t}");
+        for (k, &v) in picks.iter().enumerate() {
+            let d = (vec(&t["points"][k]) - frame[v]).length();
+            assert!(
+                d < 2e-4,
+                "{}: vertex {v} {d} m off in three.js",
+                file.display()
+            );
+            let normal = vec(&t["normals"][k]);
+            match float_normals.get(k) {
+                None => float_normals.push(normal),
+                Some(f) => assert!(normal.dot(*f) > 0.99, "vertex {v}: {normal} vs {f}"),
+            }
+        }
+    }
+}
+
 #[test]
 fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
     let tmp = tmpdir("anim");
@@ -207,32 +236,12 @@ fn animated_skinned_source_onto_other_topology_gives_one_valid_animated_glb() {
         let d = mean_vertex_distance(q, e).unwrap();
         assert!(d < 1e-4, "quantized frame {d} m from the float one");
     }
-    // three.js plays both files as npt meant them: at 1.25 s (frame 2, keys every 0.5 s) the
-    // same points (npt's float reading is the reference) and the quantized file's normals within
-    // a few degrees of the float file's, over vertices spread across the body.
-    let n = identity.vertex_count();
-    let picks = spread(n);
-    let mut float_normals = Vec::new();
-    for (file, typed) in [(&exact, "Float32Array"), (&out, "Int16Array")] {
-        let t = three_load(file, 1.25, &picks);
-        assert_eq!(t["vertices"], n, "{t}");
-        assert_eq!(t["positionType"], typed, "{t}");
-        assert!(t["positionTargets"].as_u64().unwrap() >= 5, "{t}");
-        assert!(t["activeTargets"].as_u64().unwrap() >= 1, "{t}");
-        for (k, &v) in picks.iter().enumerate() {
-            let d = (vec(&t["points"][k]) - exact_frames.frames[2][v]).length();
-            assert!(
-                d < 2e-4,
-                "{}: vertex {v} {d} m off in three.js",
-                file.display()
-            );
-            let normal = vec(&t["normals"][k]);
-            match float_normals.get(k) {
-                None => float_normals.push(normal),
-                Some(f) => assert!(normal.dot(*f) > 0.99, "vertex {v}: {normal} vs {f}"),
-            }
-        }
-    }
+    three_js_plays_both(
+        &exact,
+        &out,
+        identity.vertex_count(),
+        &exact_frames.frames[2],
+    );
     // Quantizing an OBJ is refused, not silently dropped.
     let o = npt(&[
         "transfer",

@@ -181,6 +181,60 @@ fn assert_same_report(merged: &Value, merged_dir: &Path, whole: &Value, whole_di
     assert_eq!(comparable(merged, merged_dir), comparable(whole, whole_dir));
 }
 
+/// Merges of the Slurm shards that are not a whole job: a shard missing (an incomplete report,
+/// exit 1, naming the shard) and a shard given twice. Returns the report path they wrote to.
+fn bad_merges_are_reported(dir: &Path, summaries: &[PathBuf], parts: &[Value]) -> PathBuf {
+    // A shard that never reported: the merge says which, writes an incomplete report, exits 1.
+    let partial = dir.join("partial.json");
+    let o = npt_in(
+        &[
+            "batch",
+            "--merge",
+            summaries[0].to_str().unwrap(),
+            summaries[2].to_str().unwrap(),
+            "--summary",
+            partial.to_str().unwrap(),
+        ],
+        &[],
+    )
+    .output()
+    .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(
+        text(&o).contains("no summary for shard(s) 1/3"),
+        "{}",
+        text(&o)
+    );
+    let p = json(&partial);
+    assert_eq!(p["complete"], false, "{p:#}");
+    assert_eq!(p["missing_shards"], serde_json::json!([1]));
+    assert_eq!(
+        p["missing_items"],
+        parts[1]["items"].as_array().unwrap().len()
+    );
+    assert_eq!(
+        p["ok"].as_u64().unwrap() + p["missing_items"].as_u64().unwrap(),
+        5
+    );
+    // A shard given twice is not a job at all.
+    let o = npt_in(
+        &[
+            "batch",
+            "--merge",
+            summaries[0].to_str().unwrap(),
+            summaries[0].to_str().unwrap(),
+            "--summary",
+            partial.to_str().unwrap(),
+        ],
+        &[],
+    )
+    .output()
+    .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o).contains("given twice"), "{}", text(&o));
+    partial
+}
+
 #[test]
 fn shards_from_slurm_and_kubernetes_write_what_one_run_writes_and_merge_into_its_report() {
     let tmp = tmpdir("cluster");
@@ -247,54 +301,7 @@ fn shards_from_slurm_and_kubernetes_write_what_one_run_writes_and_merge_into_its
     assert_same_report(&merged, &slurm_dir, &whole, &whole_dir);
     assert_eq!(merged["shards"], 3);
 
-    // A shard that never reported: the merge says which, writes an incomplete report, exits 1.
-    let partial = dir.join("partial.json");
-    let o = npt_in(
-        &[
-            "batch",
-            "--merge",
-            summaries[0].to_str().unwrap(),
-            summaries[2].to_str().unwrap(),
-            "--summary",
-            partial.to_str().unwrap(),
-        ],
-        &[],
-    )
-    .output()
-    .unwrap();
-    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-    assert!(
-        text(&o).contains("no summary for shard(s) 1/3"),
-        "{}",
-        text(&o)
-    );
-    let p = json(&partial);
-    assert_eq!(p["complete"], false, "{p:#}");
-    assert_eq!(p["missing_shards"], serde_json::json!([1]));
-    assert_eq!(
-        p["missing_items"],
-        parts[1]["items"].as_array().unwrap().len()
-    );
-    assert_eq!(
-        p["ok"].as_u64().unwrap() + p["missing_items"].as_u64().unwrap(),
-        5
-    );
-    // A shard given twice is not a job at all.
-    let o = npt_in(
-        &[
-            "batch",
-            "--merge",
-            summaries[0].to_str().unwrap(),
-            summaries[0].to_str().unwrap(),
-            "--summary",
-            partial.to_str().unwrap(),
-        ],
-        &[],
-    )
-    .output()
-    .unwrap();
-    assert_eq!(o.status.code(), Some(1));
-    assert!(text(&o).contains("given twice"), "{}", text(&o));
+    let partial = bad_merges_are_reported(dir, &summaries, &parts);
 
     // A Kubernetes Indexed Job of 2 completions: JOB_COMPLETION_INDEX and --shards 2.
     let kube_dir = dir.join("kube");

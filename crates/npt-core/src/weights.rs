@@ -2,33 +2,16 @@
 //! PyTorch parameter names, the architecture from metadata or inferred from shapes.
 
 use crate::config::{ModelConfig, Variant};
-use crate::corr::kind::{network_kind, NetworkKind};
+use crate::corr::detect::network_kind;
+use crate::corr::kind::NetworkKind;
 use crate::network::{Conv, Network};
-use crate::tensors::{Tensor, TensorError, TensorFile};
+use crate::tensors::{Tensor, TensorFile};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-/// Metadata key holding the architecture as JSON (see [`ModelConfig`]).
-pub const CONFIG_KEY: &str = "config";
-/// Metadata key holding free-form provenance as a JSON object (data, steps, hardware, PMD...).
-pub const PROVENANCE_KEY: &str = "provenance";
+mod error;
 
-#[derive(Debug, thiserror::Error)]
-pub enum WeightsError {
-    /// Reading the file, or a tensor the architecture needs.
-    #[error(transparent)]
-    File(#[from] TensorError),
-    #[error("metadata: {0}")]
-    Metadata(String),
-    #[error("cannot infer the architecture: {0}")]
-    Infer(String),
-    /// The file holds another kind of network than the one asked for (see [`NetworkKind`]).
-    #[error("the weights file holds {found}, not {expected}")]
-    WrongNetwork {
-        expected: NetworkKind,
-        found: NetworkKind,
-    },
-}
+pub use error::{WeightsError, CONFIG_KEY, PROVENANCE_KEY};
 
 /// What the weights file holds beyond its tensors: the architecture and provenance.
 trait WeightsFile {

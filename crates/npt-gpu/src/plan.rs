@@ -13,6 +13,7 @@ mod builder;
 mod chunking;
 pub mod corr;
 mod ops;
+mod types;
 
 use crate::context::GpuContext;
 use crate::kernels::Kernels;
@@ -24,22 +25,8 @@ use chunking::COLS_PER_GROUP;
 pub use chunking::{Chunking, Limits};
 use npt_core::config::{ModelConfig, Variant};
 use ops::{Load, Matmul, Store};
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shape {
-    pub batch: usize,
-    pub pose_verts: usize,
-    pub identity_verts: usize,
-}
-
-pub struct Dispatch {
-    pub pipeline: wgpu::ComputePipeline,
-    pub bind_group: wgpu::BindGroup,
-    pub offset: u32,
-    pub groups: [u32; 3],
-    /// Kernel family, for the per-kernel timing breakdown.
-    pub label: &'static str,
-}
+use types::{u, Slot, COPY_DST};
+pub use types::{Dispatch, Shape};
 
 pub struct Plan {
     pub shape: Shape,
@@ -56,16 +43,6 @@ pub struct Plan {
     pub clears: Vec<wgpu::Buffer>,
     pub dispatches: Vec<Dispatch>,
 }
-
-/// Per-chunk activation buffers of one "slot".
-type Slot = Vec<wgpu::Buffer>;
-
-/// Sizes and offsets as shader `u32`s; `GpuEngine` rejects shapes whose columns do not fit.
-fn u(x: usize) -> u32 {
-    x as u32
-}
-
-const COPY_DST: wgpu::BufferUsages = wgpu::BufferUsages::COPY_DST;
 
 /// Records every dispatch of one forward pass for `shape`, and the buffers they use.
 pub fn build(

@@ -5,21 +5,8 @@ use npt_core::{Backend, Network};
 use npt_cpu::{CpuEngine, CpuOptions};
 use npt_gpu::{EngineOptions, GpuContext, GpuEngine};
 
+use crate::error::RuntimeError;
 use crate::fallback::{FallbackToCpu, Notice};
-
-#[derive(Debug, thiserror::Error)]
-pub enum RuntimeError {
-    #[error("cannot open a GPU")]
-    Gpu(#[source] npt_gpu::GpuError),
-    #[error("cannot start the CPU backend")]
-    Cpu(#[source] npt_cpu::CpuError),
-    #[error("cannot load weights {path}")]
-    Weights {
-        path: std::path::PathBuf,
-        #[source]
-        source: npt_core::weights::WeightsError,
-    },
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
@@ -59,6 +46,16 @@ pub fn adapters() -> Vec<Adapter> {
         .collect()
 }
 
+/// `gpu` with the native CPU engine of `network` behind it.
+pub(crate) fn fallback(
+    gpu: Box<dyn Backend + Send>,
+    network: &Network,
+    notice: Option<Notice>,
+) -> FallbackToCpu {
+    let network = network.clone();
+    FallbackToCpu::with_cpu(gpu, Box::new(move || cpu(&network)), notice)
+}
+
 pub(crate) fn cpu(network: &Network) -> Result<Box<dyn Backend + Send>, RuntimeError> {
     Ok(Box::new(
         CpuEngine::new(network, CpuOptions::default()).map_err(RuntimeError::Cpu)?,
@@ -83,13 +80,11 @@ pub fn open_backend(
             let ctx = GpuContext::new(adapter).map_err(RuntimeError::Gpu)?;
             Ok(Box::new(gpu(ctx)))
         }
-        BackendKind::Auto => {
-            match GpuContext::new(adapter) {
-                Ok(ctx) if !ctx.is_software() || adapter.is_some() => Ok(Box::new(
-                    FallbackToCpu::new(Box::new(gpu(ctx)), network, on_fallback),
-                )),
-                _ => cpu(network),
+        BackendKind::Auto => match GpuContext::new(adapter) {
+            Ok(ctx) if !ctx.is_software() || adapter.is_some() => {
+                Ok(Box::new(fallback(Box::new(gpu(ctx)), network, on_fallback)))
             }
-        }
+            _ => cpu(network),
+        },
     }
 }

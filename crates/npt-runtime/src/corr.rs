@@ -2,7 +2,8 @@
 //! real GPU (falling back to the native CPU engine when it fails mid-job) and takes the CPU engine on
 //! machines whose only adapter is a software one; `gpu`, `cpu` and `reference` name one engine.
 
-use crate::backend::{BackendKind, RuntimeError};
+use crate::backend::BackendKind;
+use crate::error::RuntimeError;
 use crate::fallback::{CorrFallbackToCpu, Notice};
 use crate::weights::read_tensors;
 use npt_core::corr::{CorrBackend, CorrNetwork, CorrReference, CorrWeights};
@@ -21,6 +22,16 @@ pub fn load_corr_weights(path: &Path) -> Result<CorrWeights, RuntimeError> {
             path: path.to_path_buf(),
             source,
         })
+}
+
+/// `gpu` with the native CPU engine of `network` behind it.
+pub(crate) fn fallback(
+    gpu: Box<dyn CorrBackend + Send>,
+    network: &CorrNetwork,
+    notice: Option<Notice>,
+) -> CorrFallbackToCpu {
+    let network = network.clone();
+    CorrFallbackToCpu::with_cpu(gpu, Box::new(move || cpu(&network)), notice)
 }
 
 pub(crate) fn cpu(network: &CorrNetwork) -> Result<Box<dyn CorrBackend + Send>, RuntimeError> {
@@ -50,11 +61,7 @@ pub fn open_corr_backend(
         BackendKind::Auto => match GpuContext::new(adapter) {
             Ok(ctx) if !ctx.is_software() || adapter.is_some() => {
                 let engine = gpu(ctx).map_err(RuntimeError::Gpu)?;
-                Ok(Box::new(CorrFallbackToCpu::new(
-                    Box::new(engine),
-                    network,
-                    on_fallback,
-                )))
+                Ok(Box::new(fallback(Box::new(engine), network, on_fallback)))
             }
             _ => cpu(network),
         },
@@ -92,7 +99,7 @@ mod tests {
         let net = CorrNetwork::random(awkward(), 3);
         let said = Arc::new(Mutex::new(Vec::<String>::new()));
         let log = said.clone();
-        let mut be = CorrFallbackToCpu::new(
+        let mut be = fallback(
             Box::new(FailingGpu(0)),
             &net,
             Some(Box::new(move |m: &str| log.lock().unwrap().push(m.into()))),
@@ -124,7 +131,7 @@ mod tests {
     #[test]
     fn input_errors_do_not_fall_back() {
         let net = CorrNetwork::random(awkward(), 3);
-        let mut be = CorrFallbackToCpu::new(Box::new(FailingGpu(0)), &net, None);
+        let mut be = fallback(Box::new(FailingGpu(0)), &net, None);
         let tiny = cloud(3, 1);
         assert!(matches!(
             be.canonical(&[&tiny]),

@@ -2,9 +2,9 @@
 //! error), the job goes on on the native CPU engine instead of stopping. One implementation for
 //! both networks ([`Backend`] for pose transfer, [`CorrBackend`] for correspondence).
 
-use crate::backend::RuntimeError;
-use npt_core::corr::{CorrBackend, CorrNetwork};
-use npt_core::{Backend, BackendError, Network};
+use crate::error::RuntimeError;
+use npt_core::corr::CorrBackend;
+use npt_core::{Backend, BackendError};
 
 /// Called once, with a sentence for the user, when a job moves to the CPU.
 pub type Notice = Box<dyn Fn(&str) + Send>;
@@ -27,7 +27,7 @@ impl Engine for dyn CorrBackend + Send {
 }
 
 /// Opens the CPU engine when the GPU is left.
-type OpenCpu<E> = Box<dyn Fn() -> Result<Box<E>, RuntimeError> + Send>;
+pub type OpenCpu<E> = Box<dyn Fn() -> Result<Box<E>, RuntimeError> + Send>;
 
 /// A GPU engine that hands its job, and every later one, to the CPU engine on a device failure;
 /// input errors are returned as they are (bad input fails the same way everywhere).
@@ -46,26 +46,9 @@ pub type FallbackToCpu = Fallback<dyn Backend + Send>;
 /// The correspondence network's fallback.
 pub type CorrFallbackToCpu = Fallback<dyn CorrBackend + Send>;
 
-impl FallbackToCpu {
-    pub fn new(gpu: Box<dyn Backend + Send>, network: &Network, notice: Option<Notice>) -> Self {
-        let network = network.clone();
-        Fallback::with_cpu(gpu, Box::new(move || crate::backend::cpu(&network)), notice)
-    }
-}
-
-impl CorrFallbackToCpu {
-    pub fn new(
-        gpu: Box<dyn CorrBackend + Send>,
-        network: &CorrNetwork,
-        notice: Option<Notice>,
-    ) -> Self {
-        let network = network.clone();
-        Fallback::with_cpu(gpu, Box::new(move || crate::corr::cpu(&network)), notice)
-    }
-}
-
 impl<E: ?Sized + Engine> Fallback<E> {
-    fn with_cpu(gpu: Box<E>, open_cpu: OpenCpu<E>, notice: Option<Notice>) -> Self {
+    /// `gpu`, handing over to the engine `open_cpu` opens on a device failure (`notice` is told).
+    pub fn with_cpu(gpu: Box<E>, open_cpu: OpenCpu<E>, notice: Option<Notice>) -> Self {
         Self {
             gpu: Some(gpu),
             cpu: None,
@@ -167,6 +150,7 @@ mod tests {
     use super::*;
     use npt_core::resample::body_cloud as cloud;
     use npt_core::testing::parity::awkward;
+    use npt_core::Network;
     use npt_core::Variant;
     use std::sync::{Arc, Mutex};
 
@@ -202,7 +186,7 @@ mod tests {
         let net = network();
         let said = Arc::new(Mutex::new(Vec::<String>::new()));
         let log = said.clone();
-        let mut be = FallbackToCpu::new(
+        let mut be = crate::backend::fallback(
             Box::new(FailingGpu(0)),
             &net,
             Some(Box::new(move |m: &str| log.lock().unwrap().push(m.into()))),
@@ -237,7 +221,7 @@ mod tests {
     #[test]
     fn input_errors_do_not_fall_back() {
         let net = network();
-        let mut be = FallbackToCpu::new(Box::new(FailingGpu(0)), &net, None);
+        let mut be = crate::backend::fallback(Box::new(FailingGpu(0)), &net, None);
         let tiny = cloud(3, 1);
         assert!(matches!(
             be.forward(&tiny, &[&tiny]),

@@ -7,14 +7,16 @@
 
 mod backend;
 mod corr;
+mod error;
 pub mod facing;
 mod fallback;
 mod kit;
 pub mod pipeline;
 mod weights;
 
-pub use backend::{adapters, open_backend, Adapter, BackendKind, RuntimeError};
+pub use backend::{adapters, open_backend, Adapter, BackendKind};
 pub use corr::{load_corr_weights, open_corr_backend};
+pub use error::RuntimeError;
 pub use fallback::{FallbackToCpu, Notice};
 pub use kit::{locate_kit, KitNotFound, KitPlace, KIT_FILE_NAME, KIT_IN_CHECKOUT};
 pub use pipeline::{Engines, Pipeline, PipelineError, Route, Settings, StageTimes, Transferred};

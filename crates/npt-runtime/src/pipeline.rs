@@ -18,8 +18,9 @@
 //! its canonical coordinates, its facing once found) is built on first use and kept for every
 //! later source, so an animation or a batch pays for it once.
 
-use crate::backend::{BackendKind, RuntimeError};
+use crate::backend::BackendKind;
 use crate::corr::{load_corr_weights, open_corr_backend};
+use crate::error::RuntimeError;
 use crate::facing::{by_shape, network_facings, order_facings};
 use crate::fallback::Notice;
 use crate::weights::resolve_corr_weights;

@@ -3,7 +3,6 @@ pub mod bench;
 pub mod eval;
 pub mod info;
 pub mod kit;
-pub mod shard;
 pub mod transfer;
 
 /// `npt adapters`: every adapter wgpu sees, best first.

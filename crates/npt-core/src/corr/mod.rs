@@ -25,6 +25,7 @@
 
 pub mod backend;
 pub mod config;
+pub mod detect;
 #[cfg(any(test, feature = "testing"))]
 pub mod golden;
 pub mod kind;
@@ -34,7 +35,8 @@ pub mod weights;
 
 pub use backend::{check_meshes, CorrBackend};
 pub use config::{CorrArchitecture, CorrConfig, DEFAULT_WIDTHS};
-pub use kind::{network_kind, NetworkKind};
+pub use detect::network_kind;
+pub use kind::NetworkKind;
 pub use network::CorrNetwork;
 pub use reference::{canonical_one, CorrReference};
 pub use weights::{corr_to_safetensors, CorrWeights};

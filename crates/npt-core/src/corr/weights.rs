@@ -4,7 +4,8 @@
 //! inferred from the tensors.
 
 use super::config::{CorrArchitecture, CorrConfig};
-use super::kind::{network_kind, NetworkKind};
+use super::detect::network_kind;
+use super::kind::NetworkKind;
 use super::network::CorrNetwork;
 use crate::tensors::{Tensor, TensorFile};
 use crate::weights::{

@@ -1,7 +1,8 @@
 //! Collects a plan's buffers and dispatches, then packs every dispatch's parameters into one uniform
 //! buffer and makes its bind group.
 
-use super::{Chunking, Dispatch, Slot};
+use super::chunking::Chunking;
+use super::types::{Dispatch, Slot};
 use crate::kernels::{Kernel, Kernels};
 use crate::params::PARAM_BYTES;
 

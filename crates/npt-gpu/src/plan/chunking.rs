@@ -1,6 +1,6 @@
 //! How the columns of each space are split into chunks that fit the adapter's limits.
 
-use super::Shape;
+use super::types::Shape;
 use npt_core::config::ModelConfig;
 
 /// Columns of one space (pose or identity vertices of every mesh in the batch) split into chunks.

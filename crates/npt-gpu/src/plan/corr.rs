@@ -23,7 +23,7 @@
 use super::builder::Builder;
 use super::chunking::{self, Chunking, Limits};
 use super::ops::{Load, Matmul};
-use super::{Dispatch, Slot, COPY_DST};
+use super::types::{Dispatch, Slot, COPY_DST};
 use crate::context::GpuContext;
 use crate::kernels::Kernels;
 use crate::upload::GpuConv;

@@ -4,8 +4,9 @@
 //! norm (corr-v2).
 
 use super::builder::{Builder, Window, MAX_WINDOW_BYTES};
+use super::chunking::Chunking;
 use super::chunking::COLS_PER_GROUP;
-use super::{u, Chunking, Slot};
+use super::types::{u, Slot};
 use crate::kernels::{Epilogue, Prologue};
 use crate::params::{
     FinalizeParams, MatmulParams, MaxpoolParams, PooledBiasParams, RowsParams, StatsParams,

@@ -8,13 +8,15 @@ mod morph;
 mod read;
 mod scene;
 mod write;
+mod write_sequence;
 
 pub use anim::{
     list_animations, load_gltf_pose_source, load_gltf_sequence, parse_gltf_sequence, AnimationInfo,
     MAX_FRAMES, MAX_FRAME_VERTICES,
 };
 pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
-pub use write::{sequence_to_gltf_bytes, to_gltf_bytes, Compression, GltfBuilder};
+pub use write::{to_gltf_bytes, Compression, GltfBuilder};
+pub use write_sequence::sequence_to_gltf_bytes;
 
 use super::MeshError;
 use std::path::{Path, PathBuf};

@@ -12,16 +12,6 @@ use npt_mesh::random::SplitMix64;
 use npt_mesh::Mesh;
 use std::sync::Arc;
 
-/// The inputs as the network sees them: after shuffles and noise.
-#[derive(Default)]
-pub(crate) struct Derived {
-    pub identity: Option<Mesh>,
-    pub identity_perm: Option<Vec<u32>>,
-    pub pose: Option<Mesh>,
-    pub ground_truth: Option<Vec<Vec3>>,
-    noise: Vec<Vec3>,
-}
-
 // Fixed seeds, so that a shuffle or a noise level looks the same every time it is switched on.
 const SHUFFLE_IDENTITY_SEED: u64 = 0x1D;
 const SHUFFLE_POSE_SEED: u64 = 0x905E;

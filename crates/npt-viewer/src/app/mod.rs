@@ -9,6 +9,7 @@
 mod derive;
 mod frame;
 mod options;
+mod parts;
 mod sources;
 mod state;
 mod transfer;
@@ -24,12 +25,11 @@ use crate::render::ViewerRenderer;
 use crate::samples::Samples;
 use crate::screenshot::Screenshots;
 use crate::worker::{Placement, Worker};
-use derive::Derived;
 use npt_geom::facing::Facing;
 use npt_mesh::random::SplitMix64;
 use npt_mesh::Mesh;
+use parts::{Derived, View};
 use std::time::{Duration, Instant};
-use view::View;
 
 /// Viewport order, left to right.
 pub const POSE: usize = 0;

@@ -8,12 +8,6 @@ use crate::render::DrawMesh;
 use npt_mesh::Mesh;
 use std::sync::Arc;
 
-#[derive(Default)]
-pub(crate) struct View {
-    pub draw: Option<Arc<DrawMesh>>,
-    pub dirty: bool,
-}
-
 impl ViewerApp {
     /// Refits the cameras when the scene's size changed a lot (first load, other units).
     pub(super) fn maybe_refit(&mut self) {

@@ -1,7 +1,8 @@
 //! The egui-wgpu paint callback of one viewport: render offscreen in `prepare`, blit in `paint`.
 
 use super::draw_mesh::DrawMesh;
-use super::pipeline::{CameraUniform, ViewFrame, ViewerRenderer};
+use super::layouts::CameraUniform;
+use super::pipeline::{ViewFrame, ViewerRenderer};
 use std::sync::Arc;
 
 pub struct ViewportCallback {

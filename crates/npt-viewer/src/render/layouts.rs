@@ -1,5 +1,22 @@
 //! Bind group layouts of the viewer's shader and the bind groups each viewport target makes from
-//! them: the camera uniform (group 0 of the scene pipelines) and the blit's texture and sampler.
+//! them: the camera uniform (group 0 of the scene pipelines) and the blit's texture and sampler; the
+//! formats of the offscreen targets.
+
+use bytemuck::{Pod, Zeroable};
+
+/// Offscreen colour: sRGB, so blending, MSAA resolve and shading all happen on linear values.
+pub(super) const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
+pub struct CameraUniform {
+    pub view_proj: [[f32; 4]; 4],
+    pub eye: [f32; 4],
+    pub light: [f32; 4],
+    pub base: [f32; 4],
+    pub params: [f32; 4],
+}
 
 /// The layouts and the blit sampler, shared by every viewport target.
 pub(super) struct Bindings {

@@ -9,4 +9,5 @@ mod target;
 
 pub use callback::ViewportCallback;
 pub use draw_mesh::{DrawMesh, LineVertex, MeshVertex};
-pub use pipeline::{CameraUniform, ViewFrame, ViewerRenderer};
+pub use layouts::CameraUniform;
+pub use pipeline::{ViewFrame, ViewerRenderer};

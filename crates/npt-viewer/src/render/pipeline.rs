@@ -6,26 +6,11 @@
 
 use super::draw_mesh::{DrawMesh, LineVertex, MeshVertex};
 use super::gpu_mesh::upload;
-use super::layouts::Bindings;
+use super::layouts::{Bindings, CameraUniform, DEPTH_FORMAT, SCENE_FORMAT};
 use super::target::ViewTarget;
-use bytemuck::{Pod, Zeroable};
 use std::collections::HashMap;
 
 const SHADER: &str = include_str!("viewer.wgsl");
-/// Offscreen colour: sRGB, so blending, MSAA resolve and shading all happen on linear values.
-pub(super) const SCENE_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-pub(super) const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable, PartialEq)]
-pub struct CameraUniform {
-    pub view_proj: [[f32; 4]; 4],
-    pub eye: [f32; 4],
-    pub light: [f32; 4],
-    pub base: [f32; 4],
-    pub params: [f32; 4],
-}
-
 /// Lives in egui-wgpu's `callback_resources`; one per render state.
 pub struct ViewerRenderer {
     mesh_pipeline: wgpu::RenderPipeline,

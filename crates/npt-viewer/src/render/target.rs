@@ -2,8 +2,7 @@
 //! reads, the camera uniform, and the mesh uploaded for it.
 
 use super::gpu_mesh::GpuMesh;
-use super::layouts::Bindings;
-use super::pipeline::{CameraUniform, DEPTH_FORMAT, SCENE_FORMAT};
+use super::layouts::{Bindings, CameraUniform, DEPTH_FORMAT, SCENE_FORMAT};
 
 pub(super) struct ViewTarget {
     pub size: [u32; 2],
