@@ -16,8 +16,10 @@
 
 mod benchmark;
 mod error;
+pub mod fit;
 mod gltf_export;
 mod kit;
+pub mod model;
 mod scoring;
 mod skinning;
 
@@ -26,4 +28,6 @@ pub use error::KitError;
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
 pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
+pub use fit::{fit_body, reskin, BodyFit, FitError, FitOptions};
+pub use model::{BodyModel, ModelError};
 pub use skinning::rotvec_to_matrix;

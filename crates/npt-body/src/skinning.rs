@@ -11,6 +11,7 @@
 use glam::{DMat3, DVec3, Mat3, Vec3};
 
 /// What every identity shares: the bone tree and the reference orientations.
+#[derive(Clone)]
 pub(crate) struct Rig {
     /// Parent of each bone; `None` for the root. Parents precede their children.
     pub parents: Vec<Option<usize>>,
@@ -18,6 +19,7 @@ pub(crate) struct Rig {
 }
 
 /// One identity's constants for posing.
+#[derive(Clone)]
 pub(crate) struct IdentityRig {
     /// A_c = U_c R_c^T.
     pub a: Vec<DMat3>,
@@ -78,27 +80,16 @@ pub(crate) fn bone_transforms(
     rotvecs: &[[f32; 3]],
     translation: [f32; 3],
 ) -> Vec<Transform> {
-    let n = rig.parents.len();
-    let mut g = vec![DMat3::IDENTITY; n];
-    let mut w = vec![DVec3::ZERO; n];
-    let u0t = rig.ref_orientations[0].transpose();
+    let rotations: Vec<DMat3> = rotvecs.iter().map(|&r| rotvec_to_matrix(r)).collect();
     let d0 = DVec3::new(
         translation[0] as f64,
         translation[1] as f64,
         translation[2] as f64,
     );
-    g[0] = u0t * rotvec_to_matrix(rotvecs[0]);
-    w[0] = u0t * d0;
-    for c in 1..n {
-        if let Some(p) = rig.parents[c] {
-            g[c] = g[p] * rotvec_to_matrix(rotvecs[c]);
-            w[c] = w[p] + g[p] * ident.q[c];
-        }
-    }
-    (0..n)
+    let chain = Chain::new(rig, ident, &rotations, rig.ref_orientations[0].transpose() * d0);
+    (0..rig.parents.len())
         .map(|c| {
-            let rot = g[c] * ident.a[c];
-            let trans = w[c] - rot * ident.heads[c];
+            let (rot, trans) = chain.transform(ident, c);
             Transform {
                 rot: rot.as_mat3(),
                 trans: trans.as_vec3(),
@@ -107,7 +98,38 @@ pub(crate) fn bone_transforms(
         .collect()
 }
 
+/// The posed chain in world terms: G_c (bone c's world orientation without U_c) and w_c (its joint).
+pub(crate) struct Chain {
+    pub g: Vec<DMat3>,
+    pub w: Vec<DVec3>,
+}
+
+impl Chain {
+    /// `rotations` D_c (one per bone) and the root joint w_0 = U_0^T d_0.
+    pub fn new(rig: &Rig, ident: &IdentityRig, rotations: &[DMat3], root: DVec3) -> Self {
+        let n = rig.parents.len();
+        let mut g = vec![DMat3::IDENTITY; n];
+        let mut w = vec![DVec3::ZERO; n];
+        g[0] = rig.ref_orientations[0].transpose() * rotations[0];
+        w[0] = root;
+        for c in 1..n {
+            if let Some(p) = rig.parents[c] {
+                g[c] = g[p] * rotations[c];
+                w[c] = w[p] + g[p] * ident.q[c];
+            }
+        }
+        Self { g, w }
+    }
+
+    /// Bone c's skinning transform x -> rot x + trans in f64: rot = G_c A_c, trans = w_c - rot h_c.
+    pub fn transform(&self, ident: &IdentityRig, c: usize) -> (DMat3, DVec3) {
+        let rot = self.g[c] * ident.a[c];
+        (rot, self.w[c] - rot * ident.heads[c])
+    }
+}
+
 /// Per-vertex bone influences in compressed rows (zero weights dropped).
+#[derive(Clone)]
 pub(crate) struct Influences {
     pub offsets: Vec<u32>,
     pub bones: Vec<u16>,

@@ -1,0 +1,309 @@
+//! Fitting the body model to a mesh: shape coefficients, every bone's rotation and the root's
+//! position, so that each mesh point lands on its template vertex of the posed model.
+//!
+//! The initial pose comes from per-bone rigid fits of the mean shape onto the points (weighted by the
+//! skinning weights); then Levenberg-Marquardt over shape and pose together, on a random subset of
+//! the points. Rotations are updated by world-axis turns about each bone's joint: a turn w of bone c
+//! moves point i by w x S_ic, S_ic = sum over bones b under c of W_ib (y_ib - w_c), y_ib being bone
+//! b's rigid image of the point (Jacobian -[S_ic]x, exact at w = 0). The shape Jacobian is taken by
+//! forward differences (the skeleton's dependence on shape goes through an orthonormalisation).
+//! The loss is Huber's on each point's distance, with a Gaussian prior on the shape coefficients
+//! (unit variance by construction) and a light one on each bone's local rotation.
+
+use glam::{DMat3, DQuat, DVec3, Vec3};
+
+use crate::model::BodyModel;
+use crate::skinning::{Chain, IdentityRig};
+
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error("{points} points but {correspondence} correspondence entries")]
+    Length {
+        points: usize,
+        correspondence: usize,
+    },
+    #[error("point {point} corresponds to template vertex {vertex}, the model has {count}")]
+    Vertex {
+        point: usize,
+        vertex: u32,
+        count: usize,
+    },
+    #[error("point {0} is not finite")]
+    NotFinite(usize),
+    #[error("{0} points are too few to fit a body")]
+    TooFew(usize),
+    #[error("a fit for {expected} bones and {shape} shape coefficients was expected")]
+    FitShape { expected: usize, shape: usize },
+}
+
+/// The fitter's settings; `Default` is what the measurements in `docs/FIT.md` use.
+#[derive(Debug, Clone)]
+pub struct FitOptions {
+    /// Points the Levenberg-Marquardt iterations use (a random subset when the mesh has more).
+    pub samples: usize,
+    pub iterations: usize,
+    /// Huber threshold on a point's distance (metres).
+    pub huber: f64,
+    /// Weight of 0.5 |beta|^2 (squared metres per unit coefficient, beside the data's squared metres).
+    pub shape_prior: f64,
+    /// Weight of 0.5 |log D_c|^2 for every bone but the root (squared metres per squared radian).
+    pub pose_prior: f64,
+    /// A bone's rotation is fitted when its skin weights over the samples add up to at least this;
+    /// the others keep the initial pose's rotation.
+    pub active_mass: f64,
+    /// A bone gets its own initial rigid fit when its skin weights over all points add up to this;
+    /// the others start turned like their parent.
+    pub init_mass: f64,
+    pub seed: u64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            samples: 1500,
+            iterations: 30,
+            huber: 0.05,
+            shape_prior: 1e-3,
+            pose_prior: 1e-5,
+            active_mass: 2.0,
+            init_mass: 10.0,
+            seed: 0x5eed,
+        }
+    }
+}
+
+/// A fitted body: shape coefficients, local rotations D_c (Anny `local-ref`, one per bone) and the
+/// root joint w_0 in the mesh's frame.
+#[derive(Debug, Clone)]
+pub struct BodyFit {
+    pub shape: Vec<f64>,
+    pub rotations: Vec<DMat3>,
+    pub root: DVec3,
+    /// RMS distance (metres) of the sampled points from their model points after the fit.
+    pub rms: f64,
+    pub iterations: usize,
+}
+
+impl BodyFit {
+    /// The rotations as axis-angle vectors (radians), as the kit stores poses.
+    pub fn rotvecs(&self) -> Vec<[f32; 3]> {
+        self.rotations
+            .iter()
+            .map(|r| DQuat::from_mat3(r).to_scaled_axis().as_vec3().to_array())
+            .collect()
+    }
+
+    /// The root translation d_0 in the kit's convention (w_0 = U_0^T d_0).
+    pub fn translation(&self, model: &BodyModel) -> [f32; 3] {
+        (model.ref_orientation(0) * self.root).as_vec3().to_array()
+    }
+}
+
+/// Fits `model` to `points`, point i corresponding to template vertex `correspondence[i]`.
+pub fn fit_body(
+    model: &BodyModel,
+    points: &[Vec3],
+    correspondence: &[u32],
+    options: &FitOptions,
+) -> Result<BodyFit, FitError> {
+    check_input(model, points, correspondence)?;
+    let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
+    let start = initial_pose(model, &targets, correspondence, options.init_mass);
+    let sample = sample_indices(points.len(), options.samples, options.seed);
+    let problem = Problem::new(
+        model,
+        sample.iter().map(|&i| correspondence[i]).collect(),
+        sample.iter().map(|&i| targets[i]).collect(),
+        options,
+    );
+    Ok(problem.solve(start))
+}
+
+fn check_input(model: &BodyModel, points: &[Vec3], corr: &[u32]) -> Result<(), FitError> {
+    if points.len() != corr.len() {
+        return Err(FitError::Length {
+            points: points.len(),
+            correspondence: corr.len(),
+        });
+    }
+    if points.len() < 16 {
+        return Err(FitError::TooFew(points.len()));
+    }
+    let count = model.vertex_count();
+    if let Some((point, &vertex)) = corr.iter().enumerate().find(|(_, &v)| v as usize >= count) {
+        return Err(FitError::Vertex {
+            point,
+            vertex,
+            count,
+        });
+    }
+    if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+        return Err(FitError::NotFinite(i));
+    }
+    Ok(())
+}
+
+/// The model's state during a fit.
+#[derive(Clone)]
+pub(crate) struct State {
+    pub beta: Vec<f64>,
+    pub rotations: Vec<DMat3>,
+    pub root: DVec3,
+}
+
+/// Per-bone rigid fits of the mean shape onto the points, turned into local rotations.
+fn initial_pose(model: &BodyModel, targets: &[DVec3], corr: &[u32], init_mass: f64) -> State {
+    let j = model.bone_count();
+    let beta = vec![0.0; model.shape_count()];
+    let rest = model.rest_points(&beta, corr);
+    let skeleton = model.skeleton(&beta);
+    // Weighted sums per bone: mass, first moments of rest and target, and sum w y x^T.
+    let mut mass = vec![0.0; j];
+    let mut sx = vec![DVec3::ZERO; j];
+    let mut sy = vec![DVec3::ZERO; j];
+    let mut syx = vec![DMat3::ZERO; j];
+    for (i, (&x, &y)) in rest.iter().zip(targets).enumerate() {
+        for (b, w) in model.influences(corr[i] as usize) {
+            mass[b] += w;
+            sx[b] += x * w;
+            sy[b] += y * w;
+            syx[b] += outer(y, x) * w;
+        }
+    }
+    let fit = |b: usize| {
+        let (xm, ym) = (sx[b] / mass[b], sy[b] / mass[b]);
+        nearest_rotation(syx[b] - outer(ym, xm) * mass[b])
+    };
+    // World orientations G_c = rot_c A_c^T (A_c is orthonormal).
+    let mut g = vec![DMat3::IDENTITY; j];
+    for c in 0..j {
+        let parent = model.parents()[c];
+        g[c] = match parent {
+            _ if mass[c] >= init_mass => fit(c) * skeleton.a[c].transpose(),
+            Some(p) => g[p],
+            None => whole_body_rotation(&rest, targets) * skeleton.a[0].transpose(),
+        };
+    }
+    let mut rotations = vec![DMat3::IDENTITY; j];
+    rotations[0] = model.ref_orientation(0) * g[0];
+    for c in 1..j {
+        if let Some(p) = model.parents()[c] {
+            rotations[c] = g[p].transpose() * g[c];
+        }
+    }
+    // The root joint: the mean offset of the points from the model posed at the origin.
+    let mut state = State {
+        beta,
+        rotations,
+        root: DVec3::ZERO,
+    };
+    let posed = pose_points(model, &skeleton, &state, &rest, corr);
+    let offset = targets
+        .iter()
+        .zip(&posed)
+        .map(|(t, p)| *t - *p)
+        .sum::<DVec3>()
+        / targets.len() as f64;
+    state.root = offset;
+    state
+}
+
+fn whole_body_rotation(rest: &[DVec3], targets: &[DVec3]) -> DMat3 {
+    let n = rest.len() as f64;
+    let xm = rest.iter().sum::<DVec3>() / n;
+    let ym = targets.iter().sum::<DVec3>() / n;
+    let cov = rest
+        .iter()
+        .zip(targets)
+        .map(|(x, y)| outer(*y - ym, *x - xm))
+        .fold(DMat3::ZERO, |a, b| a + b);
+    nearest_rotation(cov)
+}
+
+/// Skinning transforms (f64) of every bone for a skeleton and chain.
+pub(crate) fn transforms(skeleton: &IdentityRig, chain: &Chain) -> Vec<(DMat3, DVec3)> {
+    (0..chain.g.len())
+        .map(|c| chain.transform(skeleton, c))
+        .collect()
+}
+
+/// The model points of `rows` (rest points `rest`) posed in `state` with `skeleton`.
+pub(crate) fn pose_points(
+    model: &BodyModel,
+    skeleton: &IdentityRig,
+    state: &State,
+    rest: &[DVec3],
+    rows: &[u32],
+) -> Vec<DVec3> {
+    let chain = model.chain(skeleton, &state.rotations, state.root);
+    let tf = transforms(skeleton, &chain);
+    rest.iter()
+        .zip(rows)
+        .map(|(x, &r)| {
+            model
+                .influences(r as usize)
+                .map(|(b, w)| (tf[b].0 * *x + tf[b].1) * w)
+                .sum()
+        })
+        .collect()
+}
+
+/// y x^T.
+pub(crate) fn outer(y: DVec3, x: DVec3) -> DMat3 {
+    DMat3::from_cols(y * x.x, y * x.y, y * x.z)
+}
+
+/// The rotation R maximising tr(R^T m) (Kabsch: m = sum w y x^T of centred points), via the SVD.
+pub(crate) fn nearest_rotation(m: DMat3) -> DMat3 {
+    let a = faer::Mat::<f64>::from_fn(3, 3, |r, c| m.col(c)[r]);
+    let Ok(svd) = a.svd() else {
+        return DMat3::IDENTITY;
+    };
+    let (u, v) = (svd.U(), svd.V());
+    let to_glam = |x: faer::MatRef<'_, f64>| {
+        DMat3::from_cols(
+            DVec3::new(x[(0, 0)], x[(1, 0)], x[(2, 0)]),
+            DVec3::new(x[(0, 1)], x[(1, 1)], x[(2, 1)]),
+            DVec3::new(x[(0, 2)], x[(1, 2)], x[(2, 2)]),
+        )
+    };
+    let (u, v) = (to_glam(u), to_glam(v));
+    // A reflection is turned into the closest proper rotation by flipping the weakest direction.
+    let d = (u * v.transpose()).determinant().signum();
+    u * DMat3::from_diagonal(DVec3::new(1.0, 1.0, d)) * v.transpose()
+}
+
+/// `count` distinct indices below `n` (all of them when n <= count), in increasing order.
+pub(crate) fn sample_indices(n: usize, count: usize, seed: u64) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..n).collect();
+    if n <= count {
+        return idx;
+    }
+    let mut rng = SplitMix(seed);
+    for k in 0..count {
+        let r = k + (rng.next() % (n - k) as u64) as usize;
+        idx.swap(k, r);
+    }
+    idx.truncate(count);
+    idx.sort_unstable();
+    idx
+}
+
+/// SplitMix64: a small, seedable generator (the sample must be reproducible, not secure).
+pub(crate) struct SplitMix(pub u64);
+
+impl SplitMix {
+    pub fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+}
+
+mod lm;
+mod reskin;
+
+use lm::Problem;
+pub use reskin::{model_points, reskin};

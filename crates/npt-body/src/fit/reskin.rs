@@ -1,0 +1,66 @@
+//! Transfer by re-skinning: the identity unposed by its own fit and posed by another fit's rotations
+//! on the identity's own fitted skeleton.
+
+use glam::{DMat3, DVec3, Vec3};
+
+use super::{check_input, transforms, BodyFit, FitError};
+use crate::model::BodyModel;
+
+/// The identity's points in the pose of `pose_fit`. Each point takes the skinning weights of its
+/// template vertex (`correspondence`) and keeps its own offset from the model: it is moved back to
+/// rest by the inverse of its blended transform under `identity_fit`, then posed with the pose fit's
+/// rotations and root on the identity's skeleton (the identity's fitted shape).
+pub fn reskin(
+    model: &BodyModel,
+    identity: &[Vec3],
+    correspondence: &[u32],
+    identity_fit: &BodyFit,
+    pose_fit: &BodyFit,
+) -> Result<Vec<Vec3>, FitError> {
+    check_input(model, identity, correspondence)?;
+    for f in [identity_fit, pose_fit] {
+        if f.rotations.len() != model.bone_count() || f.shape.len() != model.shape_count() {
+            return Err(FitError::FitShape {
+                expected: model.bone_count(),
+                shape: model.shape_count(),
+            });
+        }
+    }
+    let skeleton = model.skeleton(&identity_fit.shape);
+    let from = transforms(
+        &skeleton,
+        &model.chain(&skeleton, &identity_fit.rotations, identity_fit.root),
+    );
+    let to = transforms(
+        &skeleton,
+        &model.chain(&skeleton, &pose_fit.rotations, pose_fit.root),
+    );
+    let blend = |tf: &[(DMat3, DVec3)], row: u32| {
+        model
+            .influences(row as usize)
+            .fold((DMat3::ZERO, DVec3::ZERO), |(m, t), (b, w)| {
+                (m + tf[b].0 * w, t + tf[b].1 * w)
+            })
+    };
+    Ok(identity
+        .iter()
+        .zip(correspondence)
+        .map(|(p, &row)| {
+            let (m, t) = blend(&from, row);
+            let (m2, t2) = blend(&to, row);
+            // A blend of rotations is invertible unless they nearly cancel; such a point keeps
+            // its posed offset instead of its rest offset.
+            let rest = if m.determinant().abs() > 1e-9 {
+                m.inverse() * (p.as_dvec3() - t)
+            } else {
+                p.as_dvec3() - t
+            };
+            (m2 * rest + t2).as_vec3()
+        })
+        .collect())
+}
+
+/// The whole template posed by a fit (shape, rotations, root), in template order.
+pub fn model_points(model: &BodyModel, fit: &BodyFit) -> Vec<Vec3> {
+    model.posed(&fit.shape, &fit.rotations, fit.root).positions
+}

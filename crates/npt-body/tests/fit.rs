@@ -1,0 +1,142 @@
+//! The body model and the fitter against the committed kit. Kept small (few components, few samples)
+//! so that they run in seconds in a debug build.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use glam::DMat3;
+use npt_body::fit::model_points;
+use npt_body::model::{training_identities, TRAINING_SETS};
+use npt_body::{fit_body, reskin, BodyModel, FitOptions, Kit, PoseRef, PoseSet};
+
+fn kit() -> &'static Kit {
+    static KIT: OnceLock<Kit> = OnceLock::new();
+    KIT.get_or_init(|| {
+        let path =
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../assets/kit/anny_kit.safetensors");
+        Kit::load(&path).expect("committed kit loads")
+    })
+}
+
+fn model() -> &'static BodyModel {
+    static MODEL: OnceLock<BodyModel> = OnceLock::new();
+    MODEL.get_or_init(|| BodyModel::build(kit(), 10).expect("model builds"))
+}
+
+fn options() -> FitOptions {
+    FitOptions {
+        samples: 400,
+        iterations: 20,
+        ..FitOptions::default()
+    }
+}
+
+fn angle(a: DMat3, b: DMat3) -> f64 {
+    let m = a.transpose() * b;
+    ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
+}
+
+#[test]
+fn test_identities_never_feed_the_model() {
+    let kit = kit();
+    let test = kit.identity_set("test").expect("test set");
+    let mut want: Vec<usize> = TRAINING_SETS
+        .iter()
+        .flat_map(|s| kit.identity_set(s).expect("set").to_vec())
+        .collect();
+    want.sort_unstable();
+    want.dedup();
+    assert_eq!(training_identities(kit).expect("ids"), want);
+    let model = model();
+    assert_eq!(model.identities(), want.as_slice());
+    assert!(model.identities().iter().all(|i| !test.contains(i)));
+    // The model's mean is the mean of exactly those identities: nothing else went in.
+    let rests: Vec<Vec<glam::Vec3>> = want
+        .iter()
+        .map(|&i| kit.rest(i).expect("rest").positions)
+        .collect();
+    for v in (0..kit.vertex_count()).step_by(997) {
+        let mean = rests.iter().map(|r| r[v].as_dvec3()).sum::<glam::DVec3>() / rests.len() as f64;
+        let d = mean.distance(model.mean_shape()[v].as_dvec3());
+        assert!(d < 1e-6, "vertex {v}: mean off by {d} m");
+    }
+    // And a training identity's shape is reproduced by its own coefficients far better than a test
+    // identity's would be by chance; here just: the projection of the mean is zero.
+    let beta = model.project(model.mean_shape());
+    assert!(beta.iter().all(|b| b.abs() < 1e-6), "{beta:?}");
+}
+
+#[test]
+fn fit_recovers_a_known_pose_of_an_unseen_body() {
+    let kit = kit();
+    let model = model();
+    let identity = kit.identity_set("test").expect("test set")[0];
+    let pose = PoseRef::new(PoseSet::Unseen, 3);
+    let mesh = kit.posed(identity, pose).expect("posed");
+    let corr: Vec<u32> = (0..mesh.positions.len() as u32).collect();
+    let fit = fit_body(model, &mesh.positions, &corr, &options()).expect("fit");
+    assert!(fit.rms < 0.006, "fit RMS {} mm", fit.rms * 1e3);
+    // The whole template posed by the fit lies on the mesh, not only the sampled points.
+    let posed = model_points(model, &fit);
+    let mean: f64 = posed
+        .iter()
+        .zip(&mesh.positions)
+        .map(|(a, b)| f64::from(a.distance(*b)))
+        .sum::<f64>()
+        / posed.len() as f64;
+    assert!(mean < 0.006, "mean distance {} mm", mean * 1e3);
+    // Bones that carry much skin get their true local rotation back.
+    let (truth, _) = kit.pose_parameters(pose).expect("pose");
+    let mut mass = vec![0.0f64; model.bone_count()];
+    for v in 0..kit.vertex_count() {
+        for (b, w) in model.influences(v) {
+            mass[b] += w;
+        }
+    }
+    let mut checked = 0;
+    for (b, &m) in mass.iter().enumerate() {
+        if m > 300.0 {
+            let want = npt_body::rotvec_to_matrix(truth[b]);
+            let err = angle(fit.rotations[b], want);
+            assert!(err < 6.0, "bone {b} ({}): {err:.2} degrees", kit.bone_labels()[b]);
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "{checked} bones checked");
+}
+
+#[test]
+fn reskinning_transfers_a_pose_between_two_bodies() {
+    let kit = kit();
+    let model = model();
+    let pair = kit.benchmark()[0];
+    let meshes = kit.pair_meshes(&pair).expect("pair");
+    let corr: Vec<u32> = (0..kit.vertex_count() as u32).collect();
+    let fi = fit_body(model, &meshes.identity.positions, &corr, &options()).expect("identity fit");
+    let fp = fit_body(model, &meshes.pose.positions, &corr, &options()).expect("pose fit");
+    let out = reskin(model, &meshes.identity.positions, &corr, &fi, &fp).expect("reskin");
+    let pmd = npt_core::metrics::pmd(&out, &meshes.ground_truth.positions).expect("sizes") * 1e4;
+    assert!(pmd < 2.0, "PMD x1e-4 {pmd}");
+    // Posing the identity back into its own pose gives the identity.
+    let same = reskin(model, &meshes.identity.positions, &corr, &fi, &fi).expect("reskin");
+    let d = same
+        .iter()
+        .zip(&meshes.identity.positions)
+        .map(|(a, b)| a.distance(*b))
+        .fold(0.0f32, f32::max);
+    assert!(d < 1e-4, "round trip moved a vertex {d} m");
+}
+
+#[test]
+fn bad_input_is_an_error() {
+    let model = model();
+    let pts = vec![glam::Vec3::ZERO; 100];
+    assert!(fit_body(model, &pts, &[0; 99], &options()).is_err());
+    assert!(fit_body(model, &pts, &vec![u32::MAX; 100], &options()).is_err());
+    let mut nan = pts.clone();
+    nan[3].x = f32::NAN;
+    assert!(fit_body(model, &nan, &[0; 100], &options()).is_err());
+}
