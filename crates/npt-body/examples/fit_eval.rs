@@ -1,23 +1,75 @@
 //! Measures the fit route on the kit's benchmark pairs, with the true template order (kit meshes are
 //! in template order) or that order moved by a smooth random field:
 //! `cargo run --release -p npt-body --example fit_eval -- [--kit PATH] [--per-set N] [--k K]
-//!  [--samples S] [--noise-cm X]`.
+//!  [--noise-cm X] [--parts] [--pair N] [--val N] [--samples S] [--pose-prior W] [--shape-prior W]
+//!  [--iterations N] [--init-mass M] [--active-mass M] [--huber METRES]`.
 //! Each pair: both meshes fitted, the identity re-skinned into the pose mesh's fitted pose, scored
-//! against the ground truth as `npt eval` scores (PMD x1e-4, `npt_body::Score`).
+//! against the ground truth as `npt eval` scores (PMD x1e-4, `npt_body::Score`). `--parts` splits
+//! the error by body part, `--pair N` runs only the N-th pair of each set and lists its worst-fitted
+//! bones, `--val N` measures N pairs of the `val` identities instead (the model then built without
+//! them): the place to choose settings without looking at the benchmark.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use glam::Vec3;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use npt_body::{fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, SetScores};
+use std::collections::BTreeMap;
+
+use npt_body::{fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PoseRef, PoseSet, Score};
 
 struct Args {
     kit: PathBuf,
     per_set: usize,
     k: usize,
-    samples: usize,
+    options: FitOptions,
+    /// Pairs of `val` identities instead of the benchmark (model built without them).
+    val: Option<usize>,
     noise_cm: f64,
+    parts: bool,
+    /// Only this pair of each set (its index within the set), with per-bone diagnostics.
+    only: Option<usize>,
+}
+
+/// Body parts by the label of a vertex's heaviest bone, for `--parts`.
+const PARTS: [&str; 6] = ["head", "torso", "arms", "hands", "legs", "feet"];
+
+fn part_of(label: &str) -> usize {
+    let has = |k: &[&str]| k.iter().any(|s| label.starts_with(s));
+    if has(&["neck", "head", "eye"]) {
+        0
+    } else if has(&["upperarm", "lowerarm"]) {
+        2
+    } else if has(&["wrist", "finger", "metacarpal"]) {
+        3
+    } else if has(&["upperleg", "lowerleg"]) {
+        4
+    } else if has(&["foot", "toe"]) {
+        5
+    } else {
+        1
+    }
+}
+
+/// Per part: (sum of squared differences after PMD's bounding-box centring / (3 V), i.e. the
+/// part's share of PMD) and the part's RMS distance (mm) without centring.
+fn part_errors(a: &[Vec3], b: &[Vec3], part: &[usize]) -> [(f64, f64); 6] {
+    let n = a.len() as f64;
+    let centre = |p: &[Vec3]| {
+        let (lo, hi) = p.iter().fold((Vec3::MAX, Vec3::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+        ((lo + hi) * 0.5).as_dvec3()
+    };
+    let off = centre(a) - centre(b);
+    let mut sq = [0.0; 6];
+    let mut raw = [0.0; 6];
+    let mut count = [0usize; 6];
+    for ((x, y), &p) in a.iter().zip(b).zip(part) {
+        let d = (*x - *y).as_dvec3();
+        sq[p] += (d - off).length_squared();
+        raw[p] += d.length_squared();
+        count[p] += 1;
+    }
+    std::array::from_fn(|p| (sq[p] / (3.0 * n), (raw[p] / count[p].max(1) as f64).sqrt() * 1e3))
 }
 
 fn parse() -> Result<Args, Box<dyn std::error::Error>> {
@@ -25,8 +77,11 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
         kit: "assets/kit/anny_kit.safetensors".into(),
         per_set: 4,
         k: 20,
-        samples: FitOptions::default().samples,
+        options: FitOptions::default(),
+        val: None,
         noise_cm: 0.0,
+        parts: false,
+        only: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -35,84 +90,231 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
             "--kit" => a.kit = value()?.into(),
             "--per-set" => a.per_set = value()?.parse()?,
             "--k" => a.k = value()?.parse()?,
-            "--samples" => a.samples = value()?.parse()?,
+            "--samples" => a.options.samples = value()?.parse()?,
+            "--val" => a.val = Some(value()?.parse()?),
             "--noise-cm" => a.noise_cm = value()?.parse()?,
+            "--parts" => a.parts = true,
+            "--pose-prior" => a.options.pose_prior = value()?.parse()?,
+            "--shape-prior" => a.options.shape_prior = value()?.parse()?,
+            "--iterations" => a.options.iterations = value()?.parse()?,
+            "--init-mass" => a.options.init_mass = value()?.parse()?,
+            "--active-mass" => a.options.active_mass = value()?.parse()?,
+            "--huber" => a.options.huber = value()?.parse()?,
+            "--pair" => a.only = Some(value()?.parse()?),
             other => return Err(format!("unknown argument {other}").into()),
         }
     }
     Ok(a)
 }
 
+/// One transfer to measure: `identity` in `identity_pose` takes the pose of `pose_identity` in `pose`.
+struct Case {
+    set: &'static str,
+    n: usize,
+    identity: usize,
+    identity_pose: PoseRef,
+    pose_identity: usize,
+    pose: PoseRef,
+}
+
+/// The benchmark's pairs (the first `per_set` of each set), or with `--val N` N pairs of the `val`
+/// identities in `train_ext` poses: pair s is val[s % 8] in pose 2s onto val[(s + 1 + s / 8) % 8]
+/// in pose 2s + 1 (the pairing of npt-deform's rotation_sweep).
+fn cases(kit: &Kit, args: &Args) -> Result<Vec<Case>, Box<dyn std::error::Error>> {
+    if let Some(count) = args.val {
+        let val = kit.identity_set("val").ok_or("no val set")?;
+        let m = val.len();
+        return Ok((0..count)
+            .map(|s| Case {
+                set: "val",
+                n: s,
+                identity: val[s % m],
+                identity_pose: PoseRef::new(PoseSet::TrainExt, 2 * s),
+                pose_identity: val[(s + 1 + s / m) % m],
+                pose: PoseRef::new(PoseSet::TrainExt, 2 * s + 1),
+            })
+            .collect());
+    }
+    let mut out = Vec::new();
+    for set in BenchmarkSet::ALL {
+        let pairs = kit.benchmark().iter().filter(|p| p.set == set);
+        for (n, pair) in pairs.take(args.per_set).enumerate() {
+            out.push(Case {
+                set: set.as_str(),
+                n,
+                identity: pair.identity,
+                identity_pose: pair.identity_pose,
+                pose_identity: pair.pose_identity,
+                pose: pair.pose,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// What one case measured: fit residuals (mm), seconds, and the per-part errors for `--parts`.
+struct Row {
+    set: &'static str,
+    rms: (f64, f64),
+    secs: f64,
+    parts: Option<([(f64, f64); 6], [(f64, f64); 6])>,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = parse()?;
     let kit = Kit::load(&args.kit)?;
     let t = Instant::now();
-    let model = BodyModel::build(&kit, args.k)?;
+    let model = if args.val.is_some() {
+        // Settings are chosen on the val identities, so the model must not have seen them.
+        let mut ids = kit.identity_set("train").ok_or("no train set")?.to_vec();
+        ids.extend_from_slice(kit.identity_set("train_ext").ok_or("no train_ext set")?);
+        BodyModel::build_from(&kit, ids, args.k)?
+    } else {
+        BodyModel::build(&kit, args.k)?
+    };
     println!(
-        "model: K = {}, {} training identities, built in {:.1} s; {} samples, noise {} cm",
+        "model: K = {}, {} training identities, built in {:.1} s; noise {} cm",
         args.k,
         model.identities().len(),
         t.elapsed().as_secs_f64(),
-        args.samples,
         args.noise_cm
     );
-    let options = FitOptions {
-        samples: args.samples,
-        ..FitOptions::default()
-    };
-    let mut scores = SetScores::default();
-    let mut residuals: Vec<(BenchmarkSet, f64, f64, f64)> = Vec::new();
+    println!("{:?}", args.options);
+    let part: Vec<usize> = (0..kit.vertex_count())
+        .map(|v| {
+            let heaviest = model
+                .influences(v)
+                .fold((0, -1.0), |m, (b, w)| if w > m.1 { (b, w) } else { m });
+            part_of(&kit.bone_labels()[heaviest.0])
+        })
+        .collect();
+    let mut scores: BTreeMap<&str, Score> = BTreeMap::new();
+    let mut rows: Vec<Row> = Vec::new();
+    let mut order: Vec<&str> = Vec::new();
     println!("pair set identity pose_identity | PMD x1e-4 | fit RMS mm identity / pose | iterations | s");
-    for set in BenchmarkSet::ALL {
-        let pairs: Vec<_> = kit.benchmark().iter().filter(|p| p.set == set).collect();
-        for (n, pair) in pairs.iter().take(args.per_set).enumerate() {
-            let meshes = kit.pair_meshes(pair)?;
-            let t = Instant::now();
-            let seed = n as u64;
-            let ci = correspondence(&meshes.identity.positions, kit.triangles(), args.noise_cm, 11 + seed);
-            let cp = correspondence(&meshes.pose.positions, kit.triangles(), args.noise_cm, 7 + seed);
-            let fi = fit_body(&model, &meshes.identity.positions, &ci, &options)?;
-            let fp = fit_body(&model, &meshes.pose.positions, &cp, &options)?;
-            let out = reskin(&model, &meshes.identity.positions, &ci, &fi, &fp)?;
-            let secs = t.elapsed().as_secs_f64();
-            let score = scores.at(set);
-            score.add(&out, &meshes.ground_truth.positions)?;
-            score.add_edge(kit.triangles(), &out, &meshes.identity.positions);
-            let pmd = npt_core::metrics::pmd(&out, &meshes.ground_truth.positions).unwrap_or(f64::NAN) * 1e4;
-            println!(
-                "{n} {} {} {} | {pmd:.3} | {:.2} / {:.2} | {} / {} | {secs:.2}",
-                set.as_str(),
-                pair.identity,
-                pair.pose_identity,
-                fi.rms * 1e3,
-                fp.rms * 1e3,
-                fi.iterations,
-                fp.iterations
-            );
-            residuals.push((set, fi.rms * 1e3, fp.rms * 1e3, secs));
+    for case in cases(&kit, &args)? {
+        if args.only.is_some_and(|k| k != case.n) {
+            continue;
         }
+        if !order.contains(&case.set) {
+            order.push(case.set);
+        }
+        let identity = kit.posed(case.identity, case.identity_pose)?.positions;
+        let pose = kit.posed(case.pose_identity, case.pose)?.positions;
+        let truth = kit.posed(case.identity, case.pose)?.positions;
+        let t = Instant::now();
+        let seed = case.n as u64;
+        let ci = correspondence(&identity, kit.triangles(), args.noise_cm, 11 + seed);
+        let cp = correspondence(&pose, kit.triangles(), args.noise_cm, 7 + seed);
+        let fi = fit_body(&model, &identity, &ci, &args.options)?;
+        let fp = fit_body(&model, &pose, &cp, &args.options)?;
+        let out = reskin(&model, &identity, &ci, &fi, &fp)?;
+        let secs = t.elapsed().as_secs_f64();
+        let score = scores.entry(case.set).or_default();
+        score.add(&out, &truth)?;
+        score.add_edge(kit.triangles(), &out, &identity);
+        let pmd = npt_core::metrics::pmd(&out, &truth).unwrap_or(f64::NAN) * 1e4;
+        println!(
+            "{} {} {} {} | {pmd:.3} | {:.2} / {:.2} | {} / {} | {secs:.2}",
+            case.n,
+            case.set,
+            case.identity,
+            case.pose_identity,
+            fi.rms * 1e3,
+            fp.rms * 1e3,
+            fi.iterations,
+            fp.iterations
+        );
+        if args.only.is_some() {
+            worst_bones(&kit, &model, "identity", &fi, case.identity_pose, &ci)?;
+            worst_bones(&kit, &model, "pose", &fp, case.pose, &cp)?;
+        }
+        let parts = args.parts.then(|| {
+            let fitted = npt_body::fit::model_points(&model, &fp);
+            (part_errors(&out, &truth, &part), part_errors(&fitted, &pose, &part))
+        });
+        rows.push(Row {
+            set: case.set,
+            rms: (fi.rms * 1e3, fp.rms * 1e3),
+            secs,
+            parts,
+        });
     }
     println!("\n| set | pairs | PMD x1e-4 | mean vertex mm | edge distortion | fit RMS mm (identity / pose) | s per pair |");
     println!("|---|---|---|---|---|---|---|");
-    for set in BenchmarkSet::ALL {
-        let Some(s) = scores.get(set) else { continue };
-        let rows: Vec<_> = residuals.iter().filter(|r| r.0 == set).collect();
-        let mean = |f: &dyn Fn(&(BenchmarkSet, f64, f64, f64)) -> f64| {
-            rows.iter().map(|r| f(r)).sum::<f64>() / rows.len().max(1) as f64
-        };
+    for set in &order {
+        let s = &scores[set];
+        let mine: Vec<&Row> = rows.iter().filter(|r| r.set == *set).collect();
+        let mean = |f: &dyn Fn(&Row) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / mine.len().max(1) as f64;
         println!(
-            "| {} | {} | {:.3} | {:.2} | {:.4} | {:.2} / {:.2} | {:.2} |",
-            set.as_str(),
+            "| {set} | {} | {:.3} | {:.2} | {:.4} | {:.2} / {:.2} | {:.2} |",
             s.scored(),
             s.pmd_e4().unwrap_or(f64::NAN),
             s.mm().unwrap_or(f64::NAN),
             s.edge_distortion().unwrap_or(f64::NAN),
-            mean(&|r| r.1),
-            mean(&|r| r.2),
-            mean(&|r| r.3)
+            mean(&|r| r.rms.0),
+            mean(&|r| r.rms.1),
+            mean(&|r| r.secs)
         );
     }
+    if args.parts {
+        print_parts(&rows, &order, &part);
+    }
     Ok(())
+}
+
+/// The bones whose fitted local rotation is furthest from the truth, with their skin mass.
+fn worst_bones(
+    kit: &Kit,
+    model: &BodyModel,
+    name: &str,
+    fit: &npt_body::BodyFit,
+    pose: npt_body::PoseRef,
+    corr: &[u32],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (truth, _) = kit.pose_parameters(pose)?;
+    let mut mass = vec![0.0; model.bone_count()];
+    for &r in corr {
+        for (b, w) in model.influences(r as usize) {
+            mass[b] += w;
+        }
+    }
+    let mut errs: Vec<(f64, usize)> = (0..model.bone_count())
+        .map(|b| {
+            let m = fit.rotations[b].transpose() * npt_body::rotvec_to_matrix(truth[b]);
+            let c = (m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0;
+            (c.clamp(-1.0, 1.0).acos().to_degrees(), b)
+        })
+        .collect();
+    errs.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let list: Vec<String> = errs
+        .iter()
+        .take(8)
+        .map(|(e, b)| format!("{} {e:.1} deg (mass {:.0})", kit.bone_labels()[*b], mass[*b]))
+        .collect();
+    println!("  {name} fit, worst local rotations: {}", list.join(", "));
+    Ok(())
+}
+
+fn print_parts(rows: &[Row], order: &[&str], part: &[usize]) {
+    println!("\nPer body part (a vertex's part is its heaviest bone's): share of the result's PMD x1e-4 | pose fit's RMS mm over all the part's vertices");
+    println!("| set | {} |", PARTS.map(|p| format!("{p} ({} v)", part.iter().filter(|&&q| PARTS[q] == p).count())).join(" | "));
+    println!("|---|{}", "---|".repeat(PARTS.len()));
+    for set in order {
+        let mine: Vec<_> = rows.iter().filter(|r| r.set == *set).filter_map(|r| r.parts).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let n = mine.len() as f64;
+        let cells: Vec<String> = (0..PARTS.len())
+            .map(|p| {
+                let share = mine.iter().map(|r| r.0[p].0).sum::<f64>() / n * 1e4;
+                let fit = mine.iter().map(|r| r.1[p].1).sum::<f64>() / n;
+                format!("{share:.3} \\| {fit:.1}")
+            })
+            .collect();
+        println!("| {set} | {} |", cells.join(" | "));
+    }
 }
 
 /// The template vertex of each point: the true order, or (noise > 0) the vertex nearest to the point

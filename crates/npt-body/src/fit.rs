@@ -64,7 +64,7 @@ impl Default for FitOptions {
             iterations: 30,
             huber: 0.05,
             shape_prior: 1e-3,
-            pose_prior: 1e-5,
+            pose_prior: 1e-3,
             active_mass: 2.0,
             init_mass: 10.0,
             seed: 0x5eed,

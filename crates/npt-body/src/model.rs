@@ -22,7 +22,7 @@ pub enum ModelError {
     Kit(#[from] KitError),
     #[error("the kit has no identity set `{0}`")]
     MissingSet(&'static str),
-    #[error("identity {0} is in a training set and in `test`")]
+    #[error("identity {0} is a `test` identity")]
     TestIdentity(usize),
     #[error("{components} shape components need at least {} training identities, the kit has {identities}", components + 1)]
     TooFewIdentities {
@@ -70,7 +70,22 @@ pub fn training_identities(kit: &Kit) -> Result<Vec<usize>, ModelError> {
 impl BodyModel {
     /// Builds the model with `components` shape components from the kit's training identities.
     pub fn build(kit: &Kit, components: usize) -> Result<Self, ModelError> {
-        let ids = training_identities(kit)?;
+        Self::build_from(kit, training_identities(kit)?, components)
+    }
+
+    /// Builds the model from some of the training identities (e.g. without `val`, to choose
+    /// settings on bodies the model has not seen); a `test` identity is refused.
+    pub fn build_from(
+        kit: &Kit,
+        mut ids: Vec<usize>,
+        components: usize,
+    ) -> Result<Self, ModelError> {
+        let test = kit.identity_set("test").ok_or(ModelError::MissingSet("test"))?;
+        if let Some(&i) = ids.iter().find(|i| test.contains(i)) {
+            return Err(ModelError::TestIdentity(i));
+        }
+        ids.sort_unstable();
+        ids.dedup();
         let n = ids.len();
         if components + 1 > n {
             return Err(ModelError::TooFewIdentities {

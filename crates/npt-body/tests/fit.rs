@@ -88,24 +88,39 @@ fn fit_recovers_a_known_pose_of_an_unseen_body() {
         .sum::<f64>()
         / posed.len() as f64;
     assert!(mean < 0.006, "mean distance {} mm", mean * 1e3);
-    // Bones that carry much skin get their true local rotation back.
+    // Bones that carry much skin get their true world orientation back (local rotations along a
+    // chain such as the spine may trade turns with each other; their product may not).
     let (truth, _) = kit.pose_parameters(pose).expect("pose");
+    let world = |local: &dyn Fn(usize) -> DMat3| {
+        let mut g = vec![DMat3::IDENTITY; model.bone_count()];
+        for c in 0..g.len() {
+            g[c] = match model.parents()[c] {
+                Some(p) => g[p] * local(c),
+                None => local(c),
+            };
+        }
+        g
+    };
+    let fitted = world(&|c| fit.rotations[c]);
+    let wanted = world(&|c| npt_body::rotvec_to_matrix(truth[c]));
     let mut mass = vec![0.0f64; model.bone_count()];
     for v in 0..kit.vertex_count() {
         for (b, w) in model.influences(v) {
             mass[b] += w;
         }
     }
-    let mut checked = 0;
-    for (b, &m) in mass.iter().enumerate() {
-        if m > 300.0 {
-            let want = npt_body::rotvec_to_matrix(truth[b]);
-            let err = angle(fit.rotations[b], want);
-            assert!(err < 6.0, "bone {b} ({}): {err:.2} degrees", kit.bone_labels()[b]);
-            checked += 1;
-        }
+    let errors: Vec<(f64, usize)> = (0..model.bone_count())
+        .filter(|&b| mass[b] > 100.0)
+        .map(|b| (angle(fitted[b], wanted[b]), b))
+        .collect();
+    println!("{errors:?}");
+    assert!(errors.len() >= 15, "{} bones checked", errors.len());
+    let mean = errors.iter().map(|e| e.0).sum::<f64>() / errors.len() as f64;
+    assert!(mean < 4.0, "mean world orientation error {mean:.2} degrees");
+    // A twist about a limb's own axis barely moves its skin, so single bones may be off more.
+    for (err, b) in errors {
+        assert!(err < 12.0, "bone {b} ({}): {err:.2} degrees", kit.bone_labels()[b]);
     }
-    assert!(checked >= 10, "{checked} bones checked");
 }
 
 #[test]
