@@ -16,7 +16,9 @@ use glam::Vec3;
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use std::collections::BTreeMap;
 
-use npt_body::{fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PoseRef, PoseSet, Score};
+use npt_body::{
+    fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PoseRef, PoseSet, Score,
+};
 
 struct Args {
     kit: PathBuf,
@@ -30,6 +32,9 @@ struct Args {
     /// Only this pair of each set (its index within the set), with per-bone diagnostics.
     only: Option<usize>,
 }
+
+/// Per part: (share of PMD, RMS mm).
+type PartErrors = [(f64, f64); 6];
 
 /// Body parts by the label of a vertex's heaviest bone, for `--parts`.
 const PARTS: [&str; 6] = ["head", "torso", "arms", "hands", "legs", "feet"];
@@ -53,10 +58,12 @@ fn part_of(label: &str) -> usize {
 
 /// Per part: (sum of squared differences after PMD's bounding-box centring / (3 V), i.e. the
 /// part's share of PMD) and the part's RMS distance (mm) without centring.
-fn part_errors(a: &[Vec3], b: &[Vec3], part: &[usize]) -> [(f64, f64); 6] {
+fn part_errors(a: &[Vec3], b: &[Vec3], part: &[usize]) -> PartErrors {
     let n = a.len() as f64;
     let centre = |p: &[Vec3]| {
-        let (lo, hi) = p.iter().fold((Vec3::MAX, Vec3::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
+        let (lo, hi) = p
+            .iter()
+            .fold((Vec3::MAX, Vec3::MIN), |(l, h), v| (l.min(*v), h.max(*v)));
         ((lo + hi) * 0.5).as_dvec3()
     };
     let off = centre(a) - centre(b);
@@ -69,7 +76,12 @@ fn part_errors(a: &[Vec3], b: &[Vec3], part: &[usize]) -> [(f64, f64); 6] {
         raw[p] += d.length_squared();
         count[p] += 1;
     }
-    std::array::from_fn(|p| (sq[p] / (3.0 * n), (raw[p] / count[p].max(1) as f64).sqrt() * 1e3))
+    std::array::from_fn(|p| {
+        (
+            sq[p] / (3.0 * n),
+            (raw[p] / count[p].max(1) as f64).sqrt() * 1e3,
+        )
+    })
 }
 
 fn parse() -> Result<Args, Box<dyn std::error::Error>> {
@@ -157,7 +169,7 @@ struct Row {
     set: &'static str,
     rms: (f64, f64),
     secs: f64,
-    parts: Option<([(f64, f64); 6], [(f64, f64); 6])>,
+    parts: Option<(PartErrors, PartErrors)>,
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -191,7 +203,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut scores: BTreeMap<&str, Score> = BTreeMap::new();
     let mut rows: Vec<Row> = Vec::new();
     let mut order: Vec<&str> = Vec::new();
-    println!("pair set identity pose_identity | PMD x1e-4 | fit RMS mm identity / pose | iterations | s");
+    println!(
+        "pair set identity pose_identity | PMD x1e-4 | fit RMS mm identity / pose | iterations | s"
+    );
     for case in cases(&kit, &args)? {
         if args.only.is_some_and(|k| k != case.n) {
             continue;
@@ -231,7 +245,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let parts = args.parts.then(|| {
             let fitted = npt_body::fit::model_points(&model, &fp);
-            (part_errors(&out, &truth, &part), part_errors(&fitted, &pose, &part))
+            (
+                part_errors(&out, &truth, &part),
+                part_errors(&fitted, &pose, &part),
+            )
         });
         rows.push(Row {
             set: case.set,
@@ -245,7 +262,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for set in &order {
         let s = &scores[set];
         let mine: Vec<&Row> = rows.iter().filter(|r| r.set == *set).collect();
-        let mean = |f: &dyn Fn(&Row) -> f64| mine.iter().map(|r| f(r)).sum::<f64>() / mine.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| {
+            mine.iter().map(|r| f(r)).sum::<f64>() / mine.len().max(1) as f64
+        };
         println!(
             "| {set} | {} | {:.3} | {:.2} | {:.4} | {:.2} / {:.2} | {:.2} |",
             s.scored(),
@@ -290,7 +309,13 @@ fn worst_bones(
     let list: Vec<String> = errs
         .iter()
         .take(8)
-        .map(|(e, b)| format!("{} {e:.1} deg (mass {:.0})", kit.bone_labels()[*b], mass[*b]))
+        .map(|(e, b)| {
+            format!(
+                "{} {e:.1} deg (mass {:.0})",
+                kit.bone_labels()[*b],
+                mass[*b]
+            )
+        })
         .collect();
     println!("  {name} fit, worst local rotations: {}", list.join(", "));
     Ok(())
@@ -298,10 +323,22 @@ fn worst_bones(
 
 fn print_parts(rows: &[Row], order: &[&str], part: &[usize]) {
     println!("\nPer body part (a vertex's part is its heaviest bone's): share of the result's PMD x1e-4 | pose fit's RMS mm over all the part's vertices");
-    println!("| set | {} |", PARTS.map(|p| format!("{p} ({} v)", part.iter().filter(|&&q| PARTS[q] == p).count())).join(" | "));
+    println!(
+        "| set | {} |",
+        PARTS
+            .map(|p| format!(
+                "{p} ({} v)",
+                part.iter().filter(|&&q| PARTS[q] == p).count()
+            ))
+            .join(" | ")
+    );
     println!("|---|{}", "---|".repeat(PARTS.len()));
     for set in order {
-        let mine: Vec<_> = rows.iter().filter(|r| r.set == *set).filter_map(|r| r.parts).collect();
+        let mine: Vec<_> = rows
+            .iter()
+            .filter(|r| r.set == *set)
+            .filter_map(|r| r.parts)
+            .collect();
         if mine.is_empty() {
             continue;
         }

@@ -307,3 +307,51 @@ mod reskin;
 
 use lm::Problem;
 pub use reskin::{model_points, reskin};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::nearest_orthonormal;
+
+    fn turn(axis: DVec3, angle: f64) -> DMat3 {
+        DMat3::from_axis_angle(axis.normalize(), angle)
+    }
+
+    #[test]
+    fn kabsch_recovers_a_rotation() {
+        let r = turn(DVec3::new(1.0, -2.0, 0.5), 2.3);
+        let xs = [DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(1.0, 1.0, -2.0)];
+        let mean = xs.iter().sum::<DVec3>() / 4.0;
+        let cov = xs
+            .iter()
+            .map(|x| outer(r * (*x - mean), *x - mean))
+            .fold(DMat3::ZERO, |a, b| a + b);
+        assert!(nearest_rotation(cov).abs_diff_eq(r, 1e-9));
+        // A reflection's closest proper rotation has determinant +1.
+        let flip = nearest_rotation(DMat3::from_diagonal(DVec3::new(1.0, 1.0, -1.0)));
+        assert!((flip.determinant() - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn polar_and_log_are_exact_on_rotations() {
+        let r = turn(DVec3::new(0.3, 0.1, -1.0), 1.1);
+        let noisy = r + DMat3::from_cols(DVec3::X, DVec3::ZERO, DVec3::Y) * 0.01;
+        let o = nearest_orthonormal(noisy);
+        assert!((o.transpose() * o).abs_diff_eq(DMat3::IDENTITY, 1e-12));
+        assert!(nearest_orthonormal(r).abs_diff_eq(r, 1e-12));
+        for angle in [0.0, 1e-9, 0.7, std::f64::consts::PI - 1e-6] {
+            let axis = DVec3::new(0.0, 0.6, 0.8);
+            let v = lm::log_rotation(turn(axis, angle.max(1e-300)));
+            assert!((v - axis * angle).length() < 1e-6, "{angle}: {v}");
+        }
+    }
+
+    #[test]
+    fn samples_are_distinct_sorted_and_reproducible() {
+        let a = sample_indices(1000, 100, 7);
+        assert_eq!(a.len(), 100);
+        assert!(a.windows(2).all(|w| w[0] < w[1]) && a[99] < 1000);
+        assert_eq!(a, sample_indices(1000, 100, 7));
+        assert_eq!(sample_indices(5, 100, 7), vec![0, 1, 2, 3, 4]);
+    }
+}

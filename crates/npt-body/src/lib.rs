@@ -25,9 +25,9 @@ mod skinning;
 
 pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
 pub use error::KitError;
+pub use fit::{fit_body, reskin, BodyFit, FitError, FitOptions};
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
-pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
-pub use fit::{fit_body, reskin, BodyFit, FitError, FitOptions};
 pub use model::{BodyModel, ModelError};
+pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;

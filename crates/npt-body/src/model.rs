@@ -54,7 +54,9 @@ pub struct BodyModel {
 
 /// The identities a model learns from: the union of `TRAINING_SETS`, sorted, checked against `test`.
 pub fn training_identities(kit: &Kit) -> Result<Vec<usize>, ModelError> {
-    let test = kit.identity_set("test").ok_or(ModelError::MissingSet("test"))?;
+    let test = kit
+        .identity_set("test")
+        .ok_or(ModelError::MissingSet("test"))?;
     let mut ids = Vec::new();
     for set in TRAINING_SETS {
         ids.extend_from_slice(kit.identity_set(set).ok_or(ModelError::MissingSet(set))?);
@@ -80,7 +82,9 @@ impl BodyModel {
         mut ids: Vec<usize>,
         components: usize,
     ) -> Result<Self, ModelError> {
-        let test = kit.identity_set("test").ok_or(ModelError::MissingSet("test"))?;
+        let test = kit
+            .identity_set("test")
+            .ok_or(ModelError::MissingSet("test"))?;
         if let Some(&i) = ids.iter().find(|i| test.contains(i)) {
             return Err(ModelError::TestIdentity(i));
         }
@@ -99,7 +103,11 @@ impl BodyModel {
             .collect::<Result<Vec<_>, _>>()?;
         let v = kit.vertex_count();
         let mean = mean_shape(&rests, v);
-        let (components_v, sd, coefficients) = principal_components(&rests, &mean, components)?;
+        let Pca {
+            components: components_v,
+            sd,
+            coefficients,
+        } = principal_components(&rests, &mean, components)?;
 
         // The coefficients of the training identities have mean 0 and variance 1 and are mutually
         // orthogonal, so the least-squares regression on [1, beta] is the mean and one covariance
@@ -307,14 +315,16 @@ fn mean_shape(rests: &[Vec<Vec3>], v: usize) -> Vec<Vec3> {
     sum.iter().map(|s| (*s / n).as_vec3()).collect()
 }
 
-/// PCA through the n x n Gram matrix of the centred shapes (n identities << 3V coordinates): returns
-/// the components scaled by their standard deviation, the deviations, and each identity's coefficients.
-#[allow(clippy::type_complexity)]
-fn principal_components(
-    rests: &[Vec<Vec3>],
-    mean: &[Vec3],
-    k: usize,
-) -> Result<(Vec<Vec<Vec3>>, Vec<f64>, Vec<Vec<f64>>), ModelError> {
+/// The shape space: components scaled by their standard deviation, the deviations, and each
+/// training identity's coefficients.
+struct Pca {
+    components: Vec<Vec<Vec3>>,
+    sd: Vec<f64>,
+    coefficients: Vec<Vec<f64>>,
+}
+
+/// PCA through the n x n Gram matrix of the centred shapes (n identities << 3V coordinates).
+fn principal_components(rests: &[Vec<Vec3>], mean: &[Vec3], k: usize) -> Result<Pca, ModelError> {
     let n = rests.len();
     let v = mean.len();
     let x = faer::Mat::<f64>::from_fn(n, 3 * v, |s, c| {
@@ -340,8 +350,7 @@ fn principal_components(
         // Unit direction u = X^T e / sqrt(lambda); sd = sqrt(lambda / n); stored: u * sd.
         let e = vectors.col(col);
         let dir = x.transpose() * e;
-        let scale = 1.0 / n.max(1) as f64;
-        let scale = scale.sqrt();
+        let scale = (1.0 / n as f64).sqrt();
         components.push(
             (0..v)
                 .map(|p| {
@@ -355,7 +364,11 @@ fn principal_components(
             c[m] = e[s] * (n as f64).sqrt();
         }
     }
-    Ok((components, sd, coefficients))
+    Ok(Pca {
+        components,
+        sd,
+        coefficients,
+    })
 }
 
 /// The orthonormal factor of a near-rotation (Newton's polar iteration X <- (X + X^-T) / 2, which
@@ -367,7 +380,11 @@ pub(crate) fn nearest_orthonormal(m: DMat3) -> DMat3 {
             return DMat3::IDENTITY;
         }
         let next = (x + x.inverse().transpose()) * 0.5;
-        let change = (next - x).to_cols_array().iter().map(|d| d.abs()).sum::<f64>();
+        let change = (next - x)
+            .to_cols_array()
+            .iter()
+            .map(|d| d.abs())
+            .sum::<f64>();
         x = next;
         if change < 1e-14 {
             break;

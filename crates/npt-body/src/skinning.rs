@@ -86,7 +86,12 @@ pub(crate) fn bone_transforms(
         translation[1] as f64,
         translation[2] as f64,
     );
-    let chain = Chain::new(rig, ident, &rotations, rig.ref_orientations[0].transpose() * d0);
+    let chain = Chain::new(
+        rig,
+        ident,
+        &rotations,
+        rig.ref_orientations[0].transpose() * d0,
+    );
     (0..rig.parents.len())
         .map(|c| {
             let (rot, trans) = chain.transform(ident, c);

@@ -1,5 +1,5 @@
-//! The body model and the fitter against the committed kit. Kept small (few components, few samples)
-//! so that they run in seconds in a debug build.
+//! The body model and the fitter against the committed kit. Kept small (10 components) so that they
+//! run in seconds in a debug build.
 
 use std::path::PathBuf;
 use std::sync::OnceLock;
@@ -25,7 +25,6 @@ fn model() -> &'static BodyModel {
 
 fn options() -> FitOptions {
     FitOptions {
-        samples: 400,
         iterations: 20,
         ..FitOptions::default()
     }
@@ -63,8 +62,7 @@ fn test_identities_never_feed_the_model() {
         let d = mean.distance(model.mean_shape()[v].as_dvec3());
         assert!(d < 1e-6, "vertex {v}: mean off by {d} m");
     }
-    // And a training identity's shape is reproduced by its own coefficients far better than a test
-    // identity's would be by chance; here just: the projection of the mean is zero.
+    // The mean shape projects to zero coefficients.
     let beta = model.project(model.mean_shape());
     assert!(beta.iter().all(|b| b.abs() < 1e-6), "{beta:?}");
 }
@@ -113,13 +111,16 @@ fn fit_recovers_a_known_pose_of_an_unseen_body() {
         .filter(|&b| mass[b] > 100.0)
         .map(|b| (angle(fitted[b], wanted[b]), b))
         .collect();
-    println!("{errors:?}");
     assert!(errors.len() >= 15, "{} bones checked", errors.len());
     let mean = errors.iter().map(|e| e.0).sum::<f64>() / errors.len() as f64;
     assert!(mean < 4.0, "mean world orientation error {mean:.2} degrees");
     // A twist about a limb's own axis barely moves its skin, so single bones may be off more.
     for (err, b) in errors {
-        assert!(err < 12.0, "bone {b} ({}): {err:.2} degrees", kit.bone_labels()[b]);
+        assert!(
+            err < 12.0,
+            "bone {b} ({}): {err:.2} degrees",
+            kit.bone_labels()[b]
+        );
     }
 }
 

@@ -91,9 +91,7 @@ impl<'a> Problem<'a> {
 
     fn evaluate(&self, state: &State) -> Eval {
         let (skeleton, rest, pred) = self.predict(state);
-        let chain = self
-            .model
-            .chain(&skeleton, &state.rotations, state.root);
+        let chain = self.model.chain(&skeleton, &state.rotations, state.root);
         let cost = self.cost(state, &pred);
         Eval {
             skeleton,

@@ -48,12 +48,16 @@ pub fn reskin(
         .map(|(p, &row)| {
             let (m, t) = blend(&from, row);
             let (m2, t2) = blend(&to, row);
-            // A blend of rotations is invertible unless they nearly cancel; such a point keeps
-            // its posed offset instead of its rest offset.
-            let rest = if m.determinant().abs() > 1e-9 {
+            // A blend of rotations is invertible unless they nearly cancel (bones more than ~150
+            // degrees apart, a fit gone wrong on a small bone): such a point is unposed by the blend
+            // of the inverse transforms instead, which is bounded.
+            let rest = if m.determinant() > 0.05 {
                 m.inverse() * (p.as_dvec3() - t)
             } else {
-                p.as_dvec3() - t
+                model
+                    .influences(row as usize)
+                    .map(|(b, w)| from[b].0.transpose() * (p.as_dvec3() - from[b].1) * w)
+                    .sum()
             };
             (m2 * rest + t2).as_vec3()
         })
