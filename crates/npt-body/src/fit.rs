@@ -48,6 +48,9 @@ pub struct FitOptions {
     pub shape_prior: f64,
     /// Weight of 0.5 |log D_c|^2 for every bone but the root (squared metres per squared radian).
     pub pose_prior: f64,
+    /// When the first pass's RMS residual (metres) is below this, a second pass runs with both
+    /// priors scaled by (residual / this)^2; 0 turns the second pass off.
+    pub prior_residual: f64,
     /// A bone's rotation is fitted when its skin weights over the samples add up to at least this;
     /// the others keep the initial pose's rotation.
     pub active_mass: f64,
@@ -65,6 +68,7 @@ impl Default for FitOptions {
             huber: 0.05,
             shape_prior: 1e-3,
             pose_prior: 1e-3,
+            prior_residual: 0.01,
             active_mass: 2.0,
             init_mass: 10.0,
             seed: 0x5eed,
@@ -110,13 +114,28 @@ pub fn fit_body(
     let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
     let start = initial_pose(model, &targets, correspondence, options.init_mass);
     let sample = sample_indices(points.len(), options.samples, options.seed);
-    let problem = Problem::new(
+    let mut problem = Problem::new(
         model,
         sample.iter().map(|&i| correspondence[i]).collect(),
         sample.iter().map(|&i| targets[i]).collect(),
         options,
     );
-    Ok(problem.solve(start))
+    let first = problem.solve(start);
+    if first.rms >= options.prior_residual {
+        return Ok(first);
+    }
+    // The priors stand in for what noisy data cannot tell; a close fit says the data is good, so
+    // a second pass weighs them by the squared residual (as a Gaussian likelihood would), keeping
+    // a floor so that weakly seen bones stay held.
+    let scale = (first.rms / options.prior_residual).powi(2).max(1e-3);
+    problem.scale_priors(scale);
+    let mut second = problem.solve(State {
+        beta: first.shape,
+        rotations: first.rotations,
+        root: first.root,
+    });
+    second.iterations += first.iterations;
+    Ok(second)
 }
 
 fn check_input(model: &BodyModel, points: &[Vec3], corr: &[u32]) -> Result<(), FitError> {

@@ -22,6 +22,9 @@ pub(super) struct Problem<'a> {
     active: Vec<usize>,
     /// For each bone, the indices into `active` of itself and its fitted ancestors.
     ancestors: Vec<Vec<usize>>,
+    /// The priors' weights in use (the options' ones, or scaled down for a second pass).
+    shape_prior: f64,
+    pose_prior: f64,
 }
 
 /// The model at one state, on the sampled points.
@@ -75,7 +78,15 @@ impl<'a> Problem<'a> {
             options,
             active,
             ancestors,
+            shape_prior: options.shape_prior,
+            pose_prior: options.pose_prior,
         }
+    }
+
+    /// Scales both priors' weights (relative to the options').
+    pub fn scale_priors(&mut self, scale: f64) {
+        self.shape_prior = self.options.shape_prior * scale;
+        self.pose_prior = self.options.pose_prior * scale;
     }
 
     fn parameter_count(&self) -> usize {
@@ -122,7 +133,7 @@ impl<'a> Problem<'a> {
             .iter()
             .map(|r| log_rotation(*r).length_squared())
             .sum();
-        data + 0.5 * self.options.shape_prior * shape + 0.5 * self.options.pose_prior * pose
+        data + 0.5 * self.shape_prior * shape + 0.5 * self.pose_prior * pose
     }
 
     /// J^T W J and J^T W r (W: Huber's weights), with the priors added.
@@ -182,14 +193,14 @@ impl<'a> Problem<'a> {
         let mut h = jac.transpose() * &jac;
         let mut g = jac.transpose() * &res;
         for (k, b) in state.beta.iter().enumerate() {
-            h[(shape0 + k, shape0 + k)] += self.options.shape_prior;
-            g[(shape0 + k, 0)] += self.options.shape_prior * b;
+            h[(shape0 + k, shape0 + k)] += self.shape_prior;
+            g[(shape0 + k, 0)] += self.shape_prior * b;
         }
         for (slot, &c) in self.active.iter().enumerate().skip(1) {
             // d/dw of 0.5 |log D_c|^2 is G_c log D_c (the rotation's axis is its own fixed point).
-            let grad = e.chain.g[c] * log_rotation(state.rotations[c]) * self.options.pose_prior;
+            let grad = e.chain.g[c] * log_rotation(state.rotations[c]) * self.pose_prior;
             for a in 0..3 {
-                h[(3 + 3 * slot + a, 3 + 3 * slot + a)] += self.options.pose_prior;
+                h[(3 + 3 * slot + a, 3 + 3 * slot + a)] += self.pose_prior;
                 g[(3 + 3 * slot + a, 0)] += grad[a];
             }
         }
