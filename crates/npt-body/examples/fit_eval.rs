@@ -203,6 +203,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         })
         .collect();
     let mut scores: BTreeMap<&str, Score> = BTreeMap::new();
+    let mut gt_edge: BTreeMap<&str, Score> = BTreeMap::new();
     let mut rows: Vec<Row> = Vec::new();
     let mut order: Vec<&str> = Vec::new();
     println!(
@@ -229,6 +230,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let score = scores.entry(case.set).or_default();
         score.add(&out, &truth)?;
         score.add_edge(kit.triangles(), &out, &identity);
+        // The ground truth's own distortion against the identity: what the pose change itself costs.
+        gt_edge
+            .entry(case.set)
+            .or_default()
+            .add_edge(kit.triangles(), &truth, &identity);
         let pmd = npt_core::metrics::pmd(&out, &truth).unwrap_or(f64::NAN) * 1e4;
         println!(
             "{} {} {} {} | {pmd:.3} | {:.2} / {:.2} | {} / {} | {secs:.2}",
@@ -259,7 +265,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             parts,
         });
     }
-    println!("\n| set | pairs | PMD x1e-4 | mean vertex mm | edge distortion | fit RMS mm (identity / pose) | s per pair |");
+    println!("\n| set | pairs | PMD x1e-4 | mean vertex mm | edge distortion (ground truth's) | fit RMS mm (identity / pose) | s per pair |");
     println!("|---|---|---|---|---|---|---|");
     for set in &order {
         let s = &scores[set];
@@ -268,11 +274,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             mine.iter().map(|r| f(r)).sum::<f64>() / mine.len().max(1) as f64
         };
         println!(
-            "| {set} | {} | {:.3} | {:.2} | {:.4} | {:.2} / {:.2} | {:.2} |",
+            "| {set} | {} | {:.3} | {:.2} | {:.4} ({:.4}) | {:.2} / {:.2} | {:.2} |",
             s.scored(),
             s.pmd_e4().unwrap_or(f64::NAN),
             s.mm().unwrap_or(f64::NAN),
             s.edge_distortion().unwrap_or(f64::NAN),
+            gt_edge[set].edge_distortion().unwrap_or(f64::NAN),
             mean(&|r| r.rms.0),
             mean(&|r| r.rms.1),
             mean(&|r| r.secs)
