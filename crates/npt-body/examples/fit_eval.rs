@@ -18,7 +18,7 @@ use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use std::collections::BTreeMap;
 
 use npt_body::{
-    fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PoseRef, PoseSet, Score,
+    fit_body_rematched, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PoseRef, PoseSet, Score,
 };
 
 struct Args {
@@ -30,6 +30,8 @@ struct Args {
     val: Option<usize>,
     noise_cm: f64,
     parts: bool,
+    /// Re-matching rounds after each fit (`fit_body_rematched`).
+    rematch: usize,
     /// Only this pair of each set (its index within the set), with per-bone diagnostics.
     only: Option<usize>,
 }
@@ -94,6 +96,7 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
         val: None,
         noise_cm: 0.0,
         parts: false,
+        rematch: 0,
         only: None,
     };
     let mut it = std::env::args().skip(1);
@@ -107,6 +110,7 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
             "--val" => a.val = Some(value()?.parse()?),
             "--noise-cm" => a.noise_cm = value()?.parse()?,
             "--parts" => a.parts = true,
+            "--rematch" => a.rematch = value()?.parse()?,
             "--pose-prior" => a.options.pose_prior = value()?.parse()?,
             "--shape-prior" => a.options.shape_prior = value()?.parse()?,
             "--iterations" => a.options.iterations = value()?.parse()?,
@@ -171,6 +175,7 @@ struct Row {
     set: &'static str,
     rms: (f64, f64),
     secs: f64,
+    corr: (f64, f64),
     parts: Option<(PartErrors, PartErrors)>,
 }
 
@@ -223,9 +228,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let seed = case.n as u64;
         let ci = correspondence(&identity, kit.triangles(), args.noise_cm, 11 + seed);
         let cp = correspondence(&pose, kit.triangles(), args.noise_cm, 7 + seed);
-        let fi = fit_body(&model, &identity, &ci, &args.options)?;
-        let fp = fit_body(&model, &pose, &cp, &args.options)?;
+        let (fi, ci) = fit_body_rematched(&model, &identity, &ci, &args.options, args.rematch)?;
+        let (fp, cp) = fit_body_rematched(&model, &pose, &cp, &args.options, args.rematch)?;
         let out = reskin(&model, &identity, &ci, &fi, &fp)?;
+        // How far (mm) each point's template vertex lies from its true one, on the mesh itself.
+        let corr_mm = |c: &[u32], p: &[Vec3]| {
+            c.iter()
+                .enumerate()
+                .map(|(i, &v)| f64::from(p[v as usize].distance(p[i])))
+                .sum::<f64>()
+                / c.len() as f64
+                * 1e3
+        };
+        let corr_err = (corr_mm(&ci, &identity), corr_mm(&cp, &pose));
         let secs = t.elapsed().as_secs_f64();
         let score = scores.entry(case.set).or_default();
         score.add(&out, &truth)?;
@@ -237,7 +252,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .add_edge(kit.triangles(), &truth, &identity);
         let pmd = npt_core::metrics::pmd(&out, &truth).unwrap_or(f64::NAN) * 1e4;
         println!(
-            "{} {} {} {} | {pmd:.3} | {:.2} / {:.2} | {} / {} | {secs:.2}",
+            "{} {} {} {} | {pmd:.3} | {:.2} / {:.2} | {} / {} | {secs:.2} | {:.1} / {:.1}",
             case.n,
             case.set,
             case.identity,
@@ -245,7 +260,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             fi.rms * 1e3,
             fp.rms * 1e3,
             fi.iterations,
-            fp.iterations
+            fp.iterations,
+            corr_err.0,
+            corr_err.1
         );
         if args.only.is_some() {
             worst_bones(&kit, &model, "identity", &fi, case.identity_pose, &ci)?;
@@ -262,11 +279,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             set: case.set,
             rms: (fi.rms * 1e3, fp.rms * 1e3),
             secs,
+            corr: corr_err,
             parts,
         });
     }
-    println!("\n| set | pairs | PMD x1e-4 | mean vertex mm | edge distortion (ground truth's) | fit RMS mm (identity / pose) | s per pair |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("\n| set | pairs | PMD x1e-4 | mean vertex mm | edge distortion (ground truth's) | fit RMS mm (identity / pose) | s per pair | correspondence error mm (identity / pose) |");
+    println!("|---|---|---|---|---|---|---|---|");
     for set in &order {
         let s = &scores[set];
         let mine: Vec<&Row> = rows.iter().filter(|r| r.set == *set).collect();
@@ -274,7 +292,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             mine.iter().map(|r| f(r)).sum::<f64>() / mine.len().max(1) as f64
         };
         println!(
-            "| {set} | {} | {:.3} | {:.2} | {:.4} ({:.4}) | {:.2} / {:.2} | {:.2} |",
+            "| {set} | {} | {:.3} | {:.2} | {:.4} ({:.4}) | {:.2} / {:.2} | {:.2} | {:.1} / {:.1} |",
             s.scored(),
             s.pmd_e4().unwrap_or(f64::NAN),
             s.mm().unwrap_or(f64::NAN),
@@ -282,7 +300,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             gt_edge[set].edge_distortion().unwrap_or(f64::NAN),
             mean(&|r| r.rms.0),
             mean(&|r| r.rms.1),
-            mean(&|r| r.secs)
+            mean(&|r| r.secs),
+            mean(&|r| r.corr.0),
+            mean(&|r| r.corr.1)
         );
     }
     if args.parts {

@@ -113,7 +113,59 @@ pub fn fit_body(
     check_input(model, points, correspondence)?;
     let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
     let start = initial_pose(model, &targets, correspondence, options.init_mass);
-    let sample = sample_indices(points.len(), options.samples, options.seed);
+    Ok(fit_from(model, &targets, correspondence, options, start))
+}
+
+/// `fit_body`, then `rounds` times: each point re-matched to the nearest vertex of the fitted model
+/// (the whole template, posed) and the fit continued from where it stopped. Returns the last fit and
+/// the correspondence it used. A correspondence that is right on the whole but not to the vertex
+/// (a learned one, or a noisy one) is pulled towards the fitted body's own.
+pub fn fit_body_rematched(
+    model: &BodyModel,
+    points: &[Vec3],
+    correspondence: &[u32],
+    options: &FitOptions,
+    rounds: usize,
+) -> Result<(BodyFit, Vec<u32>), FitError> {
+    use kiddo::immutable::float::kdtree::ImmutableKdTree;
+    let mut fit = fit_body(model, points, correspondence, options)?;
+    let mut corr = correspondence.to_vec();
+    let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
+    for _ in 0..rounds {
+        let posed: Vec<[f32; 3]> = model_points(model, &fit)
+            .iter()
+            .map(|p| p.to_array())
+            .collect();
+        let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&posed);
+        corr = points
+            .iter()
+            .map(|p| {
+                tree.nearest_one::<kiddo::SquaredEuclidean>(&p.to_array())
+                    .item
+            })
+            .collect();
+        let iterations = fit.iterations;
+        let start = State {
+            beta: fit.shape,
+            rotations: fit.rotations,
+            root: fit.root,
+        };
+        fit = fit_from(model, &targets, &corr, options, start);
+        fit.iterations += iterations;
+    }
+    Ok((fit, corr))
+}
+
+/// The fit from a starting state (checked input): a first pass, and a second with lighter priors
+/// when the first fits closely.
+fn fit_from(
+    model: &BodyModel,
+    targets: &[DVec3],
+    correspondence: &[u32],
+    options: &FitOptions,
+    start: State,
+) -> BodyFit {
+    let sample = sample_indices(targets.len(), options.samples, options.seed);
     let mut problem = Problem::new(
         model,
         sample.iter().map(|&i| correspondence[i]).collect(),
@@ -122,7 +174,7 @@ pub fn fit_body(
     );
     let first = problem.solve(start);
     if first.rms >= options.prior_residual {
-        return Ok(first);
+        return first;
     }
     // The priors stand in for what noisy data cannot tell; a close fit says the data is good, so
     // a second pass weighs them by the squared residual (as a Gaussian likelihood would), keeping
@@ -135,7 +187,7 @@ pub fn fit_body(
         root: first.root,
     });
     second.iterations += first.iterations;
-    Ok(second)
+    second
 }
 
 fn check_input(model: &BodyModel, points: &[Vec3], corr: &[u32]) -> Result<(), FitError> {

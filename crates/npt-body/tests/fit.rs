@@ -156,3 +156,52 @@ fn bad_input_is_an_error() {
     nan[3].x = f32::NAN;
     assert!(fit_body(model, &nan, &[0; 100], &options()).is_err());
 }
+
+#[test]
+fn rematching_pulls_a_shifted_correspondence_back() {
+    use kiddo::immutable::float::kdtree::ImmutableKdTree;
+    let kit = kit();
+    let model = model();
+    let identity = kit.identity_set("test").expect("test set")[1];
+    let mesh = kit
+        .posed(identity, PoseRef::new(PoseSet::Seen, 5))
+        .expect("posed");
+    let pts: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
+    let tree: ImmutableKdTree<f32, u32, 3, 32> = ImmutableKdTree::new_from_slice(&pts);
+    // Every point matched to the vertex nearest to it moved by up to 1.5 cm per coordinate
+    // (a fixed pseudo-random offset per point).
+    let jitter = |i: usize, axis: u64| {
+        let h = (i as u64 * 3 + axis)
+            .wrapping_mul(0x9e37_79b9_7f4a_7c15)
+            .rotate_left(29)
+            .wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        ((h >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.03
+    };
+    let corr: Vec<u32> = mesh
+        .positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let moved = *p + glam::Vec3::new(jitter(i, 0), jitter(i, 1), jitter(i, 2));
+            tree.nearest_one::<kiddo::SquaredEuclidean>(&moved.to_array())
+                .item
+        })
+        .collect();
+    let error = |c: &[u32]| {
+        c.iter()
+            .enumerate()
+            .map(|(i, &v)| f64::from(mesh.positions[v as usize].distance(mesh.positions[i])))
+            .sum::<f64>()
+            / c.len() as f64
+    };
+    let (fit, rematched) =
+        npt_body::fit_body_rematched(model, &mesh.positions, &corr, &options(), 2).expect("fit");
+    let (before, after) = (error(&corr), error(&rematched));
+    assert!(
+        after < 0.3 * before,
+        "correspondence error {:.1} -> {:.1} mm",
+        before * 1e3,
+        after * 1e3
+    );
+    assert!(fit.rms < 0.006, "fit RMS {} mm", fit.rms * 1e3);
+}
