@@ -268,13 +268,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             worst_bones(&kit, &model, "identity", &fi, case.identity_pose, &ci)?;
             worst_bones(&kit, &model, "pose", &fp, case.pose, &cp)?;
         }
-        let parts = args.parts.then(|| {
-            let fitted = npt_body::fit::model_points(&model, &fp);
-            (
+        let parts = if args.parts {
+            let fitted = npt_body::fit::model_points(&model, &fp)?;
+            Some((
                 part_errors(&out, &truth, &part),
                 part_errors(&fitted, &pose, &part),
-            )
-        });
+            ))
+        } else {
+            None
+        };
         rows.push(Row {
             set: case.set,
             rms: (fi.rms * 1e3, fp.rms * 1e3),

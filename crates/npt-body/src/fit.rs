@@ -132,7 +132,7 @@ pub fn fit_body_rematched(
     let mut corr = correspondence.to_vec();
     let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
     for _ in 0..rounds {
-        let posed: Vec<[f32; 3]> = model_points(model, &fit)
+        let posed: Vec<[f32; 3]> = model_points(model, &fit)?
             .iter()
             .map(|p| p.to_array())
             .collect();

@@ -1,6 +1,8 @@
 //! npt-body: the open Anny body kit (`assets/kit/anny_kit.safetensors`, made by
 //! `python -m npt_train.kit.export`): identities, pose sets and the benchmark manifest, posed with Anny's
-//! forward kinematics and linear blend skinning.
+//! forward kinematics and linear blend skinning; a body model made from the kit's training identities
+//! (`model`) and a fitter that finds a mesh's shape and pose in it and re-skins one body into another's
+//! pose (`fit`; measured in `docs/FIT.md`).
 //!
 //! ```no_run
 //! use npt_body::{Kit, PoseRef, PoseSet};

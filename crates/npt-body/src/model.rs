@@ -7,7 +7,6 @@
 //! unseen, so fitting one of them measures how the model generalises.
 
 use glam::{DMat3, DVec3, Vec3};
-use npt_core::Mesh;
 
 use crate::error::KitError;
 use crate::kit::Kit;
@@ -29,6 +28,8 @@ pub enum ModelError {
         components: usize,
         identities: usize,
     },
+    #[error("a pose needs {expected} bone rotations, got {found}")]
+    PoseLength { expected: usize, found: usize },
     #[error("the shape space's eigen-decomposition failed: {0}")]
     Eigen(String),
 }
@@ -260,15 +261,27 @@ impl BodyModel {
             .map(|(&b, &w)| (b as usize, w as f64))
     }
 
-    /// The model's mesh for coefficients `beta` in a pose: local rotations D_c and root joint w_0.
-    pub fn posed(&self, beta: &[f64], rotations: &[DMat3], root: DVec3) -> Mesh {
+    /// The model's vertices (template order, `triangles`) for coefficients `beta` in a pose: local
+    /// rotations D_c (one per bone) and root joint w_0.
+    pub fn posed(
+        &self,
+        beta: &[f64],
+        rotations: &[DMat3],
+        root: DVec3,
+    ) -> Result<Vec<Vec3>, ModelError> {
+        if rotations.len() != self.bone_count() {
+            return Err(ModelError::PoseLength {
+                expected: self.bone_count(),
+                found: rotations.len(),
+            });
+        }
         let skeleton = self.skeleton(beta);
         let chain = self.chain(&skeleton, rotations, root);
         let transforms: Vec<(DMat3, DVec3)> = (0..self.bone_count())
             .map(|c| chain.transform(&skeleton, c))
             .collect();
         let rest = self.rest_shape(beta);
-        let positions = rest
+        Ok(rest
             .iter()
             .enumerate()
             .map(|(i, p)| {
@@ -278,14 +291,7 @@ impl BodyModel {
                     .sum::<DVec3>()
                     .as_vec3()
             })
-            .collect();
-        Mesh {
-            positions,
-            triangles: self.triangles.clone(),
-            normals: None,
-            uvs: None,
-            surface: Default::default(),
-        }
+            .collect())
     }
 }
 

@@ -78,7 +78,7 @@ fn fit_recovers_a_known_pose_of_an_unseen_body() {
     let fit = fit_body(model, &mesh.positions, &corr, &options()).expect("fit");
     assert!(fit.rms < 0.006, "fit RMS {} mm", fit.rms * 1e3);
     // The whole template posed by the fit lies on the mesh, not only the sampled points.
-    let posed = model_points(model, &fit);
+    let posed = model_points(model, &fit).expect("posed");
     let mean: f64 = posed
         .iter()
         .zip(&mesh.positions)

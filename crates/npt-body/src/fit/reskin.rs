@@ -18,14 +18,8 @@ pub fn reskin(
     pose_fit: &BodyFit,
 ) -> Result<Vec<Vec3>, FitError> {
     check_input(model, identity, correspondence)?;
-    for f in [identity_fit, pose_fit] {
-        if f.rotations.len() != model.bone_count() || f.shape.len() != model.shape_count() {
-            return Err(FitError::FitShape {
-                expected: model.bone_count(),
-                shape: model.shape_count(),
-            });
-        }
-    }
+    check_fit(model, identity_fit)?;
+    check_fit(model, pose_fit)?;
     let skeleton = model.skeleton(&identity_fit.shape);
     let from = transforms(
         &skeleton,
@@ -65,6 +59,22 @@ pub fn reskin(
 }
 
 /// The whole template posed by a fit (shape, rotations, root), in template order.
-pub fn model_points(model: &BodyModel, fit: &BodyFit) -> Vec<Vec3> {
-    model.posed(&fit.shape, &fit.rotations, fit.root).positions
+pub fn model_points(model: &BodyModel, fit: &BodyFit) -> Result<Vec<Vec3>, FitError> {
+    check_fit(model, fit)?;
+    model
+        .posed(&fit.shape, &fit.rotations, fit.root)
+        .map_err(|_| FitError::FitShape {
+            expected: model.bone_count(),
+            shape: model.shape_count(),
+        })
+}
+
+fn check_fit(model: &BodyModel, fit: &BodyFit) -> Result<(), FitError> {
+    if fit.rotations.len() != model.bone_count() || fit.shape.len() != model.shape_count() {
+        return Err(FitError::FitShape {
+            expected: model.bone_count(),
+            shape: model.shape_count(),
+        });
+    }
+    Ok(())
 }
