@@ -1,6 +1,8 @@
 //! npt-body: the open Anny body kit (`assets/kit/anny_kit.safetensors`, made by
 //! `python -m npt_train.kit.export`): identities, pose sets and the benchmark manifest, posed with Anny's
-//! forward kinematics and linear blend skinning.
+//! forward kinematics and linear blend skinning; a body model made from the kit's training identities
+//! (`model`) and a fitter that finds a mesh's shape and pose in it and re-skins one body into another's
+//! pose (`fit`; measured in `docs/FIT.md`).
 //!
 //! ```no_run
 //! use npt_body::{Kit, PoseRef, PoseSet};
@@ -16,15 +18,19 @@
 
 mod benchmark;
 mod error;
+pub mod fit;
 mod gltf_export;
 mod kit;
 mod manifest;
+pub mod model;
 mod scoring;
 mod skinning;
 
 pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
 pub use error::KitError;
+pub use fit::{fit_body, fit_body_rematched, reskin, BodyFit, FitError, FitOptions};
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
+pub use model::{BodyModel, ModelError};
 pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;

@@ -53,7 +53,12 @@ pub struct JobArgs {
     /// patch by patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its
     /// shape is kept exactly; with vertex order the kit benchmark's error falls about 2x, while the
     /// shipped correspondence network is not yet accurate enough to beat the network, so `auto`
-    /// does not use it (docs/CORRESPONDENCE.md has the figures).
+    /// does not use it (docs/CORRESPONDENCE.md has the figures). `fit`: the body model (built
+    /// from the body kit's training identities) fitted to both meshes and the identity re-skinned
+    /// into the pose's fitted rotations: for bodies of the kit's template (its vertex count and
+    /// triangles), where `auto` takes it too (PMD x1e-4 0.07-0.12 on the kit benchmark against
+    /// 5.8-7.8 by vertex order, docs/FIT.md); a fit that stays over 1 cm from its mesh falls back
+    /// to vertex order, and the report says so.
     #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
     pub correspondence: Correspondence,
     /// Correspondence network for `--correspondence learned` (safetensors); default: the shipped
@@ -72,7 +77,7 @@ pub struct JobArgs {
 
 fn parse_correspondence(s: &str) -> Result<Correspondence, String> {
     Correspondence::parse(s)
-        .ok_or_else(|| format!("{s:?} is not auto, index, learned, best or none"))
+        .ok_or_else(|| format!("{s:?} is not auto, index, learned, best, fit or none"))
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -224,6 +229,10 @@ impl Converter {
                 identity_path.display()
             )
         })?;
+        let pipeline = match body_model(identity.positions.len(), job.correspondence)? {
+            Some(model) => pipeline.with_body_model(model),
+            None => pipeline,
+        };
         let engines = Engines::new(
             backend,
             job.backend.backend,
@@ -452,4 +461,36 @@ pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
             eprintln!("warning: cannot clean up {}: {e}", p.display());
         }
     }
+}
+
+/// The body model for the fit route, built from the body kit when the identity has the kit's
+/// vertex count and the correspondence mode may take the route (`auto`, `fit`). Without a kit,
+/// `auto` goes on without the model (the vertex-order route) and `fit` is an error.
+fn body_model(
+    identity_vertices: usize,
+    correspondence: Correspondence,
+) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
+    if !matches!(correspondence, Correspondence::Auto | Correspondence::Fit) {
+        return Ok(None);
+    }
+    let wanted = correspondence == Correspondence::Fit;
+    let kit = match npt_runtime::locate_kit(None) {
+        Ok(path) => npt_body::Kit::load(&path)
+            .with_context(|| format!("cannot load body kit {}", path.display())),
+        Err(e) => Err(anyhow::Error::new(e)),
+    };
+    let kit = match kit {
+        Ok(kit) => kit,
+        Err(e) if wanted => {
+            return Err(e.context("--correspondence fit builds its body model from the body kit"))
+        }
+        Err(_) => return Ok(None),
+    };
+    // `fit` builds it anyway, so that the route can say why the meshes do not fit it.
+    if kit.vertex_count() != identity_vertices && !wanted {
+        return Ok(None);
+    }
+    let model = npt_body::BodyModel::build(&kit, npt_runtime::fit_route::COMPONENTS)
+        .context("cannot build the body model from the body kit")?;
+    Ok(Some(std::sync::Arc::new(model)))
 }

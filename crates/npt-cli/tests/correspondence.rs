@@ -1,5 +1,6 @@
-//! `--correspondence`: bodies of one template go by vertex order (rotation transfer of the
-//! identity's surface), meshes that share nothing through the network.
+//! `--correspondence`: bodies of the kit's template go by the body model's fit (both meshes fitted,
+//! the identity re-skinned), other bodies of one template by vertex order (rotation transfer of
+//! the identity's surface), meshes that share nothing through the network.
 
 mod common;
 use common::{kit_pose, ok, root, text, tmpdir, transfer};
@@ -8,7 +9,7 @@ use npt_geom::metrics::{mean_vertex_distance, pmd};
 use npt_mesh::{load_mesh, save_mesh};
 
 #[test]
-fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {
+fn kit_bodies_go_by_the_fit_and_bodies_of_one_template_by_vertex_order_both_beating_the_network() {
     let tmp = tmpdir("corr-order");
     let dir = tmp.path();
     let (pose, identity, truth) = (
@@ -19,19 +20,28 @@ fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {
     kit_pose(30, "unseen:5", &pose);
     kit_pose(31, "seen:9", &identity);
     kit_pose(31, "unseen:5", &truth);
-    let by_order = dir.join("order.obj");
-    let report = ok(transfer(&pose, &identity, &by_order, &[]));
-    assert!(
-        report.contains("vertex order (shared topology)"),
-        "{report}"
-    );
+    let by_fit = dir.join("fit.obj");
+    let report = ok(transfer(&pose, &identity, &by_fit, &[]));
+    assert!(report.contains("body model fitted"), "{report}");
+    assert!(report.contains("fit residual"), "{report}");
     let forced = ok(transfer(
         &pose,
         &identity,
-        &dir.join("index.obj"),
+        &dir.join("fit2.obj"),
+        &["--correspondence", "fit"],
+    ));
+    assert!(forced.contains("body model fitted"), "{forced}");
+    let by_order = dir.join("order.obj");
+    let forced = ok(transfer(
+        &pose,
+        &identity,
+        &by_order,
         &["--correspondence", "index"],
     ));
-    assert!(forced.contains("vertex order"), "{forced}");
+    assert!(
+        forced.contains("vertex order (shared topology)"),
+        "{forced}"
+    );
     let network = dir.join("network.obj");
     let report = ok(transfer(
         &pose,
@@ -41,8 +51,15 @@ fn bodies_of_one_template_go_by_vertex_order_and_beat_the_network() {
     ));
     assert!(report.contains("network (no correspondence)"), "{report}");
     let gt = load_mesh(&truth).unwrap().positions;
+    let e_fit = pmd(&load_mesh(&by_fit).unwrap().positions, &gt).unwrap();
     let e_order = pmd(&load_mesh(&by_order).unwrap().positions, &gt).unwrap();
     let e_net = pmd(&load_mesh(&network).unwrap().positions, &gt).unwrap();
+    // The benchmark in template order: fit 0.07-0.12 x1e-4, vertex order 5.8-7.8 (docs/FIT.md).
+    assert!(e_fit < 1e-4, "fit PMD {e_fit:.3e}");
+    assert!(
+        e_fit * 5.0 < e_order,
+        "fit {e_fit:.3e}, vertex order {e_order:.3e}"
+    );
     // A prototype measured 6.0 vs 22.3 (PMD x1e-4, five kit pairs): at least twice as good.
     assert!(
         e_order * 2.0 < e_net,
@@ -92,6 +109,16 @@ fn index_correspondence_needs_a_shared_topology() {
         "the error names both counts: {msg}"
     );
     assert!(!dir.join("out.obj").exists());
+    // The fit needs bodies of the body model's template: the remeshed sample is not one.
+    let o = transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity_remeshed.obj"),
+        &dir.join("fit.obj"),
+        &["--correspondence", "fit"],
+    );
+    assert!(!o.status.success());
+    assert!(text(&o).contains("body model's template"), "{}", text(&o));
+    assert!(!dir.join("fit.obj").exists());
     // auto takes the network for meshes that share nothing.
     let report = ok(transfer(
         &r.join("assets/samples/pose.obj"),
@@ -108,7 +135,7 @@ fn index_correspondence_needs_a_shared_topology() {
     );
     assert!(!bad.status.success());
     assert!(
-        text(&bad).contains("not auto, index, learned, best or none"),
+        text(&bad).contains("not auto, index, learned, best, fit or none"),
         "{}",
         text(&bad)
     );

@@ -32,15 +32,19 @@ pub enum Correspondence {
     /// By vertex order when the meshes share a topology, else whichever of the network's and
     /// the learned routes' results lies closest to the pose mesh's surface.
     Best,
+    /// The body model fitted to both meshes and the identity re-skinned into the pose's fitted
+    /// rotations; an error unless both meshes are bodies of the model's template (its topology).
+    Fit,
 }
 
 impl Correspondence {
-    pub const ALL: [Correspondence; 5] = [
+    pub const ALL: [Correspondence; 6] = [
         Self::Auto,
         Self::Index,
         Self::None,
         Self::Learned,
         Self::Best,
+        Self::Fit,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -50,6 +54,7 @@ impl Correspondence {
             Self::None => "none",
             Self::Learned => "learned",
             Self::Best => "best",
+            Self::Fit => "fit",
         }
     }
 

@@ -10,6 +10,7 @@ mod corr;
 mod error;
 pub mod facing;
 mod fallback;
+pub mod fit_route;
 mod kit;
 pub mod pipeline;
 mod weights;

@@ -23,8 +23,10 @@ use crate::corr::{load_corr_weights, open_corr_backend};
 use crate::error::RuntimeError;
 use crate::facing::{by_shape, network_facings, order_facings};
 use crate::fallback::Notice;
+use crate::fit_route::{is_template, FitTransfer, TRUSTED_RESIDUAL};
 use crate::weights::resolve_corr_weights;
 use glam::Vec3;
+use npt_body::BodyModel;
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
 use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions};
@@ -37,6 +39,7 @@ use npt_geom::facing::{Facing, FacingChoice};
 use npt_geom::metrics::{edge_distortion, surface_fit};
 use npt_mesh::UpAxis;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +56,10 @@ pub enum PipelineError {
     Learned(#[from] LearnedError),
     #[error(transparent)]
     Runtime(#[from] RuntimeError),
+    #[error("--correspondence fit needs bodies of the body model's template, but {0} (use --correspondence auto)")]
+    NotTemplate(String),
+    #[error("fitting the body model failed")]
+    Fit(#[from] npt_body::FitError),
 }
 
 /// Which way a transfer went.
@@ -71,6 +78,9 @@ pub enum Route {
     /// the pose mesh's surface than [`Route::Learned`]'s or [`Route::LearnedFromNetwork`]'s
     /// ([`choose_by_fit`]); [`Transferred::route`] names the one taken.
     BestFit,
+    /// The body model fitted to both meshes (template order), the identity re-skinned
+    /// ([`crate::fit_route`]).
+    Fit,
 }
 
 impl Route {
@@ -83,6 +93,7 @@ impl Route {
                 "learned (correspondence network, re-matched from the network's result), rotation transfer"
             }
             Route::BestFit => "network, or learned where its surface fit is clearly better",
+            Route::Fit => "body model fitted to both meshes (template order), identity re-skinned",
         }
     }
 
@@ -94,6 +105,7 @@ impl Route {
             Route::Learned => "learned",
             Route::LearnedFromNetwork => "learned from network",
             Route::BestFit => "best fit",
+            Route::Fit => "fit",
         }
     }
 }
@@ -111,6 +123,8 @@ pub struct Transferred {
     pub pose_facing: Facing,
     /// Why an `auto` facing stayed doubtful, when it did (the report line carries it).
     pub facing_doubt: Option<String>,
+    /// What the route measured or fell back from (the fit's residuals), for the report line.
+    pub note: Option<String>,
     /// Edge-length distortion of each result against the identity mesh (a plausibility figure
     /// that needs no ground truth; see [`crate::DISTORTION_WARNING`]), one per frame; on the
     /// network route taken before the refinement, which would hide a wrong facing or a mesh that
@@ -156,8 +170,12 @@ impl Transferred {
             .facing_doubt
             .as_ref()
             .map_or_else(String::new, |d| format!(" ({d})"));
+        let note = self
+            .note
+            .as_ref()
+            .map_or_else(String::new, |n| format!(" ({n})"));
         format!(
-            "correspondence: {}{chosen}; facing identity {} pose {}{doubt}, edge distortion {}",
+            "correspondence: {}{note}{chosen}; facing identity {} pose {}{doubt}, edge distortion {}",
             self.route.describe(),
             self.identity_facing,
             self.pose_facing,
@@ -316,6 +334,12 @@ pub struct Pipeline {
     times: StageTimes,
     /// Why the transfer in progress left a facing doubtful, if it did.
     facing_doubt: Option<String>,
+    /// The route's note for the transfer in progress.
+    note: Option<String>,
+    /// The body model, when the app has one (the fit route needs it).
+    body: Option<Arc<BodyModel>>,
+    /// The identity's fit (built on first use).
+    fitted: Option<FitTransfer>,
 }
 
 impl Pipeline {
@@ -341,6 +365,9 @@ impl Pipeline {
             learned: None,
             times: StageTimes::default(),
             facing_doubt: None,
+            note: None,
+            body: None,
+            fitted: None,
         })
     }
 
@@ -391,9 +418,29 @@ impl Pipeline {
                 None => Route::VertexOrder,
                 Some(_) => Route::BestFit,
             },
+            // Bodies of the model's template: the fit (PMD x1e-4 0.07 / 0.09 / 0.12 on the
+            // benchmark in template order against 6.2 / 5.8 / 7.8 by vertex order, docs/FIT.md).
             Correspondence::Auto => match mismatch() {
+                None if self.is_template() => Route::Fit,
                 None => Route::VertexOrder,
                 Some(_) => Route::Network,
+            },
+            Correspondence::Fit => match (mismatch(), &self.body) {
+                (None, Some(_)) if self.is_template() => Route::Fit,
+                (_, None) => {
+                    return Err(PipelineError::NotTemplate(
+                        "no body model is loaded (it is built from the body kit: see README, \"Install\")"
+                            .into(),
+                    ))
+                }
+                (Some(why), _) => return Err(PipelineError::NotTemplate(why)),
+                (None, Some(m)) => {
+                    return Err(PipelineError::NotTemplate(format!(
+                        "the identity has {} vertices and the model's template {}",
+                        self.identity.len(),
+                        m.vertex_count()
+                    )))
+                }
             },
             Correspondence::Index => match mismatch() {
                 None => Route::VertexOrder,
@@ -415,12 +462,16 @@ impl Pipeline {
     ) -> Result<Transferred, PipelineError> {
         self.times = StageTimes::default();
         self.facing_doubt = None;
+        self.note = None;
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
         };
         if route == Route::VertexOrder {
             return self.by_order(pose_up, frames, done);
+        }
+        if route == Route::Fit {
+            return self.by_fit(pose_up, frames, done);
         }
         let mut opts = self.settings.options(pose_up);
         let Some(first) = frames.first() else {
@@ -432,7 +483,9 @@ impl Pipeline {
             Route::Learned | Route::LearnedFromNetwork => {
                 self.by_learned(engines, &opts, frames, route, done)
             }
-            Route::BestFit | Route::VertexOrder => self.by_best_fit(engines, &opts, frames, done),
+            Route::BestFit | Route::VertexOrder | Route::Fit => {
+                self.by_best_fit(engines, &opts, frames, done)
+            }
         }
     }
 
@@ -468,6 +521,105 @@ impl Pipeline {
         Ok(())
     }
 
+    /// The body model the fit route uses (the apps build it from the body kit).
+    pub fn with_body_model(mut self, model: Arc<BodyModel>) -> Self {
+        self.body = Some(model);
+        self.fitted = None;
+        self
+    }
+
+    /// Whether the identity is a body of the model's template (and a model is loaded).
+    fn is_template(&self) -> bool {
+        self.body
+            .as_ref()
+            .is_some_and(|m| is_template(m, self.identity.len(), &self.triangles))
+    }
+
+    /// The fit route: facings as on the vertex-order route, the identity fitted once, each frame
+    /// fitted and the identity re-skinned into it. A fit that stays far from its mesh
+    /// ([`TRUSTED_RESIDUAL`]; the identity's, or a source's first frame's) sends the source the
+    /// vertex-order way, and the report says so.
+    fn by_fit(
+        &mut self,
+        pose_up: UpAxis,
+        frames: &[Vec<Vec3>],
+        mut done: impl FnMut(usize),
+    ) -> Result<Transferred, PipelineError> {
+        let Some(model) = self.body.clone() else {
+            return self.by_order(pose_up, frames, done);
+        };
+        let opts = self.order_facings(pose_up, frames.first());
+        let t = Instant::now();
+        let fitted = match &mut self.fitted {
+            Some(f) => f,
+            slot @ None => slot.insert(FitTransfer::new(model, &self.identity, &opts)?),
+        };
+        let identity_rms = fitted.identity_residual();
+        let mut out = Vec::with_capacity(frames.len());
+        let mut worst = 0.0f64;
+        for (k, frame) in frames.iter().enumerate() {
+            let (result, rms) = fitted.transfer(frame, &opts)?;
+            if k == 0 && identity_rms.max(rms) > TRUSTED_RESIDUAL {
+                self.times.solve_s += t.elapsed().as_secs_f64();
+                let side = if identity_rms >= rms {
+                    "identity"
+                } else {
+                    "pose"
+                };
+                let back = format!(
+                    "the body model's fit stayed {:.1} mm from the {side} (over {:.0} mm): vertex \
+                     order used instead",
+                    identity_rms.max(rms) * 1e3,
+                    TRUSTED_RESIDUAL * 1e3
+                );
+                let mut result = self.by_order(pose_up, frames, done)?;
+                result.note = Some(back);
+                return Ok(result);
+            }
+            worst = worst.max(rms);
+            out.push(result);
+            done(1);
+        }
+        self.times.solve_s += t.elapsed().as_secs_f64();
+        self.note = Some(format!(
+            "fit residual {:.1} mm identity, {:.1} mm pose",
+            identity_rms * 1e3,
+            worst * 1e3
+        ));
+        Ok(self.finished(out, None, Route::Fit, &opts))
+    }
+
+    /// The facings of the routes through a shared vertex order (vertex order, fit), settled on a
+    /// source's first frame; the identity's is kept for later sources only when its shape (or
+    /// the user) decided it, so one left to the convention stays open for the network routes.
+    fn order_facings(&mut self, pose_up: UpAxis, first: Option<&Vec<Vec3>>) -> TransferOptions {
+        let mut opts = self.settings.options(pose_up);
+        let Some(first) = first else {
+            return opts;
+        };
+        let t = Instant::now();
+        let identity = by_shape(
+            self.identity_facing
+                .map_or(self.settings.identity_facing, FacingChoice::Fixed),
+            &self.identity,
+            &self.triangles,
+            opts.identity_up,
+        );
+        let found = order_facings(
+            &self.identity,
+            &self.triangles,
+            identity,
+            first,
+            self.settings.pose_facing,
+            &opts,
+        );
+        opts = found.apply(&opts);
+        self.identity_facing = identity.known();
+        self.facing_doubt = found.doubt;
+        self.times.facing_s += t.elapsed().as_secs_f64();
+        opts
+    }
+
     /// The vertex-order route: each frame's points, placed in the identity's frame, are the
     /// targets of a rotation transfer of the identity's surface. `auto` facings are found as on
     /// the other routes where the bodies' shape says (a standing body's feet), else the pose's is
@@ -481,31 +633,7 @@ impl Pipeline {
         frames: &[Vec<Vec3>],
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
-        let mut opts = self.settings.options(pose_up);
-        if let Some(first) = frames.first() {
-            let t = Instant::now();
-            // Read from the shape here so that a facing the shape decides is kept for later
-            // sources, while one left to the convention stays open for the network routes.
-            let identity = by_shape(
-                self.identity_facing
-                    .map_or(self.settings.identity_facing, FacingChoice::Fixed),
-                &self.identity,
-                &self.triangles,
-                opts.identity_up,
-            );
-            let found = order_facings(
-                &self.identity,
-                &self.triangles,
-                identity,
-                first,
-                self.settings.pose_facing,
-                &opts,
-            );
-            opts = found.apply(&opts);
-            self.identity_facing = identity.known();
-            self.facing_doubt = found.doubt;
-            self.times.facing_s += t.elapsed().as_secs_f64();
-        }
+        let opts = self.order_facings(pose_up, frames.first());
         let t = Instant::now();
         let rt = match &mut self.rotation {
             Some(rt) => rt,
@@ -735,6 +863,7 @@ impl Pipeline {
             identity_facing: opts.identity_facing,
             pose_facing: opts.pose_facing,
             facing_doubt: self.facing_doubt.clone(),
+            note: self.note.clone(),
             edge_distortions,
             times: self.times,
         }

@@ -36,7 +36,9 @@ use std::path::{Path, PathBuf};
 /// order, rotation transfer of the identity's surface onto the pose mesh (`npt_deform::rotation`);
 /// every other row keeps the shuffled orders, so no other path can take that shortcut
 /// (`shared_topology_fixed_facing`, for diagnosis, is the same with both facings fixed at +z, the
-/// kit's). Each row counts the pairs whose facings came out other than +z (`turned`: every kit
+/// kit's). `fit_template_order` fits the body model (`npt_body::model`, built from the kit's
+/// training identities) to both meshes in the kit's vertex order and re-skins the identity into the
+/// pose's fitted rotations (docs/FIT.md). Each row counts the pairs whose facings came out other than +z (`turned`: every kit
 /// body faces +z, so each is a wrong result) and those reported doubtful. The
 /// `learned` rows are what `npt transfer` does for meshes that share nothing: the correspondence
 /// network's canonical coordinates of both meshes (the pose shuffled), matched by nearest
@@ -80,6 +82,10 @@ pub struct Args {
     /// Skip the learned-correspondence rows.
     #[arg(long)]
     pub no_learned: bool,
+    /// Skip the fit rows (the body model fitted to both meshes, the identity re-skinned into the
+    /// pose's fitted rotations; docs/FIT.md).
+    #[arg(long)]
+    pub no_fit: bool,
     /// Canonical distance (metres) up to which a learned match counts as sure (confidence 1,
     /// falling to 0 at three times it).
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_SURE)]
@@ -666,6 +672,11 @@ pub fn run(a: Args) -> Result<()> {
     }
     let bar = progress(pairs.len(), a.json);
     let mut rows = Rows::default();
+    let mut fit = if a.no_fit || a.oracle {
+        None
+    } else {
+        Some(super::eval_fit::FitRows::new(&kit)?)
+    };
     let t0 = std::time::Instant::now();
     let mut scorer = Scorer {
         args: &a,
@@ -680,6 +691,10 @@ pub fn run(a: Args) -> Result<()> {
         let m = kit.pair_meshes(pair)?;
         let done = rows.model.get(pair.set).map_or(0, |s| s.scored());
         let pred = scorer.score(&mut rows, *index, pair.set, &m)?;
+        if let Some(f) = fit.as_mut() {
+            f.score(pair.set, &m)
+                .with_context(|| format!("fit rows, pair {index}"))?;
+        }
         if let Some(dir) = a.dump.as_ref().filter(|_| done < a.dump_count) {
             dump(dir, &format!("{}_{done:02}", pair.set.as_str()), &m, &pred)?;
         }
@@ -697,6 +712,7 @@ pub fn run(a: Args) -> Result<()> {
     let report = Report {
         args: &a,
         rows: &rows,
+        fit: fit.as_ref(),
         backend: be.describe(),
         corr: corr.as_ref().map(|c| (c.describe(), corr_path.clone())),
         weights: &wpath,
@@ -715,6 +731,8 @@ pub fn run(a: Args) -> Result<()> {
 struct Report<'a> {
     args: &'a Args,
     rows: &'a Rows,
+    /// The fit rows, unless `--no-fit`.
+    fit: Option<&'a super::eval_fit::FitRows>,
     backend: String,
     /// The correspondence network's engine and file, when the learned rows ran.
     corr: Option<(String, PathBuf)>,
@@ -786,6 +804,11 @@ impl Report<'_> {
         if !a.oracle {
             v["shared_topology"] = Self::row(&r.shared_topology);
             v["shared_topology_fixed_facing"] = Self::row(&r.shared_fixed_facing);
+        }
+        if let Some(f) = self.fit {
+            v["fit_template_order"] = Self::row(&f.template_order);
+            v["fit_residual_mm"] = json!(f.residual_mm());
+            v["fit_seconds_per_pair"] = json!(f.seconds / f.template_order_pairs().max(1) as f64);
         }
         v["turned"] = json!(r.turned);
         v["turned_pairs"] = json!(r.turned_pairs);
@@ -875,6 +898,9 @@ impl Report<'_> {
             rows.push(("shared topology", &r.shared_topology));
             rows.push(("shared t., +z fixed (diag.)", &r.shared_fixed_facing));
         }
+        if let Some(f) = self.fit {
+            rows.push(("fit, template order", &f.template_order));
+        }
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
             rows.push(("learned, network guess", &r.learned_network_guess));
@@ -900,6 +926,9 @@ impl Report<'_> {
         }
         if !a.oracle {
             rows.push(("shared topology", &r.shared_topology));
+        }
+        if let Some(f) = self.fit {
+            rows.push(("fit, template order", &f.template_order));
         }
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));

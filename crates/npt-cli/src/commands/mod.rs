@@ -1,6 +1,7 @@
 pub mod batch;
 pub mod bench;
 pub mod eval;
+mod eval_fit;
 pub mod info;
 pub mod kit;
 pub mod transfer;

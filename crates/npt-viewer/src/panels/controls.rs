@@ -261,7 +261,11 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
             ui.colored_label(ui.visuals().error_fg_color, e);
         }
     });
-    app.set_backend_rect(r.response.rect);
+    // The label is as wide as the backend's name, which names the machine's CPU features: the
+    // rect the tests mask spans the panel, so snapshots do not depend on the machine.
+    let mut rect = r.response.rect;
+    rect.max.x = rect.max.x.max(ui.max_rect().max.x);
+    app.set_backend_rect(rect);
     // Time per transfer and vertex counts are in the status bar.
 }
 
