@@ -3,7 +3,7 @@
 //! `cargo run --release -p npt-body --example fit_eval -- [--kit PATH] [--per-set N] [--k K]
 //!  [--noise-cm X] [--parts] [--pair N] [--val N] [--samples S] [--pose-prior W] [--shape-prior W]
 //!  [--iterations N] [--init-mass M] [--active-mass M] [--huber METRES]
-//!  [--prior-residual METRES]`.
+//!  [--prior-residual METRES] [--learned-pose-prior W]`.
 //! Each pair: both meshes fitted, the identity re-skinned into the pose mesh's fitted pose, scored
 //! against the ground truth as `npt eval` scores (PMD x1e-4, `npt_body::Score`). `--parts` splits
 //! the error by body part, `--pair N` runs only the N-th pair of each set and lists its worst-fitted
@@ -118,6 +118,7 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
             "--active-mass" => a.options.active_mass = value()?.parse()?,
             "--huber" => a.options.huber = value()?.parse()?,
             "--prior-residual" => a.options.prior_residual = value()?.parse()?,
+            "--learned-pose-prior" => a.options.learned_pose_prior = value()?.parse()?,
             "--pair" => a.only = Some(value()?.parse()?),
             other => return Err(format!("unknown argument {other}").into()),
         }

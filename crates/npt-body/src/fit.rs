@@ -48,6 +48,9 @@ pub struct FitOptions {
     pub shape_prior: f64,
     /// Weight of 0.5 |log D_c|^2 for every bone but the root (squared metres per squared radian).
     pub pose_prior: f64,
+    /// Weight of 0.5 (r_c - mean_c)^T P_c (r_c - mean_c) for every bone but the root, r_c = log D_c,
+    /// mean and precision P_c from the `train_ext` poses (`BodyModel::pose_prior`); 0 turns it off.
+    pub learned_pose_prior: f64,
     /// When the first pass's RMS residual (metres) is below this, a second pass runs with both
     /// priors scaled by (residual / this)^2; 0 turns the second pass off.
     pub prior_residual: f64,
@@ -67,8 +70,9 @@ impl Default for FitOptions {
             iterations: 30,
             huber: 0.05,
             shape_prior: 1e-3,
-            pose_prior: 1e-3,
+            pose_prior: 0.0,
             prior_residual: 0.01,
+            learned_pose_prior: 1e-3,
             active_mass: 2.0,
             init_mass: 10.0,
             seed: 0x5eed,

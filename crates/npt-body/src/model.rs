@@ -8,6 +8,7 @@
 
 use glam::{DMat3, DVec3, Vec3};
 
+use crate::benchmark::{PoseRef, PoseSet};
 use crate::error::KitError;
 use crate::kit::Kit;
 use crate::skinning::{Chain, IdentityRig, Influences, Rig};
@@ -51,6 +52,49 @@ pub struct BodyModel {
     influences: Influences,
     triangles: Vec<[u32; 3]>,
     identities: Vec<usize>,
+    pose_prior: PosePrior,
+}
+
+/// How the `train_ext` poses turn each bone: per bone, the mean local rotation (axis-angle) and the
+/// precision of each axis-angle coordinate (1 / (variance + floor^2)). No benchmark pose feeds it.
+#[derive(Clone, Debug)]
+pub struct PosePrior {
+    pub mean: Vec<DVec3>,
+    pub precision: Vec<DVec3>,
+}
+
+/// Spread (radians) below which a bone's coordinate counts as fixed: bones `train_ext` never turns
+/// are held this loosely, not rigidly.
+const POSE_FLOOR: f64 = 0.05;
+
+impl PosePrior {
+    /// From the kit's `train_ext` poses only (the benchmark's pose sets are `seen`, `unseen` and
+    /// `wide_unseen`).
+    pub fn from_kit(kit: &Kit) -> Result<Self, KitError> {
+        let j = kit.bone_count();
+        let n = kit.pose_set_len(PoseSet::TrainExt);
+        let mut sum = vec![DVec3::ZERO; j];
+        let mut sq = vec![DVec3::ZERO; j];
+        for k in 0..n {
+            let (rotvecs, _) = kit.pose_parameters(PoseRef::new(PoseSet::TrainExt, k))?;
+            for (c, r) in rotvecs.iter().enumerate() {
+                let v = Vec3::from_array(*r).as_dvec3();
+                sum[c] += v;
+                sq[c] += v * v;
+            }
+        }
+        let count = n.max(1) as f64;
+        let mean: Vec<DVec3> = sum.iter().map(|s| *s / count).collect();
+        let precision = sq
+            .iter()
+            .zip(&mean)
+            .map(|(q, m)| {
+                let var = (*q / count - *m * *m).max(DVec3::ZERO);
+                DVec3::ONE / (var + DVec3::splat(POSE_FLOOR * POSE_FLOOR))
+            })
+            .collect();
+        Ok(Self { mean, precision })
+    }
 }
 
 /// The identities a model learns from: the union of `TRAINING_SETS`, sorted, checked against `test`.
@@ -139,7 +183,13 @@ impl BodyModel {
             influences: kit.influences().clone(),
             triangles: kit.triangles().to_vec(),
             identities: ids,
+            pose_prior: PosePrior::from_kit(kit)?,
         })
+    }
+
+    /// The `train_ext` poses' spread per bone (used by `FitOptions::learned_pose_prior`).
+    pub fn pose_prior(&self) -> &PosePrior {
+        &self.pose_prior
     }
 
     /// K, the number of shape coefficients.

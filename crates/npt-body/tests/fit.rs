@@ -205,3 +205,39 @@ fn rematching_pulls_a_shifted_correspondence_back() {
     );
     assert!(fit.rms < 0.006, "fit RMS {} mm", fit.rms * 1e3);
 }
+
+#[test]
+fn the_pose_prior_learns_from_train_ext_poses_only() {
+    let kit = kit();
+    let prior = model().pose_prior();
+    let n = kit.pose_set_len(PoseSet::TrainExt);
+    assert!(n > 0);
+    // Its means are exactly the train_ext poses' means; a benchmark pose set would move them.
+    for bone in [1, 20, 48, 74, 98] {
+        let mean = (0..n)
+            .map(|k| {
+                let (r, _) = kit
+                    .pose_parameters(PoseRef::new(PoseSet::TrainExt, k))
+                    .expect("pose");
+                glam::Vec3::from_array(r[bone]).as_dvec3()
+            })
+            .sum::<glam::DVec3>()
+            / n as f64;
+        assert!(
+            (mean - prior.mean[bone]).length() < 1e-9,
+            "bone {bone}: {mean} vs {}",
+            prior.mean[bone]
+        );
+    }
+    for set in [PoseSet::Seen, PoseSet::Unseen, PoseSet::WideUnseen] {
+        let m = kit.pose_set_len(set);
+        let mean = (0..m)
+            .map(|k| {
+                let (r, _) = kit.pose_parameters(PoseRef::new(set, k)).expect("pose");
+                glam::Vec3::from_array(r[48]).as_dvec3()
+            })
+            .sum::<glam::DVec3>()
+            / m as f64;
+        assert!((mean - prior.mean[48]).length() > 1e-9, "{set:?}");
+    }
+}

@@ -25,6 +25,7 @@ pub(super) struct Problem<'a> {
     /// The priors' weights in use (the options' ones, or scaled down for a second pass).
     shape_prior: f64,
     pose_prior: f64,
+    learned_prior: f64,
 }
 
 /// The model at one state, on the sampled points.
@@ -80,6 +81,7 @@ impl<'a> Problem<'a> {
             ancestors,
             shape_prior: options.shape_prior,
             pose_prior: options.pose_prior,
+            learned_prior: options.learned_pose_prior,
         }
     }
 
@@ -87,6 +89,7 @@ impl<'a> Problem<'a> {
     pub fn scale_priors(&mut self, scale: f64) {
         self.shape_prior = self.options.shape_prior * scale;
         self.pose_prior = self.options.pose_prior * scale;
+        self.learned_prior = self.options.learned_pose_prior * scale;
     }
 
     fn parameter_count(&self) -> usize {
@@ -133,7 +136,20 @@ impl<'a> Problem<'a> {
             .iter()
             .map(|r| log_rotation(*r).length_squared())
             .sum();
-        data + 0.5 * self.shape_prior * shape + 0.5 * self.pose_prior * pose
+        let learned = if self.learned_prior > 0.0 {
+            let prior = self.model.pose_prior();
+            (1..state.rotations.len())
+                .map(|c| {
+                    let d = log_rotation(state.rotations[c]) - prior.mean[c];
+                    (d * d).dot(prior.precision[c])
+                })
+                .sum()
+        } else {
+            0.0
+        };
+        data + 0.5 * self.shape_prior * shape
+            + 0.5 * self.pose_prior * pose
+            + 0.5 * self.learned_prior * learned
     }
 
     /// J^T W J and J^T W r (W: Huber's weights), with the priors added.
@@ -203,8 +219,36 @@ impl<'a> Problem<'a> {
                 h[(3 + 3 * slot + a, 3 + 3 * slot + a)] += self.pose_prior;
                 g[(3 + 3 * slot + a, 0)] += grad[a];
             }
+            if self.learned_prior > 0.0 {
+                self.add_learned_prior(&mut h, &mut g, slot, e.chain.g[c], state.rotations[c], c);
+            }
         }
         (h, g)
+    }
+
+    /// The learned prior's gradient and Gauss-Newton block for a bone's world turn, taking
+    /// d(log D_c)/dw as G_c^T (exact at D_c = I; the cost itself is exact, so steps stay honest).
+    fn add_learned_prior(
+        &self,
+        h: &mut Mat<f64>,
+        g: &mut Mat<f64>,
+        slot: usize,
+        world: DMat3,
+        rotation: DMat3,
+        bone: usize,
+    ) {
+        let prior = self.model.pose_prior();
+        let p = prior.precision[bone] * self.learned_prior;
+        let d = log_rotation(rotation) - prior.mean[bone];
+        let grad = world * (p * d);
+        let block = world * DMat3::from_diagonal(p) * world.transpose();
+        let o = 3 + 3 * slot;
+        for r in 0..3 {
+            g[(o + r, 0)] += grad[r];
+            for c in 0..3 {
+                h[(o + r, o + c)] += block.col(c)[r];
+            }
+        }
     }
 
     /// The sampled points' positions with each shape coefficient moved by `SHAPE_STEP`.
