@@ -85,7 +85,7 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// Scales both priors' weights (relative to the options').
+    /// Scales every prior's weight (relative to the options').
     pub fn scale_priors(&mut self, scale: f64) {
         self.shape_prior = self.options.shape_prior * scale;
         self.pose_prior = self.options.pose_prior * scale;
@@ -116,7 +116,7 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// Huber loss of the distances plus the two priors.
+    /// Huber loss of the distances plus the priors.
     fn cost(&self, state: &State, pred: &[DVec3]) -> f64 {
         let h = self.options.huber;
         let data: f64 = pred
