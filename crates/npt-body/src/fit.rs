@@ -51,7 +51,7 @@ pub struct FitOptions {
     /// Weight of 0.5 (r_c - mean_c)^T P_c (r_c - mean_c) for every bone but the root, r_c = log D_c,
     /// mean and precision P_c from the `train_ext` poses (`BodyModel::pose_prior`); 0 turns it off.
     pub learned_pose_prior: f64,
-    /// When the first pass's RMS residual (metres) is below this, a second pass runs with both
+    /// When the first pass's RMS residual (metres) is below this, a second pass runs with the
     /// priors scaled by (residual / this)^2; 0 turns the second pass off.
     pub prior_residual: f64,
     /// A bone's rotation is fitted when its skin weights over the samples add up to at least this;
