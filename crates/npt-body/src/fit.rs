@@ -10,10 +10,9 @@
 //! The loss is Huber's on each point's distance, with a Gaussian prior on the shape coefficients
 //! (unit variance by construction) and a light one on each bone's local rotation.
 
-use glam::{DMat3, DQuat, DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec3};
 
 use crate::model::BodyModel;
-use crate::skinning::{Chain, IdentityRig};
 
 #[derive(Debug, thiserror::Error)]
 pub enum FitError {
@@ -34,77 +33,6 @@ pub enum FitError {
     TooFew(usize),
     #[error("a fit for {expected} bones and {shape} shape coefficients was expected")]
     FitShape { expected: usize, shape: usize },
-}
-
-/// The fitter's settings; `Default` is what the measurements in `docs/FIT.md` use.
-#[derive(Debug, Clone)]
-pub struct FitOptions {
-    /// Points the Levenberg-Marquardt iterations use (a random subset when the mesh has more).
-    pub samples: usize,
-    pub iterations: usize,
-    /// Huber threshold on a point's distance (metres).
-    pub huber: f64,
-    /// Weight of 0.5 |beta|^2 (squared metres per unit coefficient, beside the data's squared metres).
-    pub shape_prior: f64,
-    /// Weight of 0.5 |log D_c|^2 for every bone but the root (squared metres per squared radian).
-    pub pose_prior: f64,
-    /// Weight of 0.5 (r_c - mean_c)^T P_c (r_c - mean_c) for every bone but the root, r_c = log D_c,
-    /// mean and precision P_c from the `train_ext` poses (`BodyModel::pose_prior`); 0 turns it off.
-    pub learned_pose_prior: f64,
-    /// When the first pass's RMS residual (metres) is below this, a second pass runs with the
-    /// priors scaled by (residual / this)^2; 0 turns the second pass off.
-    pub prior_residual: f64,
-    /// A bone's rotation is fitted when its skin weights over the samples add up to at least this;
-    /// the others keep the initial pose's rotation.
-    pub active_mass: f64,
-    /// A bone gets its own initial rigid fit when its skin weights over all points add up to this;
-    /// the others start turned like their parent.
-    pub init_mass: f64,
-    pub seed: u64,
-}
-
-impl Default for FitOptions {
-    fn default() -> Self {
-        Self {
-            samples: 1500,
-            iterations: 30,
-            huber: 0.05,
-            shape_prior: 1e-3,
-            pose_prior: 0.0,
-            prior_residual: 0.01,
-            learned_pose_prior: 1e-3,
-            active_mass: 2.0,
-            init_mass: 10.0,
-            seed: 0x5eed,
-        }
-    }
-}
-
-/// A fitted body: shape coefficients, local rotations D_c (Anny `local-ref`, one per bone) and the
-/// root joint w_0 in the mesh's frame.
-#[derive(Debug, Clone)]
-pub struct BodyFit {
-    pub shape: Vec<f64>,
-    pub rotations: Vec<DMat3>,
-    pub root: DVec3,
-    /// RMS distance (metres) of the sampled points from their model points after the fit.
-    pub rms: f64,
-    pub iterations: usize,
-}
-
-impl BodyFit {
-    /// The rotations as axis-angle vectors (radians), as the kit stores poses.
-    pub fn rotvecs(&self) -> Vec<[f32; 3]> {
-        self.rotations
-            .iter()
-            .map(|r| DQuat::from_mat3(r).to_scaled_axis().as_vec3().to_array())
-            .collect()
-    }
-
-    /// The root translation d_0 in the kit's convention (w_0 = U_0^T d_0).
-    pub fn translation(&self, model: &BodyModel) -> [f32; 3] {
-        (model.ref_orientation(0) * self.root).as_vec3().to_array()
-    }
 }
 
 /// Fits `model` to `points`, point i corresponding to template vertex `correspondence[i]`.
@@ -218,14 +146,6 @@ fn check_input(model: &BodyModel, points: &[Vec3], corr: &[u32]) -> Result<(), F
     Ok(())
 }
 
-/// The model's state during a fit.
-#[derive(Clone)]
-pub(crate) struct State {
-    pub beta: Vec<f64>,
-    pub rotations: Vec<DMat3>,
-    pub root: DVec3,
-}
-
 /// Per-bone rigid fits of the mean shape onto the points, turned into local rotations.
 fn initial_pose(model: &BodyModel, targets: &[DVec3], corr: &[u32], init_mass: f64) -> State {
     let j = model.bone_count();
@@ -295,34 +215,6 @@ fn whole_body_rotation(rest: &[DVec3], targets: &[DVec3]) -> DMat3 {
     nearest_rotation(cov)
 }
 
-/// Skinning transforms (f64) of every bone for a skeleton and chain.
-pub(crate) fn transforms(skeleton: &IdentityRig, chain: &Chain) -> Vec<(DMat3, DVec3)> {
-    (0..chain.g.len())
-        .map(|c| chain.transform(skeleton, c))
-        .collect()
-}
-
-/// The model points of `rows` (rest points `rest`) posed in `state` with `skeleton`.
-pub(crate) fn pose_points(
-    model: &BodyModel,
-    skeleton: &IdentityRig,
-    state: &State,
-    rest: &[DVec3],
-    rows: &[u32],
-) -> Vec<DVec3> {
-    let chain = model.chain(skeleton, &state.rotations, state.root);
-    let tf = transforms(skeleton, &chain);
-    rest.iter()
-        .zip(rows)
-        .map(|(x, &r)| {
-            model
-                .influences(r as usize)
-                .map(|(b, w)| (tf[b].0 * *x + tf[b].1) * w)
-                .sum()
-        })
-        .collect()
-}
-
 /// y x^T.
 pub(crate) fn outer(y: DVec3, x: DVec3) -> DMat3 {
     DMat3::from_cols(y * x.x, y * x.y, y * x.z)
@@ -379,9 +271,12 @@ impl SplitMix {
 
 mod lm;
 mod reskin;
+mod types;
 
 use lm::Problem;
 pub use reskin::{model_points, reskin};
+use types::{pose_points, State};
+pub use types::{BodyFit, FitOptions};
 
 #[cfg(test)]
 mod tests {

@@ -4,7 +4,7 @@ use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use glam::{DMat3, DQuat, DVec3};
 
-use super::{pose_points, transforms, BodyFit, FitOptions, State};
+use super::types::{pose_points, transforms, BodyFit, FitOptions, State};
 use crate::model::BodyModel;
 use crate::skinning::{Chain, IdentityRig};
 

@@ -3,7 +3,8 @@
 
 use glam::{DMat3, DVec3, Vec3};
 
-use super::{check_input, transforms, BodyFit, FitError};
+use super::types::{transforms, BodyFit};
+use super::{check_input, FitError};
 use crate::model::BodyModel;
 
 /// The identity's points in the pose of `pose_fit`. Each point takes the skinning weights of its
