@@ -11,6 +11,22 @@ pub use shape::{facing_from_shape, ShapeFacing};
 
 use glam::Vec3;
 
+/// The lowest z of `points` and their height along z; `None` when they have no (finite) height.
+fn z_extent(points: &[Vec3]) -> Option<(f32, f32)> {
+    let (lo, hi) = points
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.z), hi.max(p.z))
+        });
+    let height = hi - lo;
+    (height.is_finite() && height > 0.0).then_some((lo, height))
+}
+
+/// The height of `points` along z (see [`z_extent`]).
+fn height(points: &[Vec3]) -> Option<f32> {
+    z_extent(points).map(|(_, h)| h)
+}
+
 /// The direction a body faces, named in glTF's axes (Y up, +Z is glTF's front). A Z-up file uses the
 /// names of its axes once mapped to Y up (the same map the up axis applies), so Anny's and the kit's
 /// front (-Y with Z up) is `PlusZ` too: the default everywhere.

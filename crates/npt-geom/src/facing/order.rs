@@ -84,15 +84,7 @@ pub fn yaw_by_order_with(
         return None;
     }
     mass.iter_mut().for_each(|m| *m /= total);
-    let (lo, hi) = id
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.z), hi.max(p.z))
-        });
-    let height = hi - lo;
-    if !(height.is_finite() && height > 0.0) {
-        return None;
-    }
+    let height = super::height(&id)?;
     let fit = RobustFit {
         identity: &id,
         pose: &po,

@@ -51,15 +51,7 @@ pub fn facing_from_shape(
     up: UpAxis,
 ) -> Option<ShapeFacing> {
     let net: Vec<Vec3> = points.iter().map(|&p| up.to_network(p)).collect();
-    let (lo, hi) = net
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| {
-            (lo.min(p.z), hi.max(p.z))
-        });
-    let height = hi - lo;
-    if !(height.is_finite() && height > 0.0) {
-        return None;
-    }
+    let (lo, height) = super::z_extent(&net)?;
     // Area-weighted centres of each band, horizontally.
     let bands = [FEET, SHINS, KNEES, THIGHS];
     let mut sums = [(Vec3::ZERO, 0.0f32); 4];
