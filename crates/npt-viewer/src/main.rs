@@ -87,6 +87,8 @@ fn parse_size(s: &str) -> Result<[f32; 2], String> {
 
 fn main() -> Result<(), eframe::Error> {
     let args = Args::parse();
+    // The kit the samples come from also gives the fit route its body model.
+    let fit_kit = npt_runtime::locate_kit(args.kit.as_deref()).ok();
     let options = ViewerOptions {
         pose: args.pose,
         identity: args.identity,
@@ -98,6 +100,7 @@ fn main() -> Result<(), eframe::Error> {
             adapter: args.adapter,
             weights: args.weights,
             corr_weights: args.corr_weights,
+            fit_kit,
         },
         screenshot: args.screenshot,
         seed: args.seed,

@@ -10,6 +10,7 @@
 //! animation frame) reuses the identity's factored systems and its facing once found.
 
 use glam::Vec3;
+use npt_body::BodyModel;
 use npt_core::correspondence::Correspondence;
 use npt_core::transfer::TransferOptions;
 use npt_deform::refine::DEFAULT_SMOOTHING;
@@ -37,6 +38,9 @@ pub struct WorkerConfig {
     /// The correspondence network for the learned route (`None`: the shipped file); opened on
     /// the first learned transfer.
     pub corr_weights: Option<PathBuf>,
+    /// The body kit the fit route's body model is built from (once, on the worker, at the first
+    /// transfer); `None`: no body model, so `auto` takes vertex order for bodies of one template.
+    pub fit_kit: Option<PathBuf>,
 }
 
 /// How a job places and transfers its meshes: the viewer's controls, resolved for its inputs.
@@ -327,9 +331,26 @@ fn same<T: PartialEq>(a: &Arc<Vec<T>>, b: &Arc<Vec<T>>) -> bool {
 struct Pipelines {
     current: Option<Built>,
     built: Arc<AtomicUsize>,
+    /// Where the body model comes from, and the model once built (`Some(None)`: tried, failed).
+    fit_kit: Option<PathBuf>,
+    model: Option<Option<Arc<BodyModel>>>,
 }
 
 impl Pipelines {
+    /// The body model, built from `fit_kit` on first use (a kit that cannot be read leaves the fit
+    /// route out, as `npt transfer` does without a kit).
+    fn body_model(&mut self) -> Option<Arc<BodyModel>> {
+        let kit = self.fit_kit.as_deref()?;
+        self.model
+            .get_or_insert_with(|| {
+                let kit = npt_body::Kit::load(kit).ok()?;
+                BodyModel::build(&kit, npt_runtime::fit_route::COMPONENTS)
+                    .ok()
+                    .map(Arc::new)
+            })
+            .clone()
+    }
+
     /// The pipeline for `req`: the current one unless the identity or the settings changed.
     fn get(&mut self, req: &Request) -> Result<&mut Pipeline, String> {
         let reusable = |b: &Built| {
@@ -341,12 +362,15 @@ impl Pipelines {
             Some(b) if reusable(&b) => self.current.insert(b),
             // The old pipeline is dropped before the new one is factored (they can be large).
             _ => {
-                let pipeline = Pipeline::new(
+                let mut pipeline = Pipeline::new(
                     req.identity.to_vec(),
                     req.identity_triangles.to_vec(),
                     req.settings.pipeline(),
                 )
                 .map_err(|e| describe(&e))?;
+                if let Some(model) = self.body_model() {
+                    pipeline = pipeline.with_body_model(model);
+                }
                 self.built.fetch_add(1, Ordering::Relaxed);
                 self.current.insert(Built {
                     identity: req.identity.clone(),
@@ -534,6 +558,8 @@ fn run(
         pipelines: Pipelines {
             current: None,
             built,
+            fit_kit: config.fit_kit.clone(),
+            model: None,
         },
     };
     let mut pending = Pending::default();

@@ -277,3 +277,30 @@ fn a_learned_batch_uses_one_match_for_every_chunk() {
     assert!(worst < 1e-4, "frame 5 differs from frame 0 by {worst}");
     assert!(results[1].positions != results[0].positions);
 }
+
+/// With a body kit (as the app has one), bodies of the kit's template go by the body model's fit,
+/// and `fit` on meshes of another topology is an error the viewer shows, not a panic.
+#[test]
+fn with_a_kit_template_bodies_take_the_fit_route() {
+    let kit = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/kit/anny_kit.safetensors");
+    let w = worker(WorkerConfig {
+        fit_kit: Some(kit),
+        ..WorkerConfig::default()
+    });
+    let identity = sample("identity.obj");
+    let pose = sample("pose.obj");
+    match single(&w, 1, &identity, &pose, settings(Correspondence::Auto)) {
+        Reply::Single { result, route, .. } => {
+            assert_eq!(route, Route::Fit);
+            assert_eq!(result.positions.len(), identity.positions.len());
+        }
+        other => panic!("expected a result, got {other:?}"),
+    }
+    let remeshed = sample("identity_remeshed.obj");
+    match single(&w, 2, &remeshed, &pose, settings(Correspondence::Fit)) {
+        Reply::Failed { message, .. } => {
+            assert!(message.contains("template"), "{message}");
+        }
+        other => panic!("expected a failure, got {other:?}"),
+    }
+}

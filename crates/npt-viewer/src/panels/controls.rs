@@ -271,11 +271,11 @@ fn transfer(app: &mut ViewerApp, ui: &mut egui::Ui) {
 
 /// The correspondence control (`npt transfer --correspondence`): it picks each transfer's route.
 fn correspondence(app: &mut ViewerApp, ui: &mut egui::Ui) {
-    const CHOICES: [(Correspondence, &str); 5] = [
+    const CHOICES: [(Correspondence, &str); 6] = [
         (
             Correspondence::Auto,
-            "vertex order when both meshes share a topology (same vertex count and triangles, \
-             e.g. two kit bodies), else the network",
+            "the body model's fit for bodies of the kit's template, vertex order for other \
+             meshes that share a topology (same vertex count and triangles), else the network",
         ),
         (
             Correspondence::Index,
@@ -290,6 +290,11 @@ fn correspondence(app: &mut ViewerApp, ui: &mut egui::Ui) {
             Correspondence::Best,
             "vertex order when the meshes share a topology, else whichever of the network's and \
              the correspondence network's results lies closest to the pose mesh's surface",
+        ),
+        (
+            Correspondence::Fit,
+            "the body model fitted to both meshes, the identity re-skinned into the pose's fitted \
+             rotations (bodies of the kit's template; auto takes it for them)",
         ),
         (
             Correspondence::None,
