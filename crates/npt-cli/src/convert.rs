@@ -490,7 +490,7 @@ fn body_model(
     if kit.vertex_count() != identity_vertices && !wanted {
         return Ok(None);
     }
-    let model = npt_body::BodyModel::build(&kit, npt_runtime::fit_route::COMPONENTS)
+    let model = npt_runtime::fit_route::body_model(&kit)
         .context("cannot build the body model from the body kit")?;
     Ok(Some(std::sync::Arc::new(model)))
 }

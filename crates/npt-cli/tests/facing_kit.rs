@@ -26,7 +26,7 @@ fn kit() -> Kit {
 }
 
 fn body_model(kit: &Kit) -> Arc<BodyModel> {
-    Arc::new(BodyModel::build(kit, npt_runtime::fit_route::COMPONENTS).unwrap())
+    Arc::new(npt_runtime::fit_route::body_model(kit).unwrap())
 }
 
 /// What `npt transfer` runs for two Z-up OBJ files with no flags (`Converter::open`).

@@ -5,7 +5,7 @@
 //! starts from the correspondence network.
 
 use glam::Vec3;
-use npt_body::{fit_body, reskin, BodyFit, BodyModel, FitError, FitOptions};
+use npt_body::{fit_body, reskin, BodyFit, BodyModel, FitError, FitOptions, Kit, ModelError};
 use npt_core::transfer::{Placement, TransferOptions};
 use std::sync::Arc;
 
@@ -17,6 +17,12 @@ pub const TRUSTED_RESIDUAL: f64 = 0.01;
 
 /// Shape components of the model the apps build (docs/FIT.md: K by held-out reconstruction).
 pub const COMPONENTS: usize = 20;
+
+/// The body model the apps (and `npt eval`) fit: [`COMPONENTS`] components from the kit's
+/// training identities.
+pub fn body_model(kit: &Kit) -> Result<BodyModel, ModelError> {
+    BodyModel::build(kit, COMPONENTS)
+}
 
 /// The identity fitted once, for every pose frame after it.
 pub struct FitTransfer {
@@ -49,6 +55,13 @@ impl FitTransfer {
             identity_place,
             identity_fit,
         })
+    }
+
+    /// Whether the identity was fitted placed as `opts` places it (its up axis, scale and
+    /// facing): a later source that places it otherwise needs a fit of its own.
+    pub fn placed_as(&self, identity: &[Vec3], opts: &TransferOptions) -> bool {
+        Placement::new(identity, opts.identity_up, opts.scale).facing(opts.identity_facing)
+            == self.identity_place
     }
 
     /// RMS residual (metres) of the identity's fit.

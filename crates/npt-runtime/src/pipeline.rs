@@ -551,8 +551,8 @@ impl Pipeline {
         let opts = self.order_facings(pose_up, frames.first());
         let t = Instant::now();
         let fitted = match &mut self.fitted {
-            Some(f) => f,
-            slot @ None => slot.insert(FitTransfer::new(model, &self.identity, &opts)?),
+            Some(f) if f.placed_as(&self.identity, &opts) => f,
+            slot => slot.insert(FitTransfer::new(model, &self.identity, &opts)?),
         };
         let identity_rms = fitted.identity_residual();
         let mut out = Vec::with_capacity(frames.len());

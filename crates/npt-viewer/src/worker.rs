@@ -344,9 +344,7 @@ impl Pipelines {
         self.model
             .get_or_insert_with(|| {
                 let kit = npt_body::Kit::load(kit).ok()?;
-                BodyModel::build(&kit, npt_runtime::fit_route::COMPONENTS)
-                    .ok()
-                    .map(Arc::new)
+                npt_runtime::fit_route::body_model(&kit).ok().map(Arc::new)
             })
             .clone()
     }

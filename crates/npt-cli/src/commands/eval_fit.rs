@@ -1,16 +1,16 @@
-//! The fit rows of `npt eval`: the body model (`npt_body::model`) fitted to both meshes of a pair
-//! and the identity re-skinned into the pose's fitted rotations (`npt_body::fit`, docs/FIT.md).
+//! The fit rows of `npt eval`: the fit route of `npt transfer` (`npt_runtime::fit_route`: the body
+//! model fitted to both meshes of a pair, the identity re-skinned into the pose's fitted rotations;
+//! docs/FIT.md), placed as the benchmark places meshes.
 
 use anyhow::{Context, Result};
-use npt_body::{fit_body, reskin, BenchmarkSet, BodyModel, FitOptions, Kit, PairMeshes, SetScores};
-
-/// Shape components of the model the rows fit (docs/FIT.md: K by held-out reconstruction).
-pub const COMPONENTS: usize = 20;
+use npt_body::{BenchmarkSet, BodyModel, Kit, PairMeshes, SetScores};
+use npt_core::transfer::TransferOptions;
+use npt_runtime::fit_route::{body_model, FitTransfer};
+use std::sync::Arc;
 
 /// The model, and what its rows have scored.
 pub struct FitRows {
-    model: BodyModel,
-    options: FitOptions,
+    model: Arc<BodyModel>,
     /// Both meshes in the kit's vertex order (the template's: the correspondence is exact).
     pub template_order: SetScores,
     /// Sum of the fits' RMS residuals (metres) and the number of fits.
@@ -22,10 +22,9 @@ pub struct FitRows {
 impl FitRows {
     /// The model built from the kit's training identities (never its `test` ones).
     pub fn new(kit: &Kit) -> Result<Self> {
-        let model = BodyModel::build(kit, COMPONENTS).context("building the body model")?;
+        let model = body_model(kit).context("building the body model")?;
         Ok(Self {
-            model,
-            options: FitOptions::default(),
+            model: Arc::new(model),
             template_order: SetScores::default(),
             residual: (0.0, 0),
             seconds: 0.0,
@@ -35,15 +34,14 @@ impl FitRows {
     /// One pair with the template's correspondence: both fits, then the identity re-skinned.
     pub fn score(&mut self, set: BenchmarkSet, m: &PairMeshes) -> Result<()> {
         let t = std::time::Instant::now();
-        let order: Vec<u32> = (0..m.identity.positions.len() as u32).collect();
-        let identity = fit_body(&self.model, &m.identity.positions, &order, &self.options)
+        let opts = TransferOptions::reference();
+        let fitted = FitTransfer::new(self.model.clone(), &m.identity.positions, &opts)
             .context("fitting the body model to the identity")?;
-        let pose = fit_body(&self.model, &m.pose.positions, &order, &self.options)
+        let (out, pose_rms) = fitted
+            .transfer(&m.pose.positions, &opts)
             .context("fitting the body model to the pose")?;
-        let out = reskin(&self.model, &m.identity.positions, &order, &identity, &pose)
-            .context("re-skinning the identity")?;
         self.seconds += t.elapsed().as_secs_f64();
-        self.residual.0 += identity.rms + pose.rms;
+        self.residual.0 += fitted.identity_residual() + pose_rms;
         self.residual.1 += 2;
         let row = self.template_order.at(set);
         row.add(&out, &m.ground_truth.positions)?;
