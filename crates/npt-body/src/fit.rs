@@ -88,6 +88,90 @@ pub fn fit_body_rematched(
     Ok((fit, corr))
 }
 
+/// Fits `model` to a mesh whose vertex order is not the template's (any order, density and units,
+/// placed in the model's frame): a first fit from `start`, then `surface.rounds` rounds of
+/// closest-point re-matching in both directions ([`matching`]), each fit continued from the last.
+/// Returns the last fit and each point's template row (its nearest agreeing model vertex).
+pub fn fit_body_surface(
+    model: &BodyModel,
+    points: &[Vec3],
+    triangles: &[[u32; 3]],
+    start: SurfaceStart<'_>,
+    options: &FitOptions,
+    surface: &SurfaceOptions,
+) -> Result<SurfaceFit, FitError> {
+    let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
+    let (mut rows, mut fit) = match start {
+        SurfaceStart::Rows { rows, distance } => {
+            check_input(model, points, rows)?;
+            // Matches the network placed far from the template sit out the first fit.
+            let mut keep: Vec<usize> = match distance {
+                Some(d) if d.len() == rows.len() => (0..rows.len())
+                    .filter(|&i| d[i] <= surface.start_distance)
+                    .collect(),
+                _ => Vec::new(),
+            };
+            if keep.len() < 16 {
+                keep = (0..rows.len()).collect();
+            }
+            let pts: Vec<DVec3> = keep.iter().map(|&i| targets[i]).collect();
+            let sub: Vec<u32> = keep.iter().map(|&i| rows[i]).collect();
+            let state = initial_pose(model, &pts, &sub, options.init_mass);
+            (rows.to_vec(), fit_from(model, &pts, &sub, options, state))
+        }
+        SurfaceStart::Warm { fit, rows } => {
+            check_input(model, points, rows)?;
+            reskin::check_fit(model, fit)?;
+            let state = State {
+                beta: fit.shape.clone(),
+                rotations: fit.rotations.clone(),
+                root: fit.root,
+            };
+            (
+                rows.to_vec(),
+                fit_from(model, &targets, rows, options, state),
+            )
+        }
+    };
+    let normals = npt_mesh::vertex_normals(points, triangles);
+    for round in 0..surface.rounds {
+        let posed = model_points(model, &fit)?;
+        let posed_normals = npt_mesh::vertex_normals(&posed, model.triangles());
+        let (pair_rows, pair_targets) = matching::closest_pairs(
+            &posed,
+            &posed_normals,
+            points,
+            &normals,
+            surface.min_cos,
+            surface.reach,
+        );
+        rows = pair_rows[..points.len()].to_vec();
+        // Each direction gets its share of the samples, so a mesh denser than the template
+        // does not outvote the model's own pull.
+        let (mesh_part, model_part) = pair_rows.split_at(points.len());
+        let (mesh_t, model_t) = pair_targets.split_at(points.len());
+        let seed = options.seed ^ (round as u64 + 1);
+        let half = options.samples / 2;
+        let mut sub_rows = Vec::with_capacity(options.samples);
+        let mut sub_targets = Vec::with_capacity(options.samples);
+        for (r, t, k) in [(mesh_part, mesh_t, 0u64), (model_part, model_t, 1)] {
+            for i in sample_indices(r.len(), half, seed.wrapping_add(k)) {
+                sub_rows.push(r[i]);
+                sub_targets.push(t[i]);
+            }
+        }
+        let iterations = fit.iterations;
+        let start = State {
+            beta: fit.shape,
+            rotations: fit.rotations,
+            root: fit.root,
+        };
+        fit = fit_rows(model, sub_rows, sub_targets, options, start);
+        fit.iterations += iterations;
+    }
+    Ok(SurfaceFit { fit, rows })
+}
+
 /// The fit from a starting state (checked input): a first pass, and a second with lighter priors
 /// when the first fits closely.
 fn fit_from(
@@ -98,12 +182,24 @@ fn fit_from(
     start: State,
 ) -> BodyFit {
     let sample = sample_indices(targets.len(), options.samples, options.seed);
-    let mut problem = Problem::new(
+    fit_rows(
         model,
         sample.iter().map(|&i| correspondence[i]).collect(),
         sample.iter().map(|&i| targets[i]).collect(),
         options,
-    );
+        start,
+    )
+}
+
+/// The fit of template rows `rows` to `targets` (pair by pair, all of them used).
+fn fit_rows(
+    model: &BodyModel,
+    rows: Vec<u32>,
+    targets: Vec<DVec3>,
+    options: &FitOptions,
+    start: State,
+) -> BodyFit {
+    let mut problem = Problem::new(model, rows, targets, options);
     let first = problem.solve(start);
     if first.rms >= options.prior_residual {
         return first;
@@ -270,13 +366,14 @@ impl SplitMix {
 }
 
 mod lm;
+pub mod matching;
 mod reskin;
 mod types;
 
 use lm::Problem;
 pub use reskin::{model_points, reskin};
 use types::{pose_points, State};
-pub use types::{BodyFit, FitOptions};
+pub use types::{BodyFit, FitOptions, SurfaceFit, SurfaceOptions, SurfaceStart};
 
 #[cfg(test)]
 mod tests {

@@ -28,7 +28,10 @@ mod skinning;
 
 pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
 pub use error::KitError;
-pub use fit::{fit_body, fit_body_rematched, reskin, BodyFit, FitError, FitOptions};
+pub use fit::{
+    fit_body, fit_body_rematched, fit_body_surface, reskin, BodyFit, FitError, FitOptions,
+    SurfaceFit, SurfaceOptions, SurfaceStart,
+};
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
 pub use model::{BodyModel, ModelError};

@@ -223,6 +223,15 @@ impl BodyModel {
         &self.mean
     }
 
+    /// The mean shape centred on its bounding box: the body the correspondence network's canonical
+    /// coordinates name (training/npt_train/corr_train.py, `canonical_template`: the mean of the
+    /// `train` and `train_ext` identities' rests; this mean adds `val`'s, docs/FIT.md gives the
+    /// difference).
+    pub fn canonical_template(&self) -> Vec<Vec3> {
+        let c = npt_mesh::bounds::bbox_center(&self.mean);
+        self.mean.iter().map(|p| *p - c).collect()
+    }
+
     /// Parent of each bone (`None` for the root).
     pub fn parents(&self) -> &[Option<usize>] {
         &self.rig.parents

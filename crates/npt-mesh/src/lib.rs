@@ -127,17 +127,7 @@ impl Mesh {
 
     /// Area-weighted vertex normals from the triangles.
     pub fn compute_normals(&self) -> Vec<Vec3> {
-        let mut acc = vec![Vec3::ZERO; self.positions.len()];
-        for t in &self.triangles {
-            let [a, b, c] = t.map(|i| self.positions[i as usize]);
-            let n = (b - a).cross(c - a);
-            for &i in t {
-                acc[i as usize] += n;
-            }
-        }
-        acc.into_iter()
-            .map(|n| n.try_normalize().unwrap_or(Vec3::Z))
-            .collect()
+        vertex_normals(&self.positions, &self.triangles)
     }
 
     /// A copy with new positions (same faces, UVs); normals are recomputed when the source had them.
@@ -235,6 +225,23 @@ pub fn sync_parent(path: &Path) {
     }
     #[cfg(not(unix))]
     let _ = path;
+}
+
+/// Area-weighted vertex normals of `positions` from `triangles` (+Z where a vertex has no area).
+pub fn vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
+    let mut acc = vec![Vec3::ZERO; positions.len()];
+    for t in triangles {
+        let [a, b, c] = t.map(|i| positions.get(i as usize).copied().unwrap_or(Vec3::ZERO));
+        let n = (b - a).cross(c - a);
+        for &i in t {
+            if let Some(slot) = acc.get_mut(i as usize) {
+                *slot += n;
+            }
+        }
+    }
+    acc.into_iter()
+        .map(|n| n.try_normalize().unwrap_or(Vec3::Z))
+        .collect()
 }
 
 #[cfg(test)]

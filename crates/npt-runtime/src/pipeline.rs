@@ -23,13 +23,13 @@ use crate::corr::{load_corr_weights, open_corr_backend};
 use crate::error::RuntimeError;
 use crate::facing::{by_shape, network_facings, order_facings};
 use crate::fallback::Notice;
-use crate::fit_route::{is_template, FitTransfer, TRUSTED_RESIDUAL};
+use crate::fit_route::{is_template, FitStart, FitTransfer, TRUSTED_RESIDUAL};
 use crate::weights::resolve_corr_weights;
 use glam::Vec3;
 use npt_body::BodyModel;
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
-use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions};
+use npt_core::transfer::{transfer_with, Placement, ScaleMode, TransferOptions};
 use npt_core::{Backend, BackendError};
 use npt_deform::learned::{LearnedError, LearnedTransfer, PoseMatch, DEFAULT_JOINT_WEIGHT};
 use npt_deform::refine::Refiner;
@@ -425,21 +425,15 @@ impl Pipeline {
                 None => Route::VertexOrder,
                 Some(_) => Route::Network,
             },
-            Correspondence::Fit => match (mismatch(), &self.body) {
-                (None, Some(_)) if self.is_template() => Route::Fit,
-                (_, None) => {
+            // Any body: the template's vertex order where a side is a body of the template,
+            // else the correspondence network's coordinates (docs/FIT.md).
+            Correspondence::Fit => match &self.body {
+                Some(_) => Route::Fit,
+                None => {
                     return Err(PipelineError::NotTemplate(
                         "no body model is loaded (it is built from the body kit: see README, \"Install\")"
                             .into(),
                     ))
-                }
-                (Some(why), _) => return Err(PipelineError::NotTemplate(why)),
-                (None, Some(m)) => {
-                    return Err(PipelineError::NotTemplate(format!(
-                        "the identity has {} vertices and the model's template {}",
-                        self.identity.len(),
-                        m.vertex_count()
-                    )))
                 }
             },
             Correspondence::Index => match mismatch() {
@@ -470,14 +464,20 @@ impl Pipeline {
         if route == Route::VertexOrder {
             return self.by_order(pose_up, frames, done);
         }
-        if route == Route::Fit {
-            return self.by_fit(pose_up, frames, done);
+        let shared = frames
+            .first()
+            .is_some_and(|f| self.shares_template(f.len(), pose_triangles));
+        if route == Route::Fit && shared {
+            return self.by_fit(engines, pose_up, frames, pose_triangles, None, done);
         }
         let mut opts = self.settings.options(pose_up);
         let Some(first) = frames.first() else {
             return Ok(self.finished(Vec::new(), None, route, &opts));
         };
         self.resolve_facing(engines.backend.as_mut(), &mut opts, first, pose_triangles)?;
+        if route == Route::Fit {
+            return self.by_fit(engines, pose_up, frames, pose_triangles, Some(opts), done);
+        }
         match route {
             Route::Network => self.by_network(engines.backend.as_mut(), &opts, frames, done),
             Route::Learned | Route::LearnedFromNetwork => {
@@ -535,30 +535,94 @@ impl Pipeline {
             .is_some_and(|m| is_template(m, self.identity.len(), &self.triangles))
     }
 
-    /// The fit route: facings as on the vertex-order route, the identity fitted once, each frame
-    /// fitted and the identity re-skinned into it. A fit that stays far from its mesh
-    /// ([`TRUSTED_RESIDUAL`]; the identity's, or a source's first frame's) sends the source the
-    /// vertex-order way, and the report says so.
+    /// Whether the identity and a pose source of `vertices` vertices and `pose_triangles` are
+    /// both bodies of the model's template (the fit then runs through their vertex order).
+    fn shares_template(&self, vertices: usize, pose_triangles: &[[u32; 3]]) -> bool {
+        self.is_template()
+            && self
+                .body
+                .as_ref()
+                .is_some_and(|m| is_template(m, vertices, pose_triangles))
+    }
+
+    /// The fit route: the identity fitted once, each frame fitted (a source's first from its
+    /// start, the others from the frame before) and the identity re-skinned into it. A side that
+    /// is a body of the model's template starts from its vertex order, any other from the
+    /// correspondence network's canonical coordinates. Facings: `placed` when the network's
+    /// search found them (meshes that share nothing), else as on the vertex-order route. A fit
+    /// that stays far from its mesh ([`TRUSTED_RESIDUAL`]; the identity's, or a source's first
+    /// frame's) sends the source the vertex-order way (shared topology) or the network's, and
+    /// the report says so.
     fn by_fit(
         &mut self,
+        engines: &mut Engines,
         pose_up: UpAxis,
         frames: &[Vec<Vec3>],
+        pose_triangles: &[[u32; 3]],
+        placed: Option<TransferOptions>,
         mut done: impl FnMut(usize),
     ) -> Result<Transferred, PipelineError> {
         let Some(model) = self.body.clone() else {
             return self.by_order(pose_up, frames, done);
         };
-        let opts = self.order_facings(pose_up, frames.first());
-        let t = Instant::now();
-        let fitted = match &mut self.fitted {
-            Some(f) if f.placed_as(&self.identity, &opts) => f,
-            slot => slot.insert(FitTransfer::new(model, &self.identity, &opts)?),
+        let Some(first) = frames.first() else {
+            return Ok(self.finished(
+                Vec::new(),
+                None,
+                Route::Fit,
+                &self.settings.options(pose_up),
+            ));
         };
+        let shared = placed.is_none();
+        let opts = match placed {
+            Some(o) => o,
+            None => self.order_facings(pose_up, frames.first()),
+        };
+        let identity_template = self.is_template();
+        let pose_template = is_template(&model, first.len(), pose_triangles);
+        let t = Instant::now();
+        let refit = !matches!(&self.fitted, Some(f) if f.placed_as(&self.identity, &opts));
+        if refit {
+            let canonical = if identity_template {
+                None
+            } else {
+                let place = Placement::new(&self.identity, opts.identity_up, opts.scale)
+                    .facing(opts.identity_facing);
+                Some(self.canonical(engines, &place.to_network(&self.identity))?)
+            };
+            let start = canonical
+                .as_deref()
+                .map_or(FitStart::TemplateOrder, FitStart::Canonical);
+            self.fitted = Some(FitTransfer::new(
+                model,
+                &self.identity,
+                &self.triangles,
+                start,
+                &opts,
+            )?);
+        }
+        let pose_canonical = if pose_template {
+            None
+        } else {
+            let place = Placement::new(first, opts.pose_up, opts.scale).facing(opts.pose_facing);
+            Some(self.canonical(engines, &place.to_network(first))?)
+        };
+        let Some(fitted) = self.fitted.as_ref() else {
+            return Err(PipelineError::NotTemplate(
+                "the identity's fit is missing".into(),
+            ));
+        };
+        let start = pose_canonical
+            .as_deref()
+            .map_or(FitStart::TemplateOrder, FitStart::Canonical);
         let identity_rms = fitted.identity_residual();
         let mut out = Vec::with_capacity(frames.len());
         let mut worst = 0.0f64;
+        let mut previous = None;
         for (k, frame) in frames.iter().enumerate() {
-            let (result, rms) = fitted.transfer(frame, &opts)?;
+            let (result, fit) =
+                fitted.transfer(frame, pose_triangles, start, previous.as_ref(), &opts)?;
+            let rms = fit.fit.rms;
             if k == 0 && identity_rms.max(rms) > TRUSTED_RESIDUAL {
                 self.times.solve_s += t.elapsed().as_secs_f64();
                 let side = if identity_rms >= rms {
@@ -566,27 +630,63 @@ impl Pipeline {
                 } else {
                     "pose"
                 };
-                let back = format!(
-                    "the body model's fit stayed {:.1} mm from the {side} (over {:.0} mm): vertex \
-                     order used instead",
+                let (instead, mut result) = if shared {
+                    ("vertex order", self.by_order(pose_up, frames, done)?)
+                } else {
+                    (
+                        "the network",
+                        self.by_network(engines.backend.as_mut(), &opts, frames, done)?,
+                    )
+                };
+                result.note = Some(format!(
+                    "the body model's fit stayed {:.1} mm from the {side} (over {:.0} mm): \
+                     {instead} used instead",
                     identity_rms.max(rms) * 1e3,
                     TRUSTED_RESIDUAL * 1e3
-                );
-                let mut result = self.by_order(pose_up, frames, done)?;
-                result.note = Some(back);
+                ));
                 return Ok(result);
             }
             worst = worst.max(rms);
             out.push(result);
+            previous = Some(fit);
             done(1);
         }
         self.times.solve_s += t.elapsed().as_secs_f64();
+        let started = match (identity_template, pose_template) {
+            (true, true) => "template order",
+            (false, false) => "canonical coordinates",
+            _ => "template order and canonical coordinates",
+        };
         self.note = Some(format!(
-            "fit residual {:.1} mm identity, {:.1} mm pose",
+            "fit from {started}, residual {:.1} mm identity, {:.1} mm pose",
             identity_rms * 1e3,
             worst * 1e3
         ));
         Ok(self.finished(out, None, Route::Fit, &opts))
+    }
+
+    /// The correspondence network's canonical coordinates of points already in the network's
+    /// frame.
+    fn canonical(
+        &mut self,
+        engines: &mut Engines,
+        placed: &[Vec3],
+    ) -> Result<Vec<Vec3>, PipelineError> {
+        let t = Instant::now();
+        let corr = engines.corr()?;
+        let out = corr
+            .canonical(&[placed])?
+            .into_iter()
+            .next()
+            .unwrap_or_default();
+        self.times.correspondence_s += t.elapsed().as_secs_f64();
+        if out.len() != placed.len() {
+            return Err(PipelineError::Learned(LearnedError::Output {
+                got: out.len(),
+                expected: placed.len(),
+            }));
+        }
+        Ok(out)
     }
 
     /// The facings of the routes through a shared vertex order (vertex order, fit), settled on a

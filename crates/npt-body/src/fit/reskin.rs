@@ -70,7 +70,7 @@ pub fn model_points(model: &BodyModel, fit: &BodyFit) -> Result<Vec<Vec3>, FitEr
         })
 }
 
-fn check_fit(model: &BodyModel, fit: &BodyFit) -> Result<(), FitError> {
+pub(super) fn check_fit(model: &BodyModel, fit: &BodyFit) -> Result<(), FitError> {
     if fit.rotations.len() != model.bone_count() || fit.shape.len() != model.shape_count() {
         return Err(FitError::FitShape {
             expected: model.bone_count(),

@@ -51,6 +51,54 @@ impl Default for FitOptions {
     }
 }
 
+/// The closest-point rounds of a fit to a mesh whose vertex order is not the template's
+/// ([`crate::fit::fit_body_surface`]); `Default` is what docs/FIT.md measures.
+#[derive(Debug, Clone)]
+pub struct SurfaceOptions {
+    /// Re-matching rounds after the first fit.
+    pub rounds: usize,
+    /// Cosine two normals must reach for their points to pair.
+    pub min_cos: f32,
+    /// Farthest (metres) a model vertex looks for its mesh point.
+    pub reach: f32,
+    /// Canonical distance (metres of the template) beyond which a starting match sits out the
+    /// first fit.
+    pub start_distance: f32,
+}
+
+impl Default for SurfaceOptions {
+    fn default() -> Self {
+        Self {
+            rounds: 3,
+            min_cos: 0.5,
+            reach: 0.05,
+            start_distance: 0.03,
+        }
+    }
+}
+
+/// Where a fit to a mesh without the template's vertex order starts.
+#[derive(Debug, Clone, Copy)]
+pub enum SurfaceStart<'a> {
+    /// Each point's template row (e.g. from canonical coordinates,
+    /// [`crate::fit::matching::rows_from_canonical`]) and, optionally, how sure each is (a
+    /// canonical distance, metres); the initial pose from per-bone rigid fits.
+    Rows {
+        rows: &'a [u32],
+        distance: Option<&'a [f32]>,
+    },
+    /// A fit and rows to continue from: the previous frame of an animation, whose vertices these
+    /// points share.
+    Warm { fit: &'a BodyFit, rows: &'a [u32] },
+}
+
+/// A fit to a mesh and each of its points' template row.
+#[derive(Debug, Clone)]
+pub struct SurfaceFit {
+    pub fit: BodyFit,
+    pub rows: Vec<u32>,
+}
+
 /// A fitted body: shape coefficients, local rotations D_c (Anny `local-ref`, one per bone) and the
 /// root joint w_0 in the mesh's frame.
 #[derive(Debug, Clone)]

@@ -694,6 +694,10 @@ pub fn run(a: Args) -> Result<()> {
         if let Some(f) = fit.as_mut() {
             f.score(pair.set, &m)
                 .with_context(|| format!("fit rows, pair {index}"))?;
+            if let Some(c) = scorer.corr.as_deref_mut() {
+                f.score_shuffled(pair.set, *index, &m, &mut *scorer.be, c)
+                    .with_context(|| format!("shuffled fit row, pair {index}"))?;
+            }
         }
         if let Some(dir) = a.dump.as_ref().filter(|_| done < a.dump_count) {
             dump(dir, &format!("{}_{done:02}", pair.set.as_str()), &m, &pred)?;
@@ -809,6 +813,13 @@ impl Report<'_> {
             v["fit_template_order"] = Self::row(&f.template_order);
             v["fit_residual_mm"] = json!(f.residual_mm());
             v["fit_seconds_per_pair"] = json!(f.seconds / f.template_order_pairs().max(1) as f64);
+            if f.shuffled_pairs() > 0 {
+                v["fit"] = Self::row(&f.shuffled);
+                v["fit_shuffled_residual_mm"] = json!(f.shuffled_residual_mm());
+                v["fit_untrusted"] = json!(f.untrusted);
+                v["fit_shuffled_seconds_per_pair"] =
+                    json!(f.shuffled_seconds / f.shuffled_pairs() as f64);
+            }
         }
         v["turned"] = json!(r.turned);
         v["turned_pairs"] = json!(r.turned_pairs);
@@ -900,6 +911,9 @@ impl Report<'_> {
         }
         if let Some(f) = self.fit {
             rows.push(("fit, template order", &f.template_order));
+            if f.shuffled_pairs() > 0 {
+                rows.push(("fit, shuffled (canonical)", &f.shuffled));
+            }
         }
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
@@ -929,6 +943,9 @@ impl Report<'_> {
         }
         if let Some(f) = self.fit {
             rows.push(("fit, template order", &f.template_order));
+            if f.shuffled_pairs() > 0 {
+                rows.push(("fit, shuffled (canonical)", &f.shuffled));
+            }
         }
         if self.corr.is_some() {
             rows.push(("learned corr.", &r.learned));
