@@ -101,8 +101,12 @@ pub fn fit_body_surface(
     surface: &SurfaceOptions,
 ) -> Result<SurfaceFit, FitError> {
     let targets: Vec<DVec3> = points.iter().map(|p| p.as_dvec3()).collect();
-    let (mut rows, mut fit) = match start {
-        SurfaceStart::Rows { rows, distance } => {
+    let (mut rows, canonical, mut fit) = match start {
+        SurfaceStart::Rows {
+            rows,
+            distance,
+            canonical,
+        } => {
             check_input(model, points, rows)?;
             // Matches the network placed far from the template sit out the first fit.
             let mut keep: Vec<usize> = match distance {
@@ -117,9 +121,17 @@ pub fn fit_body_surface(
             let pts: Vec<DVec3> = keep.iter().map(|&i| targets[i]).collect();
             let sub: Vec<u32> = keep.iter().map(|&i| rows[i]).collect();
             let state = initial_pose(model, &pts, &sub, options.init_mass);
-            (rows.to_vec(), fit_from(model, &pts, &sub, options, state))
+            (
+                rows.to_vec(),
+                canonical,
+                fit_from(model, &pts, &sub, options, state),
+            )
         }
-        SurfaceStart::Warm { fit, rows } => {
+        SurfaceStart::Warm {
+            fit,
+            rows,
+            canonical,
+        } => {
             check_input(model, points, rows)?;
             reskin::check_fit(model, fit)?;
             let state = State {
@@ -129,45 +141,81 @@ pub fn fit_body_surface(
             };
             (
                 rows.to_vec(),
+                canonical,
                 fit_from(model, &targets, rows, options, state),
             )
         }
     };
+    if let Some(c) = canonical.filter(|c| c.len() != points.len()) {
+        return Err(FitError::Length {
+            points: points.len(),
+            correspondence: c.len(),
+        });
+    }
+    let template = canonical.map(|_| model.canonical_template());
     let normals = npt_mesh::vertex_normals(points, triangles);
+    let half = options.samples / 2;
+    // The canonical coordinates' weight falls linearly to 0 over the rounds: early on they keep
+    // parts apart that a rough fit has brought together, at the end the surfaces decide.
+    let decay = |round: usize| 1.0 - round as f32 / surface.rounds.max(1) as f32;
     for round in 0..surface.rounds {
         let posed = model_points(model, &fit)?;
         let posed_normals = npt_mesh::vertex_normals(&posed, model.triangles());
-        let (pair_rows, pair_targets) = matching::closest_pairs(
-            &posed,
-            &posed_normals,
-            points,
-            &normals,
-            surface.min_cos,
-            surface.reach,
-        );
-        rows = pair_rows[..points.len()].to_vec();
-        // Each direction gets its share of the samples, so a mesh denser than the template
-        // does not outvote the model's own pull.
-        let (mesh_part, model_part) = pair_rows.split_at(points.len());
-        let (mesh_t, model_t) = pair_targets.split_at(points.len());
+        // Each direction gets half of the samples (drawn afresh each round), so a mesh denser
+        // than the template does not outvote the model's own pull.
         let seed = options.seed ^ (round as u64 + 1);
-        let half = options.samples / 2;
-        let mut sub_rows = Vec::with_capacity(options.samples);
-        let mut sub_targets = Vec::with_capacity(options.samples);
-        for (r, t, k) in [(mesh_part, mesh_t, 0u64), (model_part, model_t, 1)] {
-            for i in sample_indices(r.len(), half, seed.wrapping_add(k)) {
-                sub_rows.push(r[i]);
-                sub_targets.push(t[i]);
-            }
-        }
+        let model_side = matching::Side {
+            points: &posed,
+            normals: &posed_normals,
+            canonical: template.as_deref(),
+        };
+        let mesh_side = matching::Side {
+            points,
+            normals: &normals,
+            canonical,
+        };
+        let (pair_rows, pair_targets, pair_normals) = matching::closest_pairs(
+            model_side,
+            mesh_side,
+            (
+                &sample_indices(points.len(), half, seed),
+                &sample_indices(posed.len(), half, seed.wrapping_add(1)),
+            ),
+            (
+                surface.min_cos,
+                surface.reach,
+                surface.canonical_weight * decay(round),
+            ),
+        );
         let iterations = fit.iterations;
         let start = State {
             beta: fit.shape,
             rotations: fit.rotations,
             root: fit.root,
         };
-        fit = fit_rows(model, sub_rows, sub_targets, options, start);
+        let planes = Some((&pair_normals[..], f64::from(surface.tangent_weight)));
+        fit = fit_rows(model, pair_rows, pair_targets, planes, options, start);
         fit.iterations += iterations;
+    }
+    if surface.rounds > 0 {
+        let posed = model_points(model, &fit)?;
+        let posed_normals = npt_mesh::vertex_normals(&posed, model.triangles());
+        let model_side = matching::Side {
+            points: &posed,
+            normals: &posed_normals,
+            canonical: template.as_deref(),
+        };
+        let mesh_side = matching::Side {
+            points,
+            normals: &normals,
+            canonical,
+        };
+        rows = matching::rows_of(
+            model_side,
+            mesh_side,
+            surface.min_cos,
+            surface.canonical_weight * decay(surface.rounds),
+        );
     }
     Ok(SurfaceFit { fit, rows })
 }
@@ -186,20 +234,27 @@ fn fit_from(
         model,
         sample.iter().map(|&i| correspondence[i]).collect(),
         sample.iter().map(|&i| targets[i]).collect(),
+        None,
         options,
         start,
     )
 }
 
-/// The fit of template rows `rows` to `targets` (pair by pair, all of them used).
+/// The fit of template rows `rows` to `targets` (pair by pair, all of them used); with `planes`
+/// (each target's normal, and the share of the offset across it that counts), offsets are
+/// measured mostly along the normals.
 fn fit_rows(
     model: &BodyModel,
     rows: Vec<u32>,
     targets: Vec<DVec3>,
+    planes: Option<(&[DVec3], f64)>,
     options: &FitOptions,
     start: State,
 ) -> BodyFit {
     let mut problem = Problem::new(model, rows, targets, options);
+    if let Some((normals, tangent)) = planes {
+        problem = problem.with_planes(normals, tangent);
+    }
     let first = problem.solve(start);
     if first.rms >= options.prior_residual {
         return first;

@@ -174,10 +174,12 @@ fn fit_mesh(
                 Some(p) => SurfaceStart::Warm {
                     fit: &p.fit,
                     rows: &order,
+                    canonical: None,
                 },
                 None => SurfaceStart::Rows {
                     rows: &order,
                     distance: None,
+                    canonical: None,
                 },
             };
             // The vertex order is exact: no re-matching.
@@ -187,7 +189,7 @@ fn fit_mesh(
             };
             fit_body_surface(model, points, triangles, start, options, &exact)
         }
-        (FitStart::Canonical(_), Some(p)) => {
+        (FitStart::Canonical(canonical), Some(p)) => {
             // The frame before already re-matched these vertices: one round follows the motion.
             let warm = SurfaceOptions {
                 rounds: 1,
@@ -196,6 +198,7 @@ fn fit_mesh(
             let start = SurfaceStart::Warm {
                 fit: &p.fit,
                 rows: &p.rows,
+                canonical: Some(canonical),
             };
             fit_body_surface(model, points, triangles, start, options, &warm)
         }
@@ -210,6 +213,7 @@ fn fit_mesh(
             let start = SurfaceStart::Rows {
                 rows: &rows,
                 distance: Some(&distance),
+                canonical: Some(canonical),
             };
             fit_body_surface(model, points, triangles, start, options, surface)
         }

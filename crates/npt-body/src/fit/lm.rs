@@ -17,6 +17,10 @@ pub(super) struct Problem<'a> {
     model: &'a BodyModel,
     rows: Vec<u32>,
     targets: Vec<DVec3>,
+    /// Per pair, the matrix its offset is measured through (`None`: plain distances): along the
+    /// target's normal in full, across it at a fraction (a point may slide on the surface it
+    /// was matched to, which is what a closest point on a different body's vertex lets it do).
+    planes: Option<Vec<DMat3>>,
     options: &'a FitOptions,
     /// Fitted bones (the root first); the others keep their starting rotation.
     active: Vec<usize>,
@@ -76,12 +80,37 @@ impl<'a> Problem<'a> {
             model,
             rows,
             targets,
+            planes: None,
             options,
             active,
             ancestors,
             shape_prior: options.shape_prior,
             pose_prior: options.pose_prior,
             learned_prior: options.learned_pose_prior,
+        }
+    }
+
+    /// Measures each pair's offset mostly along `normals[i]` (the target's surface normal), with
+    /// `tangent` (0..1) of the offset across it.
+    pub fn with_planes(mut self, normals: &[DVec3], tangent: f64) -> Self {
+        let t = tangent.clamp(0.0, 1.0).sqrt();
+        self.planes = Some(
+            normals
+                .iter()
+                .map(|n| {
+                    let nn = super::outer(*n, *n);
+                    nn + (DMat3::IDENTITY - nn) * t
+                })
+                .collect(),
+        );
+        self
+    }
+
+    /// The offset of pair `i` as the cost measures it.
+    fn offset(&self, i: usize, d: DVec3) -> DVec3 {
+        match &self.planes {
+            Some(p) => p[i] * d,
+            None => d,
         }
     }
 
@@ -122,8 +151,9 @@ impl<'a> Problem<'a> {
         let data: f64 = pred
             .iter()
             .zip(&self.targets)
-            .map(|(p, t)| {
-                let d = p.distance(*t);
+            .enumerate()
+            .map(|(i, (p, t))| {
+                let d = self.offset(i, *p - *t).length();
                 if d < h {
                     0.5 * d * d
                 } else {
@@ -152,28 +182,35 @@ impl<'a> Problem<'a> {
             + 0.5 * self.learned_prior * learned
     }
 
-    /// J^T W J and J^T W r (W: Huber's weights), with the priors added.
+    /// J^T W J and J^T W r (W: Huber's weights), with the priors added. A point moves only with
+    /// the root, its bones' fitted ancestors and the shape, so each point's few columns are
+    /// accumulated on their own (the dense Jacobian's product cost ~6x more on the kit's bones).
     fn normal_equations(&self, state: &State, e: &Eval) -> (Mat<f64>, Mat<f64>) {
         let n = self.rows.len();
         let p = self.parameter_count();
         let shape0 = 3 + 3 * self.active.len();
-        let mut jac = Mat::<f64>::zeros(3 * n, p);
-        let mut res = Mat::<f64>::zeros(3 * n, 1);
+        let mut h = Mat::<f64>::zeros(p, p);
+        let mut g = Mat::<f64>::zeros(p, 1);
         let tf = transforms(&e.skeleton, &e.chain);
         let shape_preds = self.shape_predictions(state);
         // Per point: (active slot, sum of W_ib y_ib, sum of W_ib) over the bones under that slot.
         let mut sums: Vec<(usize, DVec3, f64)> = Vec::new();
+        // The point's nonzero columns: index and the column's three entries.
+        let mut cols: Vec<(usize, DVec3)> = Vec::new();
         for i in 0..n {
-            let d = e.pred[i] - self.targets[i];
+            let d = self.offset(i, e.pred[i] - self.targets[i]);
             let dist = d.length();
             let sw = if dist < self.options.huber {
                 1.0
             } else {
                 (self.options.huber / dist).sqrt()
             };
+            let r = d * sw;
+            cols.clear();
             for a in 0..3 {
-                res[(3 * i + a, 0)] = sw * d[a];
-                jac[(3 * i + a, a)] = sw;
+                let mut unit = DVec3::ZERO;
+                unit[a] = sw;
+                cols.push((a, unit));
             }
             sums.clear();
             for (b, w) in self.model.influences(self.rows[i] as usize) {
@@ -190,24 +227,31 @@ impl<'a> Problem<'a> {
             }
             for &(slot, wy, wsum) in &sums {
                 let s = (wy - e.chain.w[self.active[slot]] * wsum) * sw;
-                // d(point)/d(turn) = -[S]x.
+                // d(point)/d(turn) = -[S]x, column by column.
                 let col = 3 + 3 * slot;
-                let block = [[0.0, s.z, -s.y], [-s.z, 0.0, s.x], [s.y, -s.x, 0.0]];
-                for (r, row) in block.iter().enumerate() {
-                    for (c, v) in row.iter().enumerate() {
-                        jac[(3 * i + r, col + c)] = *v;
+                cols.push((col, DVec3::new(0.0, -s.z, s.y)));
+                cols.push((col + 1, DVec3::new(s.z, 0.0, -s.x)));
+                cols.push((col + 2, DVec3::new(-s.y, s.x, 0.0)));
+            }
+            for (k, pk) in shape_preds.iter().enumerate() {
+                cols.push((shape0 + k, (pk[i] - e.pred[i]) / SHAPE_STEP * sw));
+            }
+            if let Some(planes) = &self.planes {
+                for c in &mut cols {
+                    c.1 = planes[i] * c.1;
+                }
+            }
+            for (a, &(ca, va)) in cols.iter().enumerate() {
+                g[(ca, 0)] += va.dot(r);
+                for &(cb, vb) in &cols[a..] {
+                    let v = va.dot(vb);
+                    h[(ca, cb)] += v;
+                    if ca != cb {
+                        h[(cb, ca)] += v;
                     }
                 }
             }
-            for (k, pk) in shape_preds.iter().enumerate() {
-                let dp = (pk[i] - e.pred[i]) / SHAPE_STEP * sw;
-                for a in 0..3 {
-                    jac[(3 * i + a, shape0 + k)] = dp[a];
-                }
-            }
         }
-        let mut h = jac.transpose() * &jac;
-        let mut g = jac.transpose() * &res;
         for (k, b) in state.beta.iter().enumerate() {
             h[(shape0 + k, shape0 + k)] += self.shape_prior;
             g[(shape0 + k, 0)] += self.shape_prior * b;

@@ -2,7 +2,7 @@
 //! posing the model's points (the fitter in `fit.rs`, the solver in `lm.rs`, the transfer in
 //! `reskin.rs` all read them).
 
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec3, Vec3};
 
 use crate::model::BodyModel;
 use crate::skinning::{Chain, IdentityRig};
@@ -64,15 +64,23 @@ pub struct SurfaceOptions {
     /// Canonical distance (metres of the template) beyond which a starting match sits out the
     /// first fit.
     pub start_distance: f32,
+    /// Share (0..1, of the squared offset) that the part of a pair's offset across its target's
+    /// normal counts in the rounds' fits: 1 is point-to-point, 0 point-to-plane.
+    pub tangent_weight: f32,
+    /// Weight of the canonical coordinates beside position when the first round matches points
+    /// (both in metres; it falls linearly to 0 by the last round).
+    pub canonical_weight: f32,
 }
 
 impl Default for SurfaceOptions {
     fn default() -> Self {
         Self {
-            rounds: 3,
+            rounds: 8,
             min_cos: 0.5,
             reach: 0.05,
             start_distance: 0.03,
+            tangent_weight: 0.1,
+            canonical_weight: 0.5,
         }
     }
 }
@@ -86,10 +94,16 @@ pub enum SurfaceStart<'a> {
     Rows {
         rows: &'a [u32],
         distance: Option<&'a [f32]>,
+        /// The points' canonical coordinates, which also guide the re-matching rounds.
+        canonical: Option<&'a [Vec3]>,
     },
     /// A fit and rows to continue from: the previous frame of an animation, whose vertices these
     /// points share.
-    Warm { fit: &'a BodyFit, rows: &'a [u32] },
+    Warm {
+        fit: &'a BodyFit,
+        rows: &'a [u32],
+        canonical: Option<&'a [Vec3]>,
+    },
 }
 
 /// A fit to a mesh and each of its points' template row.

@@ -817,6 +817,7 @@ impl Report<'_> {
                 v["fit"] = Self::row(&f.shuffled);
                 v["fit_shuffled_residual_mm"] = json!(f.shuffled_residual_mm());
                 v["fit_untrusted"] = json!(f.untrusted);
+                v["fit_pairs"] = json!(f.per_pair);
                 v["fit_shuffled_seconds_per_pair"] =
                     json!(f.shuffled_seconds / f.shuffled_pairs() as f64);
             }

@@ -28,6 +28,8 @@ pub struct FitRows {
     pub untrusted: usize,
     pub shuffled_residual: (f64, usize),
     pub shuffled_seconds: f64,
+    /// Per shuffled pair: manifest index, set, PMD x1e-4, both fits' residuals (mm), facings, times.
+    pub per_pair: Vec<serde_json::Value>,
     /// Sum of the fits' RMS residuals (metres) and the number of fits.
     pub residual: (f64, usize),
     /// Seconds in fitting and re-skinning, summed over pairs.
@@ -47,6 +49,7 @@ impl FitRows {
             untrusted: 0,
             shuffled_residual: (0.0, 0),
             shuffled_seconds: 0.0,
+            per_pair: Vec::new(),
         })
     }
 
@@ -124,6 +127,7 @@ impl FitRows {
             };
         let id_c = canonical(corr, &identity, opts.identity_up, opts.identity_facing)?;
         let pose_c = canonical(corr, &pose, opts.pose_up, opts.pose_facing)?;
+        let canonical_s = t.elapsed().as_secs_f64();
         let fitted = FitTransfer::new(
             self.model.clone(),
             &identity,
@@ -143,6 +147,14 @@ impl FitRows {
         self.shuffled_residual.0 += fitted.identity_residual() + pose_fit.fit.rms;
         self.shuffled_residual.1 += 2;
         let out = unpermute_points(&out, &id_perm);
+        let pmd = npt_geom::metrics::pmd(&out, &m.ground_truth.positions);
+        self.per_pair.push(serde_json::json!({
+            "pair": index, "set": set.as_str(), "pmd_e4": pmd.map(|p| p * 1e4),
+            "identity_residual_mm": fitted.identity_residual() * 1e3,
+            "pose_residual_mm": pose_fit.fit.rms * 1e3,
+            "canonical_s": canonical_s, "seconds": t.elapsed().as_secs_f64(),
+            "identity_facing": opts.identity_facing.name(), "pose_facing": opts.pose_facing.name(),
+        }));
         let row = self.shuffled.at(set);
         row.add(&out, &m.ground_truth.positions)?;
         row.add_edge(&m.identity.triangles, &out, &m.identity.positions);
