@@ -229,7 +229,7 @@ impl Converter {
                 identity_path.display()
             )
         })?;
-        let pipeline = match body_model(identity.positions.len(), job.correspondence)? {
+        let pipeline = match body_model(job.correspondence)? {
             Some(model) => pipeline.with_body_model(model),
             None => pipeline,
         };
@@ -463,13 +463,10 @@ pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
     }
 }
 
-/// The body model for the fit route, built from the body kit when the identity has the kit's
-/// vertex count and the correspondence mode may take the route (`auto`, `fit`). Without a kit,
-/// `auto` goes on without the model (the vertex-order route) and `fit` is an error.
-fn body_model(
-    identity_vertices: usize,
-    correspondence: Correspondence,
-) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
+/// The body model for the fit route, built from the body kit when the correspondence mode may
+/// take the route (`auto`, `fit`; 0.1 s). Without a kit, `auto` goes on without the model (the
+/// vertex-order and network routes) and `fit` is an error.
+fn body_model(correspondence: Correspondence) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
     if !matches!(correspondence, Correspondence::Auto | Correspondence::Fit) {
         return Ok(None);
     }
@@ -486,10 +483,6 @@ fn body_model(
         }
         Err(_) => return Ok(None),
     };
-    // `fit` builds it anyway, so that the route can say why the meshes do not fit it.
-    if kit.vertex_count() != identity_vertices && !wanted {
-        return Ok(None);
-    }
     let model = npt_runtime::fit_route::body_model(&kit)
         .context("cannot build the body model from the body kit")?;
     Ok(Some(std::sync::Arc::new(model)))

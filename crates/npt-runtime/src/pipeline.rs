@@ -78,7 +78,8 @@ pub enum Route {
     /// the pose mesh's surface than [`Route::Learned`]'s or [`Route::LearnedFromNetwork`]'s
     /// ([`choose_by_fit`]); [`Transferred::route`] names the one taken.
     BestFit,
-    /// The body model fitted to both meshes (template order), the identity re-skinned
+    /// The body model fitted to both meshes (by the template's vertex order, or from the
+    /// correspondence network's coordinates), the identity re-skinned
     /// ([`crate::fit_route`]).
     Fit,
 }
@@ -93,7 +94,7 @@ impl Route {
                 "learned (correspondence network, re-matched from the network's result), rotation transfer"
             }
             Route::BestFit => "network, or learned where its surface fit is clearly better",
-            Route::Fit => "body model fitted to both meshes (template order), identity re-skinned",
+            Route::Fit => "body model fitted to both meshes, identity re-skinned",
         }
     }
 
@@ -420,9 +421,13 @@ impl Pipeline {
             },
             // Bodies of the model's template: the fit (PMD x1e-4 0.07 / 0.09 / 0.12 on the
             // benchmark in template order against 6.2 / 5.8 / 7.8 by vertex order, docs/FIT.md).
+            // Meshes that share nothing: the fit too (PMD x1e-4 0.07 / 0.17 / 2.2 on the
+            // benchmark with shuffled orders against 13.2 / 12.8 / 46.7 for the refined network,
+            // docs/FIT.md); where its fit stays far (a stylized body) the network takes over.
             Correspondence::Auto => match mismatch() {
                 None if self.is_template() => Route::Fit,
                 None => Route::VertexOrder,
+                Some(_) if self.body.is_some() => Route::Fit,
                 Some(_) => Route::Network,
             },
             // Any body: the template's vertex order where a side is a body of the template,

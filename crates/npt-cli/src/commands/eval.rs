@@ -695,7 +695,7 @@ pub fn run(a: Args) -> Result<()> {
             f.score(pair.set, &m)
                 .with_context(|| format!("fit rows, pair {index}"))?;
             if let Some(c) = scorer.corr.as_deref_mut() {
-                f.score_shuffled(pair.set, *index, &m, &mut *scorer.be, c)
+                f.score_shuffled(pair.set, *index, &m, &mut *scorer.be, c, &pred)
                     .with_context(|| format!("shuffled fit row, pair {index}"))?;
             }
         }
@@ -779,10 +779,14 @@ impl Report<'_> {
     }
 
     /// What `npt transfer` writes by default for meshes of no shared topology (the benchmark's
-    /// shuffled pairs): the network refined onto the identity's surface, or the raw network with
+    /// shuffled pairs): the body model's fit from canonical coordinates, the refined network
+    /// where that fit stays over `TRUSTED_RESIDUAL` (the pipeline's fallback); without the fit
+    /// rows the network refined onto the identity's surface, or the raw network with
     /// `--no-refine`; the oracle under `--oracle`.
     fn default_row(&self) -> (&'static str, &SetScores) {
-        if self.args.oracle {
+        if let Some(f) = self.fit.filter(|f| f.shuffled_pairs() > 0 && !self.args.no_refine) {
+            ("fit, network where the fit stays far", &f.default)
+        } else if self.args.oracle {
             ("oracle (ground truth)", &self.rows.model)
         } else if self.args.no_refine {
             ("network (raw)", &self.rows.model)

@@ -23,6 +23,9 @@ pub struct FitRows {
     pub template_order: SetScores,
     /// Both meshes shuffled: the fit from canonical coordinates.
     pub shuffled: SetScores,
+    /// What the pipeline writes for the shuffled pairs: the fit, or `fallback` (the refined
+    /// network) where a fit stayed over [`TRUSTED_RESIDUAL`].
+    pub default: SetScores,
     /// Shuffled pairs whose fit (either side) stayed over [`TRUSTED_RESIDUAL`] (the pipeline
     /// would take another route for them), and the sum of their residuals and count.
     pub untrusted: usize,
@@ -46,6 +49,7 @@ impl FitRows {
             residual: (0.0, 0),
             seconds: 0.0,
             shuffled: SetScores::default(),
+            default: SetScores::default(),
             untrusted: 0,
             shuffled_residual: (0.0, 0),
             shuffled_seconds: 0.0,
@@ -86,7 +90,9 @@ impl FitRows {
 
     /// One pair with both vertex orders shuffled (seeded by the pair's manifest `index`): facings
     /// by the network's search and canonical coordinates from the correspondence network, as
-    /// the pipeline's fit route takes meshes that are not bodies of the template.
+    /// the pipeline's fit route takes meshes that are not bodies of the template. `fallback` is
+    /// the route the pipeline takes where a fit stays far (the refined network's result, in the
+    /// identity's order).
     pub fn score_shuffled(
         &mut self,
         set: BenchmarkSet,
@@ -94,6 +100,7 @@ impl FitRows {
         m: &PairMeshes,
         be: &mut dyn npt_core::Backend,
         corr: &mut dyn CorrBackend,
+        fallback: &[Vec3],
     ) -> Result<()> {
         let mut rng = SplitMix64::new(0xf17_0000 + index as u64);
         let id_perm = rng.permutation(m.identity.positions.len());
@@ -141,7 +148,8 @@ impl FitRows {
             .context("fitting the body model to the shuffled pose")?;
         self.shuffled_seconds += t.elapsed().as_secs_f64();
         let worst = fitted.identity_residual().max(pose_fit.fit.rms);
-        if worst > TRUSTED_RESIDUAL {
+        let trusted = worst <= TRUSTED_RESIDUAL;
+        if !trusted {
             self.untrusted += 1;
         }
         self.shuffled_residual.0 += fitted.identity_residual() + pose_fit.fit.rms;
@@ -158,6 +166,10 @@ impl FitRows {
         let row = self.shuffled.at(set);
         row.add(&out, &m.ground_truth.positions)?;
         row.add_edge(&m.identity.triangles, &out, &m.identity.positions);
+        let written = if trusted { &out[..] } else { fallback };
+        let row = self.default.at(set);
+        row.add(written, &m.ground_truth.positions)?;
+        row.add_edge(&m.identity.triangles, written, &m.identity.positions);
         Ok(())
     }
 
