@@ -241,3 +241,88 @@ fn the_pose_prior_learns_from_train_ext_poses_only() {
         assert!((mean - prior.mean[48]).length() > 1e-9, "{set:?}");
     }
 }
+
+#[test]
+fn a_body_in_another_vertex_order_fits_from_rough_canonical_coordinates() {
+    use npt_body::fit::matching::rows_from_canonical;
+    use npt_body::{fit_body_surface, SurfaceOptions, SurfaceStart};
+    let kit = kit();
+    let model = model();
+    let identity = kit.identity_set("test").expect("test set")[2];
+    let mesh = kit
+        .posed(identity, PoseRef::new(PoseSet::Unseen, 3))
+        .expect("posed");
+    // The mesh in a scrambled order (a fixed stride through the vertices), and canonical
+    // coordinates as a network gives them: each point's true template position, off by up to
+    // 2 cm per coordinate.
+    let n = mesh.positions.len();
+    let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+    assert_eq!(
+        order.iter().collect::<std::collections::HashSet<_>>().len(),
+        n
+    );
+    let mut new_index = vec![0u32; n];
+    for (new, &old) in order.iter().enumerate() {
+        new_index[old] = new as u32;
+    }
+    let points: Vec<glam::Vec3> = order.iter().map(|&o| mesh.positions[o]).collect();
+    let triangles: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|i| new_index[i as usize]))
+        .collect();
+    let template = model.canonical_template();
+    let off = |i: usize, axis: usize| {
+        let h = ((i * 3 + axis) as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> 40;
+        (h as f32 / (1u64 << 24) as f32 - 0.5) * 0.04
+    };
+    let canonical: Vec<glam::Vec3> = order
+        .iter()
+        .enumerate()
+        .map(|(i, &o)| template[o] + glam::Vec3::new(off(i, 0), off(i, 1), off(i, 2)))
+        .collect();
+    let (rows, distance) = rows_from_canonical(model, &canonical).expect("rows");
+    // How far (on the posed mesh) each point's row is from its true vertex.
+    let error = |rows: &[u32]| {
+        rows.iter()
+            .zip(&order)
+            .map(|(&r, &o)| f64::from(mesh.positions[r as usize].distance(mesh.positions[o])))
+            .sum::<f64>()
+            / n as f64
+    };
+    let start = SurfaceStart::Rows {
+        rows: &rows,
+        distance: Some(&distance),
+        canonical: Some(&canonical),
+    };
+    let fit = |rounds| {
+        let surface = SurfaceOptions {
+            rounds,
+            ..SurfaceOptions::default()
+        };
+        fit_body_surface(model, &points, &triangles, start, &options(), &surface).expect("fit")
+    };
+    let (first, rounds) = (fit(0), fit(SurfaceOptions::default().rounds));
+    let (before, after) = (error(&rows), error(&rounds.rows));
+    assert!(
+        after < 0.5 * before && after < 0.015,
+        "row error {:.1} -> {:.1} mm",
+        before * 1e3,
+        after * 1e3
+    );
+    assert!(
+        rounds.fit.rms < 0.006 && rounds.fit.rms < first.fit.rms,
+        "residual {:.1} -> {:.1} mm",
+        first.fit.rms * 1e3,
+        rounds.fit.rms * 1e3
+    );
+    // The fitted model lies on the mesh: every point's row, posed, is near the point.
+    let posed = model_points(model, &rounds.fit).expect("posed");
+    let gap = points
+        .iter()
+        .zip(&rounds.rows)
+        .map(|(p, &r)| f64::from(p.distance(posed[r as usize])))
+        .sum::<f64>()
+        / n as f64;
+    assert!(gap < 0.006, "mean gap {:.1} mm", gap * 1e3);
+}

@@ -466,7 +466,9 @@ pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
 /// The body model for the fit route, built from the body kit when the correspondence mode may
 /// take the route (`auto`, `fit`; 0.1 s). Without a kit, `auto` goes on without the model (the
 /// vertex-order and network routes) and `fit` is an error.
-fn body_model(correspondence: Correspondence) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
+fn body_model(
+    correspondence: Correspondence,
+) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
     if !matches!(correspondence, Correspondence::Auto | Correspondence::Fit) {
         return Ok(None);
     }

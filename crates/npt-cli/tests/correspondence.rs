@@ -1,6 +1,7 @@
 //! `--correspondence`: bodies of the kit's template go by the body model's fit (both meshes fitted,
 //! the identity re-skinned), other bodies of one template by vertex order (rotation transfer of
-//! the identity's surface), meshes that share nothing through the network.
+//! the identity's surface), meshes that share nothing by the fit from the correspondence
+//! network's coordinates, or through the network where that fit stays far.
 
 mod common;
 use common::{kit_pose, ok, root, text, tmpdir, transfer};
@@ -109,24 +110,49 @@ fn index_correspondence_needs_a_shared_topology() {
         "the error names both counts: {msg}"
     );
     assert!(!dir.join("out.obj").exists());
-    // The fit needs bodies of the body model's template: the remeshed sample is not one.
-    let o = transfer(
+    // The fit takes any body: the remeshed sample starts from the correspondence network's
+    // canonical coordinates, and auto takes that route too.
+    let forced = ok(transfer(
         &r.join("assets/samples/pose.obj"),
         &r.join("assets/samples/identity_remeshed.obj"),
         &dir.join("fit.obj"),
         &["--correspondence", "fit"],
-    );
-    assert!(!o.status.success());
-    assert!(text(&o).contains("body model's template"), "{}", text(&o));
-    assert!(!dir.join("fit.obj").exists());
-    // auto takes the network for meshes that share nothing.
+    ));
+    assert!(forced.contains("body model fitted"), "{forced}");
+    assert!(forced.contains("canonical coordinates"), "{forced}");
     let report = ok(transfer(
         &r.join("assets/samples/pose.obj"),
         &r.join("assets/samples/identity_remeshed.obj"),
         &dir.join("auto.obj"),
         &["--facing", "+z"],
     ));
+    assert!(report.contains("body model fitted"), "{report}");
+    // The same body in the template's topology gives (nearly) the same surface: the remeshed
+    // result lies within 1 cm on average of the template-order result (measured: 4.4 mm mean
+    // nearest-vertex distance one way; the network's result: 4.9 cm).
+    let template = ok(transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity.obj"),
+        &dir.join("template.obj"),
+        &["--facing", "+z"],
+    ));
+    assert!(template.contains("template order"), "{template}");
+    let gap = npt_geom::metrics::surface_fit(
+        &load_mesh(&dir.join("auto.obj")).unwrap().positions,
+        &load_mesh(&dir.join("template.obj")).unwrap().positions,
+    )
+    .unwrap();
+    assert!(gap < 0.01, "{gap} m from the template-order result");
+    // A stylized body (head x1.6, short legs) lies outside the shape space: its fit stays far,
+    // and the network takes over with a note that says so.
+    let report = ok(transfer(
+        &r.join("assets/samples/pose.obj"),
+        &r.join("assets/samples/identity_stylized.obj"),
+        &dir.join("stylized.obj"),
+        &["--facing", "+z"],
+    ));
     assert!(report.contains("network (no correspondence)"), "{report}");
+    assert!(report.contains("the network used instead"), "{report}");
     let bad = transfer(
         &r.join("assets/samples/pose.obj"),
         &r.join("assets/samples/identity.obj"),

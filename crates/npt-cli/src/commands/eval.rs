@@ -784,7 +784,10 @@ impl Report<'_> {
     /// rows the network refined onto the identity's surface, or the raw network with
     /// `--no-refine`; the oracle under `--oracle`.
     fn default_row(&self) -> (&'static str, &SetScores) {
-        if let Some(f) = self.fit.filter(|f| f.shuffled_pairs() > 0 && !self.args.no_refine) {
+        if let Some(f) = self
+            .fit
+            .filter(|f| f.shuffled_pairs() > 0 && !self.args.no_refine)
+        {
             ("fit, network where the fit stays far", &f.default)
         } else if self.args.oracle {
             ("oracle (ground truth)", &self.rows.model)
