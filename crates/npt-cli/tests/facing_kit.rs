@@ -104,6 +104,7 @@ fn benchmark_pairs_come_out_unturned_with_default_flags() {
     let pairs = kit.benchmark();
     assert!(pairs.len() >= 72, "the benchmark has {} pairs", pairs.len());
     let mut failures = Vec::new();
+    let mut fallbacks = 0;
     for (k, pair) in pairs.iter().enumerate() {
         let m = kit.pair_meshes(pair).unwrap();
         let (id, pose, gt) = (
@@ -121,18 +122,37 @@ fn benchmark_pairs_come_out_unturned_with_default_flags() {
             assert_eq!(d.route, Route::Fit, "{}", d.line);
             failures.extend(turned(&format!("pair {k} by fit"), &d, gt, tris));
         }
-        // The pose shuffled: the network route. Every third pair, 72 in all, 24 of each set (the
-        // network's facing search and transfer are the costly part of this test).
+        // The pose shuffled: every third pair, 72 in all, 24 of each set (the network's facing
+        // search is the costly part of this test). Without the body model the network route;
+        // with it (every other one of those) the fit from the pose's canonical coordinates.
         if k % 3 == 0 {
             let perm = rng.permutation(pose.len());
             let pose_s = permute_points(pose, &perm);
             let tris_s = permute_triangles(tris, &perm);
-            let d = transfer(&mut engines, Some(&model), (id, tris), (&pose_s, &tris_s));
-            assert_eq!(d.route, Route::Network);
+            let with_model = k % 6 == 0;
+            let d = transfer(
+                &mut engines,
+                with_model.then_some(&model),
+                (id, tris),
+                (&pose_s, &tris_s),
+            );
+            if with_model {
+                // A fit that stays far hands the source to the network, and says so.
+                let fell_back = d.route == Route::Network && d.line.contains("used instead");
+                assert!(d.route == Route::Fit || fell_back, "pair {k}: {}", d.line);
+                fallbacks += usize::from(fell_back);
+            } else {
+                assert_eq!(d.route, Route::Network, "pair {k}: {}", d.line);
+            }
             failures.extend(turned(&format!("pair {k} shuffled"), &d, gt, tris));
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+    // The benchmark's shuffled fits stay within 1 cm on all but a few wide poses (docs/FIT.md).
+    assert!(
+        fallbacks <= 3,
+        "{fallbacks} of 36 shuffled fits fell back to the network"
+    );
 }
 
 fn posed(kit: &Kit, identity: usize, set: PoseSet, index: usize) -> Vec<Vec3> {

@@ -279,7 +279,7 @@ fn a_learned_batch_uses_one_match_for_every_chunk() {
 }
 
 /// With a body kit (as the app has one), bodies of the kit's template go by the body model's fit,
-/// and `fit` on meshes of another topology is an error the viewer shows, not a panic.
+/// and so do meshes of another topology (from the correspondence network's coordinates).
 #[test]
 fn with_a_kit_template_bodies_take_the_fit_route() {
     let kit = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/kit/anny_kit.safetensors");
@@ -296,11 +296,13 @@ fn with_a_kit_template_bodies_take_the_fit_route() {
         }
         other => panic!("expected a result, got {other:?}"),
     }
+    // Another topology: the fit from the correspondence network's coordinates.
     let remeshed = sample("identity_remeshed.obj");
     match single(&w, 2, &remeshed, &pose, settings(Correspondence::Fit)) {
-        Reply::Failed { message, .. } => {
-            assert!(message.contains("template"), "{message}");
+        Reply::Single { result, route, .. } => {
+            assert_eq!(route, Route::Fit);
+            assert_eq!(result.positions.len(), remeshed.positions.len());
         }
-        other => panic!("expected a failure, got {other:?}"),
+        other => panic!("expected a result, got {other:?}"),
     }
 }
