@@ -25,6 +25,7 @@ mod manifest;
 pub mod model;
 mod scoring;
 mod skinning;
+pub mod stylize;
 
 pub use benchmark::{BenchmarkPair, BenchmarkSet, PoseKind, PoseRef, PoseSet};
 pub use error::KitError;
@@ -37,3 +38,4 @@ pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
 pub use model::{BodyModel, ModelError};
 pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;
+pub use stylize::Proportions;
