@@ -86,6 +86,12 @@ pub struct Args {
     /// pose's fitted rotations; docs/FIT.md).
     #[arg(long)]
     pub no_fit: bool,
+    /// Skip the stylized rows: every pair again with its identity stylized through the kit's
+    /// skeleton (head x0.8-1.8, limb lengths and girths x0.7-1.4, torso girth x0.8-1.3, seeded by
+    /// the pair; `npt_body::stylize`), the ground truth the stylized body in the pose; every row
+    /// as above, under `stylized` in the JSON. Doubles the run.
+    #[arg(long)]
+    pub no_stylized: bool,
     /// Canonical distance (metres) up to which a learned match counts as sure (confidence 1,
     /// falling to 0 at three times it).
     #[arg(long, default_value_t = npt_deform::learned::DEFAULT_SURE)]
@@ -687,7 +693,28 @@ pub fn run(a: Args) -> Result<()> {
         },
         triangles: kit.triangles(),
     };
+    let mut stylized = if a.no_stylized || a.oracle {
+        None
+    } else {
+        let fit = match &fit {
+            Some(_) => Some(super::eval_fit::FitRows::new(&kit)?),
+            None => None,
+        };
+        Some((Rows::default(), fit))
+    };
     for (index, pair) in &pairs {
+        if let Some((rows, fit)) = stylized.as_mut() {
+            let m = stylized_pair(&kit, *index, pair)?;
+            let pred = scorer.score(rows, *index, pair.set, &m)?;
+            if let Some(f) = fit.as_mut() {
+                f.score(pair.set, &m)
+                    .with_context(|| format!("stylized fit rows, pair {index}"))?;
+                if let Some(c) = scorer.corr.as_deref_mut() {
+                    f.score_shuffled(pair.set, *index, &m, &mut *scorer.be, c, &pred)
+                        .with_context(|| format!("stylized shuffled fit row, pair {index}"))?;
+                }
+            }
+        }
         let m = kit.pair_meshes(pair)?;
         let done = rows.model.get(pair.set).map_or(0, |s| s.scored());
         let pred = scorer.score(&mut rows, *index, pair.set, &m)?;
@@ -723,15 +750,41 @@ pub fn run(a: Args) -> Result<()> {
         variant: weights.config().variant,
         seconds: t0.elapsed().as_secs_f64(),
     };
+    let styled = stylized.as_ref().map(|(rows, fit)| Report {
+        rows,
+        fit: fit.as_ref(),
+        ..report.clone()
+    });
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report.json())?);
+        let mut v = report.json();
+        if let Some(s) = &styled {
+            v["stylized"] = s.json();
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         report.print();
+        if let Some(s) = &styled {
+            println!("\nstylized identities (head x0.8-1.8, limbs x0.7-1.4; ground truth the stylized body)");
+            s.print();
+        }
     }
     Ok(())
 }
 
+/// Pair `index` with its identity stylized (proportions drawn from a seed of the pair's manifest
+/// index): the identity mesh and the ground truth are the stylized body, the pose mesh as it was.
+fn stylized_pair(kit: &Kit, index: usize, pair: &BenchmarkPair) -> Result<PairMeshes> {
+    let p = npt_body::Proportions::draw(&mut SplitMix64::new(0x5717_0000 + index as u64));
+    let (gt_identity, gt_pose) = pair.ground_truth();
+    Ok(PairMeshes {
+        identity: kit.stylized_posed(pair.identity, &p, pair.identity_pose)?,
+        pose: kit.posed(pair.pose_identity, pair.pose)?,
+        ground_truth: kit.stylized_posed(gt_identity, &p, gt_pose)?,
+    })
+}
+
 /// The finished run, as JSON or as a table.
+#[derive(Clone)]
 struct Report<'a> {
     args: &'a Args,
     rows: &'a Rows,
