@@ -3,12 +3,13 @@
 //! `cargo run --release -p npt-body --example fit_eval -- [--kit PATH] [--per-set N] [--k K]
 //!  [--noise-cm X] [--parts] [--pair N] [--val N] [--samples S] [--pose-prior W] [--shape-prior W]
 //!  [--iterations N] [--init-mass M] [--active-mass M] [--huber METRES]
-//!  [--prior-residual METRES] [--learned-pose-prior W]`.
+//!  [--prior-residual METRES] [--learned-pose-prior W] [--model FILE]`.
 //! Each pair: both meshes fitted, the identity re-skinned into the pose mesh's fitted pose, scored
 //! against the ground truth as `npt eval` scores (PMD x1e-4, `npt_body::Score`). `--parts` splits
 //! the error by body part, `--pair N` runs only the N-th pair of each set and lists its worst-fitted
 //! bones, `--val N` measures N pairs of the `val` identities instead (the model then built without
-//! them): the place to choose settings without looking at the benchmark.
+//! them): the place to choose settings without looking at the benchmark. `--model FILE` fits a
+//! body-model file (`npt_body::model::file`) instead of building the model from the kit.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -34,6 +35,8 @@ struct Args {
     rematch: usize,
     /// Only this pair of each set (its index within the set), with per-bone diagnostics.
     only: Option<usize>,
+    /// A body-model file to fit instead of a model built from the kit.
+    model: Option<PathBuf>,
 }
 
 /// Per part: (share of PMD, RMS mm).
@@ -98,6 +101,7 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
         parts: false,
         rematch: 0,
         only: None,
+        model: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -120,6 +124,7 @@ fn parse() -> Result<Args, Box<dyn std::error::Error>> {
             "--prior-residual" => a.options.prior_residual = value()?.parse()?,
             "--learned-pose-prior" => a.options.learned_pose_prior = value()?.parse()?,
             "--pair" => a.only = Some(value()?.parse()?),
+            "--model" => a.model = Some(value()?.into()),
             other => return Err(format!("unknown argument {other}").into()),
         }
     }
@@ -184,7 +189,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args = parse()?;
     let kit = Kit::load(&args.kit)?;
     let t = Instant::now();
-    let model = if args.val.is_some() {
+    let model = if let Some(file) = &args.model {
+        BodyModel::from_safetensors(&std::fs::read(file)?)?
+    } else if args.val.is_some() {
         // Settings are chosen on the val identities, so the model must not have seen them.
         let mut ids = kit.identity_set("train").ok_or("no train set")?.to_vec();
         ids.extend_from_slice(kit.identity_set("train_ext").ok_or("no train_ext set")?);
@@ -194,7 +201,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     println!(
         "model: K = {}, {} training identities, built in {:.1} s; noise {} cm",
-        args.k,
+        model.shape_count(),
         model.identities().len(),
         t.elapsed().as_secs_f64(),
         args.noise_cm

@@ -2,7 +2,7 @@
 //! `python -m npt_train.kit.export`): identities, pose sets and the benchmark manifest, posed with Anny's
 //! forward kinematics and linear blend skinning; a body model made from the kit's training identities
 //! (`model`) and a fitter that finds a mesh's shape and pose in it and re-skins one body into another's
-//! pose (`fit`; measured in `docs/FIT.md`).
+//! pose (`fit`; measured in `docs/FIT.md`); the model as a file of its own (`model::file`).
 //!
 //! ```no_run
 //! use npt_body::{Kit, PoseRef, PoseSet};
@@ -31,6 +31,7 @@ pub use error::KitError;
 pub use fit::{fit_body, fit_body_rematched, reskin, BodyFit, FitError, FitOptions};
 pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
+pub use model::file::{ModelFileError, ModelFileInfo, Provenance};
 pub use model::{BodyModel, ModelError};
 pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;

@@ -13,8 +13,14 @@ use crate::error::KitError;
 use crate::kit::Kit;
 use crate::skinning::{Chain, IdentityRig, Influences, Rig};
 
+pub mod file;
+
 /// The identity sets a model may learn from; `test` is never among them.
 pub const TRAINING_SETS: [&str; 3] = ["train", "train_ext", "val"];
+
+/// The pose sets the pose prior learns from: the extra training poses only, none of the
+/// benchmark's (`seen`, `unseen`, `wide_unseen`).
+pub const POSE_PRIOR_SETS: [PoseSet; 1] = [PoseSet::TrainExt];
 
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
@@ -53,6 +59,8 @@ pub struct BodyModel {
     triangles: Vec<[u32; 3]>,
     identities: Vec<usize>,
     pose_prior: PosePrior,
+    /// The kit's bone names (for rigged output).
+    bone_labels: Vec<String>,
 }
 
 /// How the `train_ext` poses turn each bone: per bone, the mean local rotation (axis-angle) and the
@@ -68,15 +76,16 @@ pub struct PosePrior {
 const POSE_FLOOR: f64 = 0.05;
 
 impl PosePrior {
-    /// From the kit's `train_ext` poses only (the benchmark's pose sets are `seen`, `unseen` and
-    /// `wide_unseen`).
+    /// From the kit's `train_ext` poses only ([`POSE_PRIOR_SETS`]; the benchmark's pose sets are
+    /// `seen`, `unseen` and `wide_unseen`).
     pub fn from_kit(kit: &Kit) -> Result<Self, KitError> {
         let j = kit.bone_count();
-        let n = kit.pose_set_len(PoseSet::TrainExt);
+        let [set] = POSE_PRIOR_SETS;
+        let n = kit.pose_set_len(set);
         let mut sum = vec![DVec3::ZERO; j];
         let mut sq = vec![DVec3::ZERO; j];
         for k in 0..n {
-            let (rotvecs, _) = kit.pose_parameters(PoseRef::new(PoseSet::TrainExt, k))?;
+            let (rotvecs, _) = kit.pose_parameters(PoseRef::new(set, k))?;
             for (c, r) in rotvecs.iter().enumerate() {
                 let v = Vec3::from_array(*r).as_dvec3();
                 sum[c] += v;
@@ -184,7 +193,13 @@ impl BodyModel {
             triangles: kit.triangles().to_vec(),
             identities: ids,
             pose_prior: PosePrior::from_kit(kit)?,
+            bone_labels: kit.bone_labels().to_vec(),
         })
+    }
+
+    /// The name of each bone (the kit's labels).
+    pub fn bone_labels(&self) -> &[String] {
+        &self.bone_labels
     }
 
     /// The `train_ext` poses' spread per bone (used by `FitOptions::learned_pose_prior`).

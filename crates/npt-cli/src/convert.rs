@@ -53,14 +53,19 @@ pub struct JobArgs {
     /// patch by patch to follow the pose mesh (rotation transfer, `npt_deform::rotation`): its
     /// shape is kept exactly; with vertex order the kit benchmark's error falls about 2x, while the
     /// shipped correspondence network is not yet accurate enough to beat the network, so `auto`
-    /// does not use it (docs/CORRESPONDENCE.md has the figures). `fit`: the body model (built
-    /// from the body kit's training identities) fitted to both meshes and the identity re-skinned
+    /// does not use it (docs/CORRESPONDENCE.md has the figures). `fit`: the body model (learnt
+    /// from the body kit's training identities, built into npt: `--body-model`) fitted to both meshes and the identity re-skinned
     /// into the pose's fitted rotations: for bodies of the kit's template (its vertex count and
     /// triangles), where `auto` takes it too (PMD x1e-4 0.07-0.12 on the kit benchmark against
     /// 5.8-7.8 by vertex order, docs/FIT.md); a fit that stays over 1 cm from its mesh falls back
     /// to vertex order, and the report says so.
     #[arg(long, default_value = "auto", value_parser = parse_correspondence)]
     pub correspondence: Correspondence,
+    /// Body model for the fit route (a body-model file, as `cargo xtask body-model` writes);
+    /// default: the shipped one (`assets/weights/npt-body.safetensors`, built into the binary,
+    /// `embedded:npt-body.safetensors`), so the fit route needs no body kit.
+    #[arg(long, env = "NPT_BODY_MODEL", value_name = "FILE")]
+    pub body_model: Option<PathBuf>,
     /// Correspondence network for `--correspondence learned` (safetensors); default: the shipped
     /// one (`assets/weights/npt-corr.safetensors`, built into the binary).
     #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
@@ -229,7 +234,7 @@ impl Converter {
                 identity_path.display()
             )
         })?;
-        let pipeline = match body_model(identity.positions.len(), job.correspondence)? {
+        let pipeline = match body_model(job)? {
             Some(model) => pipeline.with_body_model(model),
             None => pipeline,
         };
@@ -463,34 +468,22 @@ pub fn clean_leftovers(folders: impl IntoIterator<Item = PathBuf>) {
     }
 }
 
-/// The body model for the fit route, built from the body kit when the identity has the kit's
-/// vertex count and the correspondence mode may take the route (`auto`, `fit`). Without a kit,
-/// `auto` goes on without the model (the vertex-order route) and `fit` is an error.
-fn body_model(
-    identity_vertices: usize,
-    correspondence: Correspondence,
-) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
-    if !matches!(correspondence, Correspondence::Auto | Correspondence::Fit) {
+/// The body model for the fit route when the correspondence mode may take it (`auto`, `fit`):
+/// the built-in one unless `--body-model` or `$NPT_BODY_MODEL` names a file. It needs no body
+/// kit; a named file that cannot be read is an error, not a silent step down to vertex order.
+fn body_model(job: &JobArgs) -> Result<Option<std::sync::Arc<npt_body::BodyModel>>> {
+    if !matches!(
+        job.correspondence,
+        Correspondence::Auto | Correspondence::Fit
+    ) {
         return Ok(None);
     }
-    let wanted = correspondence == Correspondence::Fit;
-    let kit = match npt_runtime::locate_kit(None) {
-        Ok(path) => npt_body::Kit::load(&path)
-            .with_context(|| format!("cannot load body kit {}", path.display())),
-        Err(e) => Err(anyhow::Error::new(e)),
-    };
-    let kit = match kit {
-        Ok(kit) => kit,
-        Err(e) if wanted => {
-            return Err(e.context("--correspondence fit builds its body model from the body kit"))
-        }
-        Err(_) => return Ok(None),
-    };
-    // `fit` builds it anyway, so that the route can say why the meshes do not fit it.
-    if kit.vertex_count() != identity_vertices && !wanted {
-        return Ok(None);
-    }
-    let model = npt_runtime::fit_route::body_model(&kit)
-        .context("cannot build the body model from the body kit")?;
-    Ok(Some(std::sync::Arc::new(model)))
+    let path = npt_runtime::resolve_body_model(job.body_model.as_deref());
+    let model = npt_runtime::load_body_model(&path).with_context(|| {
+        format!(
+            "cannot load the body model ({})",
+            npt_runtime::describe_weights(&path)
+        )
+    })?;
+    Ok(Some(model))
 }

@@ -44,6 +44,7 @@ impl Installed {
         for var in [
             "NPT_WEIGHTS",
             "NPT_CORR_WEIGHTS",
+            "NPT_BODY_MODEL",
             "NPT_KIT",
             "NPT_HOME",
             "CARGO_MANIFEST_DIR",
@@ -134,6 +135,69 @@ fn without_a_kit_the_error_names_every_place_and_how_to_get_it() {
         info.contains("correspondence network: embedded copy of npt-corr.safetensors"),
         "{info}"
     );
+    assert!(
+        info.contains("body model:             embedded copy of npt-body.safetensors (20 shape"),
+        "{info}"
+    );
+}
+
+/// Without any kit, two bodies of the kit's template still go by the body model's fit: the
+/// model is built into the binary.
+#[test]
+fn a_copied_binary_fits_kit_bodies_with_its_built_in_body_model_and_no_kit() {
+    let inst = Installed::new("fit");
+    for name in ["pose.obj", "identity.obj"] {
+        std::fs::copy(
+            root().join("assets/samples").join(name),
+            inst.work.path().join(name),
+        )
+        .unwrap();
+    }
+    let report = inst.ok(
+        &[
+            "transfer",
+            "--pose",
+            "pose.obj",
+            "--identity",
+            "identity.obj",
+            "-o",
+            "result.obj",
+            "--correspondence",
+            "fit",
+        ],
+        &[],
+    );
+    assert!(report.contains("body model fitted"), "{report}");
+    let result = npt_mesh::load_mesh(&inst.work.path().join("result.obj")).unwrap();
+    assert!(result.positions.iter().all(|p| p.is_finite()));
+    let info: serde_json::Value =
+        serde_json::from_str(&inst.ok(&["info", "--json", "embedded:npt-body.safetensors"], &[]))
+            .unwrap();
+    assert_eq!(info["components"], 20);
+    assert_eq!(info["only_training_data"], true);
+    assert_eq!(info["command"], "cargo xtask body-model");
+    // A named body-model file that is not one is an error, not a quiet step down.
+    let bad = inst.run(
+        &[
+            "transfer",
+            "--pose",
+            "pose.obj",
+            "--identity",
+            "identity.obj",
+            "-o",
+            "bad.obj",
+            "--body-model",
+            "identity.obj",
+        ],
+        &[],
+    );
+    assert!(!bad.status.success());
+    assert!(
+        text(&bad).contains("cannot load the body model"),
+        "{}",
+        text(&bad)
+    );
+    assert!(!inst.work.path().join("bad.obj").exists());
 }
 
 #[test]

@@ -64,6 +64,14 @@ impl<'a> Safetensors<'a> {
         self.st.names().into_iter().map(str::to_string).collect()
     }
 
+    /// The dtype of tensor `name` ("F32", "F16", ...), if the file has it.
+    pub fn dtype(&self, name: &str) -> Option<String> {
+        self.st
+            .tensor(name)
+            .ok()
+            .map(|v| format!("{:?}", v.dtype()))
+    }
+
     fn view(
         &self,
         name: &str,
@@ -94,6 +102,35 @@ impl<'a> Safetensors<'a> {
     pub fn f32(&self, name: &str, shape: &[Dim]) -> Result<(Vec<usize>, Vec<f32>), TensorError> {
         let (s, data) = self.view(name, Dtype::F32, shape)?;
         Ok((s, words(data).map(f32::from_le_bytes).collect()))
+    }
+
+    /// An F64 tensor of `shape` (exactly that dtype): its shape and values.
+    pub fn f64(&self, name: &str, shape: &[Dim]) -> Result<(Vec<usize>, Vec<f64>), TensorError> {
+        let (s, data) = self.view(name, Dtype::F64, shape)?;
+        Ok((
+            s,
+            data.chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+                .collect(),
+        ))
+    }
+
+    /// A float tensor of `shape` stored as F32 or F16 (a file may halve a large tensor), as f32.
+    pub fn f32_or_f16(
+        &self,
+        name: &str,
+        shape: &[Dim],
+    ) -> Result<(Vec<usize>, Vec<f32>), TensorError> {
+        match self.view(name, Dtype::F16, shape) {
+            Ok((s, data)) => Ok((
+                s,
+                data.chunks_exact(2)
+                    .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+                    .collect(),
+            )),
+            Err(TensorError::Mismatch { .. }) => self.f32(name, shape),
+            Err(e) => Err(e),
+        }
     }
 
     pub fn i32(&self, name: &str, shape: &[Dim]) -> Result<(Vec<usize>, Vec<i32>), TensorError> {

@@ -60,6 +60,16 @@ pub static EMBEDDED_CORR_WEIGHTS: Embedded = Embedded {
     bytes: include_bytes!("../../../assets/weights/npt-corr.safetensors"),
 };
 
+/// The body model the fit route uses by default (`npt_runtime::body_model`), in
+/// `assets/weights/` beside the networks.
+pub const DEFAULT_BODY_MODEL: &str = "npt-body.safetensors";
+
+/// The default body model ([`DEFAULT_BODY_MODEL`], written by `cargo xtask body-model`), as built.
+pub static EMBEDDED_BODY_MODEL: Embedded = Embedded {
+    name: DEFAULT_BODY_MODEL,
+    bytes: include_bytes!("../../../assets/weights/npt-body.safetensors"),
+};
+
 impl Embedded {
     /// `embedded:NAME`, the path that names this copy.
     pub fn path(&self) -> PathBuf {
@@ -71,9 +81,13 @@ impl Embedded {
 /// names only: anything else is a file.
 pub fn embedded(path: &Path) -> Option<&'static Embedded> {
     let name = path.to_str()?.strip_prefix(EMBEDDED_PREFIX)?;
-    [&EMBEDDED_WEIGHTS, &EMBEDDED_CORR_WEIGHTS]
-        .into_iter()
-        .find(|e| e.name == name)
+    [
+        &EMBEDDED_WEIGHTS,
+        &EMBEDDED_CORR_WEIGHTS,
+        &EMBEDDED_BODY_MODEL,
+    ]
+    .into_iter()
+    .find(|e| e.name == name)
 }
 
 /// How the apps name a weights location to a person: the file's path, or "embedded copy of NAME".

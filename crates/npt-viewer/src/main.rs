@@ -87,8 +87,6 @@ fn parse_size(s: &str) -> Result<[f32; 2], String> {
 
 fn main() -> Result<(), eframe::Error> {
     let args = Args::parse();
-    // The kit the samples come from also gives the fit route its body model.
-    let fit_kit = npt_runtime::locate_kit(args.kit.as_deref()).ok();
     let options = ViewerOptions {
         pose: args.pose,
         identity: args.identity,
@@ -100,7 +98,8 @@ fn main() -> Result<(), eframe::Error> {
             adapter: args.adapter,
             weights: args.weights,
             corr_weights: args.corr_weights,
-            fit_kit,
+            // The built-in body model: the fit route needs no kit (the kit gives the samples).
+            body_model: npt_runtime::BodyModelSource::embedded(),
         },
         screenshot: args.screenshot,
         seed: args.seed,

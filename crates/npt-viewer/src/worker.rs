@@ -16,6 +16,7 @@ use npt_core::transfer::TransferOptions;
 use npt_deform::refine::DEFAULT_SMOOTHING;
 use npt_geom::facing::{Facing, FacingChoice};
 use npt_mesh::UpAxis;
+pub use npt_runtime::BodyModelSource;
 use npt_runtime::{
     load_weights, open_backend, BackendKind, Engines, Pipeline, PipelineError, Route, Settings,
     Transferred,
@@ -38,9 +39,10 @@ pub struct WorkerConfig {
     /// The correspondence network for the learned route (`None`: the shipped file); opened on
     /// the first learned transfer.
     pub corr_weights: Option<PathBuf>,
-    /// The body kit the fit route's body model is built from (once, on the worker, at the first
-    /// transfer); `None`: no body model, so `auto` takes vertex order for bodies of one template.
-    pub fit_kit: Option<PathBuf>,
+    /// Where the fit route's body model comes from (loaded once, on the worker, at the first
+    /// transfer): the app takes the built-in one ([`BodyModelSource::embedded`]); `None` (the
+    /// default): no body model, so `auto` takes vertex order for bodies of one template.
+    pub body_model: BodyModelSource,
 }
 
 /// How a job places and transfers its meshes: the viewer's controls, resolved for its inputs.
@@ -331,21 +333,18 @@ fn same<T: PartialEq>(a: &Arc<Vec<T>>, b: &Arc<Vec<T>>) -> bool {
 struct Pipelines {
     current: Option<Built>,
     built: Arc<AtomicUsize>,
-    /// Where the body model comes from, and the model once built (`Some(None)`: tried, failed).
-    fit_kit: Option<PathBuf>,
+    /// Where the body model comes from, and the model once loaded (`Some(None)`: tried, failed).
+    source: BodyModelSource,
     model: Option<Option<Arc<BodyModel>>>,
 }
 
 impl Pipelines {
-    /// The body model, built from `fit_kit` on first use (a kit that cannot be read leaves the fit
-    /// route out, as `npt transfer` does without a kit).
+    /// The body model, loaded from `source` on first use (one that cannot be loaded leaves the
+    /// fit route out).
     fn body_model(&mut self) -> Option<Arc<BodyModel>> {
-        let kit = self.fit_kit.as_deref()?;
+        let source = &self.source;
         self.model
-            .get_or_insert_with(|| {
-                let kit = npt_body::Kit::load(kit).ok()?;
-                npt_runtime::fit_route::body_model(&kit).ok().map(Arc::new)
-            })
+            .get_or_insert_with(|| source.load().ok().flatten())
             .clone()
     }
 
@@ -556,7 +555,7 @@ fn run(
         pipelines: Pipelines {
             current: None,
             built,
-            fit_kit: config.fit_kit.clone(),
+            source: config.body_model.clone(),
             model: None,
         },
     };

@@ -5,7 +5,7 @@ use npt_core::correspondence::Correspondence;
 use npt_geom::facing::{Facing, FacingChoice};
 use npt_mesh::Mesh;
 use npt_runtime::{BackendKind, Route};
-use npt_viewer::worker::{Job, JobSettings, Reply, Request, Worker};
+use npt_viewer::worker::{BodyModelSource, Job, JobSettings, Reply, Request, Worker};
 use npt_viewer::WorkerConfig;
 use std::path::Path;
 use std::sync::Arc;
@@ -278,13 +278,12 @@ fn a_learned_batch_uses_one_match_for_every_chunk() {
     assert!(results[1].positions != results[0].positions);
 }
 
-/// With a body kit (as the app has one), bodies of the kit's template go by the body model's fit,
-/// and `fit` on meshes of another topology is an error the viewer shows, not a panic.
+/// With the built-in body model (as the app has it), bodies of the kit's template go by the body
+/// model's fit, and `fit` on meshes of another topology is an error the viewer shows, not a panic.
 #[test]
-fn with_a_kit_template_bodies_take_the_fit_route() {
-    let kit = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/kit/anny_kit.safetensors");
+fn with_the_body_model_template_bodies_take_the_fit_route() {
     let w = worker(WorkerConfig {
-        fit_kit: Some(kit),
+        body_model: BodyModelSource::embedded(),
         ..WorkerConfig::default()
     });
     let identity = sample("identity.obj");

@@ -4,17 +4,18 @@ use anyhow::{Context, Result};
 use npt_core::tensors::TensorFile;
 use std::path::{Path, PathBuf};
 
-/// Without a file: the model, correspondence network and body kit the other commands use when
-/// none is named (after $NPT_WEIGHTS, $NPT_CORR_WEIGHTS, $NPT_KIT, $NPT_HOME). With one: a weights
-/// file's architecture, parameter count and metadata, or a mesh file's meshes, materials and
-/// animations (the names `--mesh` and `--animation` take).
+/// Without a file: the model, correspondence network, body model and body kit the other commands
+/// use when none is named (after $NPT_WEIGHTS, $NPT_CORR_WEIGHTS, $NPT_BODY_MODEL, $NPT_KIT,
+/// $NPT_HOME). With one: a weights file's architecture, parameter count and metadata, a body-model
+/// file's contents and provenance, or a mesh file's meshes, materials and animations (the names
+/// `--mesh` and `--animation` take).
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Examples:\n  npt info   # the files the tools use\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt info embedded:npt-mid-maxpool.safetensors   # the copy built into npt\n  npt info assets/samples/pose_animation.glb"
+    after_help = "Examples:\n  npt info   # the files the tools use\n  npt info assets/weights/npt-mid-maxpool.safetensors\n  npt info embedded:npt-mid-maxpool.safetensors   # the copy built into npt\n  npt info embedded:npt-body.safetensors   # the body model the fit route uses\n  npt info assets/samples/pose_animation.glb"
 )]
 pub struct Args {
-    /// Weights file (safetensors; `embedded:NAME` for a copy built into npt), or a mesh file
-    /// (.obj, .gltf, .glb).
+    /// Weights or body-model file (safetensors; `embedded:NAME` for a copy built into npt), or a
+    /// mesh file (.obj, .gltf, .glb).
     pub weights: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
@@ -80,6 +81,8 @@ fn uses(json: bool) -> Result<()> {
             .map(|w| w.config().architecture.to_string())
             .map_err(Into::into),
     );
+    let body_path = npt_runtime::resolve_body_model(None);
+    let body = model_entry(&body_path, body_model_summary(&body_path));
     let kit = npt_runtime::locate_kit(None);
     if json {
         let kit = match &kit {
@@ -94,6 +97,7 @@ fn uses(json: bool) -> Result<()> {
         let v = serde_json::json!({
             "model": model.1,
             "correspondence_network": corr.1,
+            "body_model": body.1,
             "kit": kit,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -101,6 +105,7 @@ fn uses(json: bool) -> Result<()> {
     }
     println!("model:                  {}", model.0);
     println!("correspondence network: {}", corr.0);
+    println!("body model:             {}", body.0);
     match kit {
         Ok(p) if p.is_file() => println!("body kit:               {}", p.display()),
         Ok(p) => println!("body kit:               {} (no such file)", p.display()),
@@ -127,6 +132,9 @@ fn file_info(a: &File) -> Result<()> {
         None => TensorFile::read(&a.weights),
     }
     .with_context(|| format!("cannot read {}", a.weights.display()))?;
+    if file.metadata.get("format").map(String::as_str) == Some(npt_body::model::file::FORMAT) {
+        return body_model_info(a);
+    }
     if npt_core::corr::network_kind(&file).ok() == Some(npt_core::corr::NetworkKind::Corr) {
         return corr_info(a, file);
     }
@@ -308,4 +316,84 @@ fn print_cost_and_provenance(macs_per_vertex: usize, provenance: &serde_json::Va
             println!("{:<12} {}", format!("{k}:"), v);
         }
     }
+}
+
+/// A body-model file's bytes (the built-in copy `embedded:npt-body.safetensors` names, or a file).
+fn body_model_bytes(path: &Path) -> Result<std::borrow::Cow<'static, [u8]>> {
+    Ok(match npt_runtime::embedded(path) {
+        Some(e) => std::borrow::Cow::Borrowed(e.bytes),
+        None => std::borrow::Cow::Owned(
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?,
+        ),
+    })
+}
+
+/// One line on a body model: its size and what it learnt from (the whole file is checked).
+fn body_model_summary(path: &Path) -> Result<String> {
+    let model = npt_runtime::load_body_model(path)?;
+    let info = npt_body::ModelFileInfo::read(&body_model_bytes(path)?)?;
+    let sets: Vec<&str> = info
+        .provenance
+        .identity_sets
+        .keys()
+        .map(String::as_str)
+        .collect();
+    Ok(format!(
+        "{} shape components, {} vertices, {} bones, from {} kit identities ({})",
+        model.shape_count(),
+        model.vertex_count(),
+        model.bone_count(),
+        model.identities().len(),
+        sets.join(", ")
+    ))
+}
+
+/// A body-model file (`--body-model`; the fit route's shape space, skeleton and pose prior).
+fn body_model_info(a: &File) -> Result<()> {
+    let path = &a.weights;
+    let model = npt_runtime::load_body_model(path)?;
+    let info = npt_body::ModelFileInfo::read(&body_model_bytes(path)?)?;
+    let p = &info.provenance;
+    let kit: serde_json::Value = serde_json::from_str(&p.kit).unwrap_or_default();
+    if a.json {
+        let v = serde_json::json!({
+            "file": path,
+            "format_version": info.format_version,
+            "bytes": info.bytes,
+            "components": info.components,
+            "components_dtype": info.components_dtype,
+            "vertices": info.vertices,
+            "bones": info.bones,
+            "identity_sets": p.identity_sets,
+            "pose_prior_sets": p.pose_prior_sets,
+            "only_training_data": info.check_training_sets().is_ok(),
+            "command": p.command,
+            "kit": kit,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("file:        {}", npt_runtime::describe_weights(path));
+    println!(
+        "body model:  {} shape components ({}), {} vertices, {} triangles, {} bones, {:.1} MB",
+        info.components,
+        info.components_dtype,
+        info.vertices,
+        model.triangles().len(),
+        info.bones,
+        info.bytes as f64 / 1e6
+    );
+    for (set, ids) in &p.identity_sets {
+        println!("identities:  {} from the kit's `{set}` set", ids.len());
+    }
+    println!(
+        "pose prior:  from the kit's {} poses",
+        p.pose_prior_sets.join(", ")
+    );
+    if let Err(e) = info.check_training_sets() {
+        println!("warning:     {e}");
+    }
+    println!("made by:     {}", p.command);
+    println!("kit:         {kit}");
+    Ok(())
 }
