@@ -317,9 +317,10 @@ fn body_model() -> Result<()> {
     if !file.exists() {
         std::fs::write(&file, b"").with_context(|| format!("cannot create {}", file.display()))?;
     }
+    // The dev profile: this workspace optimizes it, the build takes 0.3 s either way, and its
+    // artifacts are the tests' (no second, release build of the engines).
     run(cargo().args([
         "run",
-        "--release",
         "-p",
         "npt-runtime",
         "--example",
