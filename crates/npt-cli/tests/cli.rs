@@ -81,11 +81,20 @@ fn transfer_writes_identity_topology_and_reports_adapter() {
 
 /// The shipped model on the shipped samples, with and without the refinement: the refined
 /// result keeps the identity's edge lengths (where the raw one is ragged) and stays where the
-/// network put the body; the reported plausibility figure is the raw one either way.
+/// network put the body; the report line's figure is the written file's, and the raw network's
+/// (the plausibility figure warnings judge) is given beside it, labelled.
 #[test]
 fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
     let dir = tmpdir();
     let identity = load_mesh(&root().join("assets/samples/identity.obj")).unwrap();
+    let figure = |line: &str, label: &str| {
+        line.split(label).nth(1).and_then(|r| {
+            r.split(|c: char| !(c.is_ascii_digit() || c == '.'))
+                .next()?
+                .parse::<f64>()
+                .ok()
+        })
+    };
     let run = |name: &str, extra: &[&str]| {
         let out = dir.path().join(name);
         let mut args = vec![
@@ -105,15 +114,13 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
         args.extend_from_slice(extra);
         let o = npt(&args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let reported = String::from_utf8_lossy(&o.stdout)
-            .split("edge distortion ")
-            .nth(1)
-            .and_then(|r| r.split_whitespace().next()?.parse::<f64>().ok())
-            .expect("an edge distortion line");
-        (load_mesh(&out).unwrap().positions, reported)
+        let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+        let reported = figure(&stdout, "edge distortion ").expect("an edge distortion line");
+        let raw = figure(&stdout, "(raw network ");
+        (load_mesh(&out).unwrap().positions, reported, raw)
     };
-    let (refined, reported_refined) = run("refined.obj", &[]);
-    let (raw, reported_raw) = run("raw.obj", &["--no-refine"]);
+    let (refined, reported_refined, raw_of_refined) = run("refined.obj", &[]);
+    let (raw, reported_raw, raw_of_raw) = run("raw.obj", &["--no-refine"]);
     let distortion = |p: &[glam::Vec3]| {
         npt_geom::metrics::edge_distortion(&identity.triangles, p, &identity.positions).unwrap()
     };
@@ -122,11 +129,19 @@ fn refinement_gives_the_identity_surface_back_and_a_bad_smoothing_is_refused() {
         d_refined < 0.1 && d_refined < 0.4 * d_raw,
         "edge distortion refined {d_refined}, raw {d_raw}"
     );
-    assert_eq!(
-        reported_refined, reported_raw,
-        "the warning figure is the network's"
+    // Each line's figure is its own written file's (printed to 3 decimals).
+    assert!(
+        (reported_refined - d_refined).abs() <= 5e-4 + 1e-6,
+        "reported {reported_refined}, the written file measures {d_refined}"
     );
-    assert!((reported_raw - d_raw).abs() < 1e-3);
+    assert!((reported_raw - d_raw).abs() <= 5e-4 + 1e-6);
+    // The refined run names the raw network's figure, labelled; the unrefined one has one figure.
+    let raw_of_refined = raw_of_refined.expect("the refined run's line names the raw figure");
+    assert!((raw_of_refined - d_raw).abs() <= 5e-4 + 1e-6);
+    assert_eq!(
+        raw_of_raw, None,
+        "--no-refine writes the raw result: one figure"
+    );
     let mean_move = refined
         .iter()
         .zip(&raw)

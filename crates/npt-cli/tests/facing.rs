@@ -43,9 +43,11 @@ fn transfer(pose: &Path, identity: &Path, out: &Path, extra: &[&str]) -> String 
     ok(common::transfer(pose, identity, out, &args))
 }
 
+/// The plausibility figure of a network transfer's report: the raw network result's, which the
+/// refinement (the written result's figure) would hide.
 fn distortion(report: &str) -> f64 {
-    let tail = report.split("edge distortion ").nth(1).expect(report);
-    tail.split_whitespace().next().unwrap().parse().unwrap()
+    let tail = report.split("(raw network ").nth(1).expect(report);
+    tail.split(')').next().unwrap().parse().unwrap()
 }
 
 #[test]

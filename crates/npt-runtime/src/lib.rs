@@ -20,7 +20,9 @@ pub use corr::{load_corr_weights, open_corr_backend};
 pub use error::RuntimeError;
 pub use fallback::{FallbackToCpu, Notice};
 pub use kit::{locate_kit, KitNotFound, KitPlace, KIT_FILE_NAME, KIT_IN_CHECKOUT};
-pub use pipeline::{Engines, Pipeline, PipelineError, Route, Settings, StageTimes, Transferred};
+pub use pipeline::{
+    Engines, FitFigures, Pipeline, PipelineError, Route, Settings, StageTimes, Transferred,
+};
 pub use weights::{
     describe_weights, distortion_warning, embedded, load_weights, resolve_corr_weights,
     resolve_weights, Embedded, LoadedWeights, DEFAULT_CORR_WEIGHTS, DEFAULT_WEIGHTS,

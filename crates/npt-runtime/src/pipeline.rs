@@ -97,6 +97,19 @@ impl Route {
         }
     }
 
+    /// A stable machine name (`npt transfer --report`, the batch summary's reports):
+    /// lowercase, words joined by `_`; names are only ever added.
+    pub fn name(self) -> &'static str {
+        match self {
+            Route::Network => "network",
+            Route::VertexOrder => "vertex_order",
+            Route::Learned => "learned",
+            Route::LearnedFromNetwork => "learned_from_network",
+            Route::BestFit => "best_fit",
+            Route::Fit => "fit",
+        }
+    }
+
     /// A short name for status bars.
     pub fn short(self) -> &'static str {
         match self {
@@ -130,8 +143,29 @@ pub struct Transferred {
     /// network route taken before the refinement, which would hide a wrong facing or a mesh that
     /// is not a body.
     pub edge_distortions: Vec<Option<f64>>,
+    /// Edge-length distortion of each result in [`Transferred::frames`] (what is written: after
+    /// the refinement), one per frame.
+    pub result_edge_distortions: Vec<Option<f64>>,
+    /// Whether [`Transferred::edge_distortions`] are the network's raw results' and the frames
+    /// their refinement (so the two figures differ); false where they are the frames' own.
+    pub refined_from_raw: bool,
+    /// The fit route's residuals, where it ran (also when it fell back to vertex order).
+    pub fit: Option<FitFigures>,
     /// Where the time went.
     pub times: StageTimes,
+}
+
+/// How closely the body model fitted the meshes on the fit route ([`crate::fit_route`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FitFigures {
+    /// RMS distance (metres) of the identity's fit from the identity mesh.
+    pub identity_residual_m: f64,
+    /// The largest RMS distance (metres) of a frame's fit from its pose mesh (the first frame's
+    /// when the fit fell back).
+    pub pose_residual_m: f64,
+    /// False when a residual was over [`TRUSTED_RESIDUAL`] and the frames went the vertex-order
+    /// way instead.
+    pub used: bool,
 }
 
 /// Seconds spent in each stage of one [`Pipeline::transfer`] (what `npt transfer --timings`
@@ -149,12 +183,26 @@ pub struct StageTimes {
 }
 
 impl Transferred {
-    /// The first result's plausibility figure (what reports and warnings show).
+    /// The first result's plausibility figure (what warnings judge): on the network route the raw
+    /// result's, which the refinement would hide.
     pub fn edge_distortion(&self) -> Option<f64> {
         self.edge_distortions.first().copied().flatten()
     }
 
-    /// One line for reports: the route, facings and the plausibility figure.
+    /// The first result's figure as it is written (after any refinement).
+    pub fn result_edge_distortion(&self) -> Option<f64> {
+        self.result_edge_distortions.first().copied().flatten()
+    }
+
+    /// The network's raw first result's figure, where the written result is its refinement.
+    pub fn raw_edge_distortion(&self) -> Option<f64> {
+        self.refined_from_raw
+            .then(|| self.edge_distortion())
+            .flatten()
+    }
+
+    /// One line for reports: the route, facings and the written result's edge distortion (and
+    /// the raw network result's, labelled as such, where the result is its refinement).
     pub fn describe(&self) -> String {
         let chosen = if self.candidates.is_empty() {
             String::new()
@@ -174,12 +222,15 @@ impl Transferred {
             .note
             .as_ref()
             .map_or_else(String::new, |n| format!(" ({n})"));
+        let raw = self
+            .raw_edge_distortion()
+            .map_or_else(String::new, |d| format!(" (raw network {d:.3})"));
         format!(
-            "correspondence: {}{note}{chosen}; facing identity {} pose {}{doubt}, edge distortion {}",
+            "correspondence: {}{note}{chosen}; facing identity {} pose {}{doubt}, edge distortion {}{raw}",
             self.route.describe(),
             self.identity_facing,
             self.pose_facing,
-            self.edge_distortion()
+            self.result_edge_distortion()
                 .map_or_else(|| "-".into(), |d| format!("{d:.3}"))
         )
     }
@@ -336,6 +387,8 @@ pub struct Pipeline {
     facing_doubt: Option<String>,
     /// The route's note for the transfer in progress.
     note: Option<String>,
+    /// The fit route's figures for the transfer in progress.
+    fit: Option<FitFigures>,
     /// The body model, when the app has one (the fit route needs it).
     body: Option<Arc<BodyModel>>,
     /// The identity's fit (built on first use).
@@ -366,6 +419,7 @@ impl Pipeline {
             times: StageTimes::default(),
             facing_doubt: None,
             note: None,
+            fit: None,
             body: None,
             fitted: None,
         })
@@ -463,6 +517,7 @@ impl Pipeline {
         self.times = StageTimes::default();
         self.facing_doubt = None;
         self.note = None;
+        self.fit = None;
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
@@ -574,6 +629,11 @@ impl Pipeline {
                 );
                 let mut result = self.by_order(pose_up, frames, done)?;
                 result.note = Some(back);
+                result.fit = Some(FitFigures {
+                    identity_residual_m: identity_rms,
+                    pose_residual_m: rms,
+                    used: false,
+                });
                 return Ok(result);
             }
             worst = worst.max(rms);
@@ -586,6 +646,11 @@ impl Pipeline {
             identity_rms * 1e3,
             worst * 1e3
         ));
+        self.fit = Some(FitFigures {
+            identity_residual_m: identity_rms,
+            pose_residual_m: worst,
+            used: true,
+        });
         Ok(self.finished(out, None, Route::Fit, &opts))
     }
 
@@ -846,7 +911,7 @@ impl Pipeline {
     }
 
     /// The results with their plausibility figures (`raw` ones from the network route, else the
-    /// results' own).
+    /// results' own) and their own figures.
     fn finished(
         &self,
         frames: Vec<Vec<Vec3>>,
@@ -854,8 +919,11 @@ impl Pipeline {
         route: Route,
         opts: &TransferOptions,
     ) -> Transferred {
-        let edge_distortions =
-            raw.unwrap_or_else(|| frames.iter().map(|r| self.edge_distortion(r)).collect());
+        let result_edge_distortions: Vec<Option<f64>> =
+            frames.iter().map(|r| self.edge_distortion(r)).collect();
+        // Without refinement the network's raw results are the frames: one figure, not two.
+        let refined_from_raw = raw.is_some() && self.refiner.is_some();
+        let edge_distortions = raw.unwrap_or_else(|| result_edge_distortions.clone());
         Transferred {
             frames,
             route,
@@ -865,6 +933,9 @@ impl Pipeline {
             facing_doubt: self.facing_doubt.clone(),
             note: self.note.clone(),
             edge_distortions,
+            result_edge_distortions,
+            refined_from_raw,
+            fit: self.fit,
             times: self.times,
         }
     }
@@ -881,5 +952,59 @@ mod tests {
         assert_eq!(choose_by_fit([0.100, 0.070, 0.060]), 2);
         assert_eq!(choose_by_fit([f64::NAN, 0.070, 0.060]), 2);
         assert_eq!(choose_by_fit([0.070, f64::NAN, f64::INFINITY]), 0);
+    }
+
+    fn refined_network_result() -> Transferred {
+        Transferred {
+            frames: Vec::new(),
+            route: Route::Network,
+            candidates: Vec::new(),
+            identity_facing: Facing::PlusZ,
+            pose_facing: Facing::PlusZ,
+            facing_doubt: None,
+            note: None,
+            edge_distortions: vec![Some(0.265)],
+            result_edge_distortions: vec![Some(0.043)],
+            refined_from_raw: true,
+            fit: None,
+            times: StageTimes::default(),
+        }
+    }
+
+    #[test]
+    fn the_report_line_gives_the_written_figure_and_the_raw_one_labelled() {
+        let t = refined_network_result();
+        let line = t.describe();
+        assert!(
+            line.ends_with("edge distortion 0.043 (raw network 0.265)"),
+            "{line}"
+        );
+        // Warnings judge the raw figure, which the refinement would hide.
+        assert_eq!(t.edge_distortion(), Some(0.265));
+        assert_eq!(t.result_edge_distortion(), Some(0.043));
+        let unrefined = Transferred {
+            refined_from_raw: false,
+            result_edge_distortions: vec![Some(0.265)],
+            ..t
+        };
+        assert!(unrefined.describe().ends_with("edge distortion 0.265"));
+        assert_eq!(unrefined.raw_edge_distortion(), None);
+    }
+
+    #[test]
+    fn route_names_are_distinct_machine_words() {
+        let all = [
+            Route::Network,
+            Route::VertexOrder,
+            Route::Learned,
+            Route::LearnedFromNetwork,
+            Route::BestFit,
+            Route::Fit,
+        ];
+        let names: std::collections::BTreeSet<&str> = all.iter().map(|r| r.name()).collect();
+        assert_eq!(names.len(), all.len());
+        assert!(names
+            .iter()
+            .all(|n| n.bytes().all(|b| b.is_ascii_lowercase() || b == b'_')));
     }
 }
