@@ -95,7 +95,7 @@ impl From<CompressArg> for Compression {
     }
 }
 
-pub use npt_runtime::pipeline::{Route, Transferred};
+pub use npt_runtime::pipeline::Transferred;
 
 /// One identity and its output settings around the shared transfer pipeline
 /// ([`npt_runtime::Pipeline`]: routes, facings, refinement).
@@ -239,7 +239,7 @@ impl Converter {
             job.backend.adapter.clone(),
             job.corr_weights.clone(),
         )
-        .with_corr_notice(|m| eprintln!("warning: {m}"));
+        .with_corr_notice(crate::report::warn);
         let conv = Converter {
             engines,
             pipeline,

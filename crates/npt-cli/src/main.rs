@@ -4,6 +4,8 @@ mod backend;
 mod commands;
 mod convert;
 mod options;
+mod progress;
+mod report;
 mod weights;
 
 use clap::{Parser, Subcommand};

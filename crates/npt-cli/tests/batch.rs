@@ -478,6 +478,7 @@ fn shards_split_a_job_without_overlap() {
     let out = dir.join("out");
     let mut seen = Vec::new();
     let mut figure_of_p3 = None;
+    let mut written_figure_of_p3 = None;
     for shard in ["0/2", "1/2"] {
         let o = npt(&[
             "batch",
@@ -508,7 +509,8 @@ fn shards_split_a_job_without_overlap() {
             assert_eq!(i["bytes"], written, "the summary reports each item's size");
             bytes += written;
             if i["input"].as_str().unwrap().ends_with("p3.obj") {
-                figure_of_p3 = i["edge_distortion"].as_f64();
+                figure_of_p3 = i["raw_edge_distortion"].as_f64();
+                written_figure_of_p3 = i["edge_distortion"].as_f64();
             }
         }
         assert_eq!(s["output_bytes"], bytes);
@@ -538,19 +540,31 @@ fn shards_split_a_job_without_overlap() {
     );
     let d = mean_vertex_distance(&a.positions, &b.positions).unwrap();
     assert!(d < 1e-5, "batched and single transfers differ by {d}");
-    // The plausibility figure is the raw network's for batched items too (the refined result
-    // would score several times lower and hide an implausible one): the same as alone.
+    // The written result's figure and, where the network's raw result was refined, the raw
+    // one (the plausibility figure warnings judge, which the refined result would hide) are
+    // the same for batched items as alone.
     let report = text(&o);
-    let alone_figure: f64 = report
-        .split("edge distortion ")
-        .nth(1)
-        .and_then(|t| t.split(|c: char| !(c.is_ascii_digit() || c == '.')).next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no edge distortion in: {report}"));
-    let batched = figure_of_p3.expect("p3's summary entry has an edge distortion");
+    let figure = |label: &str| -> Option<f64> {
+        report
+            .split(label)
+            .nth(1)
+            .and_then(|t| t.split(|c: char| !(c.is_ascii_digit() || c == '.')).next())
+            .and_then(|t| t.parse().ok())
+    };
+    match (figure_of_p3, figure("(raw network ")) {
+        (Some(batched), Some(alone)) => assert!(
+            (batched - alone).abs() < 2e-3,
+            "batched item's raw figure {batched}, the same transfer alone {alone}"
+        ),
+        (None, None) => {}
+        (batched, alone) => panic!("raw figure batched {batched:?}, alone {alone:?}: {report}"),
+    }
+    let written = written_figure_of_p3.expect("p3's summary entry has an edge distortion");
+    let alone_written =
+        figure("edge distortion ").unwrap_or_else(|| panic!("no edge distortion in: {report}"));
     assert!(
-        (batched - alone_figure).abs() < 2e-3,
-        "batched item's figure {batched}, the same transfer alone {alone_figure}"
+        (written - alone_written).abs() < 2e-3,
+        "batched item's written figure {written}, alone {alone_written}"
     );
 }
 

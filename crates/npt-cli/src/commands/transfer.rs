@@ -1,10 +1,13 @@
 //! `npt transfer`: one pose source (a mesh, or an animated glTF) onto one identity mesh.
 
 use crate::convert::{Converter, JobArgs, Layout};
+use crate::progress::{Event, Progress, ProgressArgs, Stage};
+use crate::report::{
+    take_warnings, IdentityReport, Report, RunTimings, TransferReport, REPORT_VERSION,
+};
 use anyhow::{Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use npt_mesh::load_pose_sequence;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Put the identity mesh's body into the pose mesh's pose.
@@ -40,31 +43,143 @@ pub struct Args {
     /// facing, networks, deformation solves, writing.
     #[arg(long)]
     pub timings: bool,
+    /// Write what the transfer did as JSON to FILE (atomically): the route, facings, fit and
+    /// plausibility figures, timings, input and output paths and warnings; also written, with
+    /// `"status": "failed"` and the error, when the transfer fails. Schema: docs/REPORTS.md.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
     #[command(flatten)]
     pub job: JobArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
     let started = Instant::now();
+    let mut progress = Progress::new(a.progress.progress, "transfer", started);
+    let mut facts = Facts::default();
+    let result = transfer(&a, &mut progress, &mut facts);
+    let result = match (&a.report, result) {
+        (Some(path), result) => {
+            let report = facts.report(&a, &result, started);
+            match (report.write(path), result) {
+                (Ok(()), r) => r,
+                // A failed transfer's own error says more than the report's.
+                (Err(e), Ok(())) => Err(e),
+                (Err(e), Err(first)) => {
+                    eprintln!("warning: {e:#}");
+                    Err(first)
+                }
+            }
+        }
+        (None, result) => result,
+    };
+    progress.end(&result, facts.outputs().as_deref());
+    result
+}
+
+/// What the run has found out so far, for `--report` (also when it fails part way).
+#[derive(Default)]
+struct Facts {
+    identity_vertices: Option<usize>,
+    identity_triangles: Option<usize>,
+    model: Option<String>,
+    backend: Option<String>,
+    correspondence_network: Option<String>,
+    read_pose_s: Option<f64>,
+    open_s: Option<f64>,
+    transfer: Option<TransferReport>,
+}
+
+impl Facts {
+    fn outputs(&self) -> Option<Vec<PathBuf>> {
+        self.transfer.as_ref().map(|t| t.outputs.clone())
+    }
+
+    fn report(&self, a: &Args, result: &Result<()>, started: Instant) -> Report {
+        Report {
+            npt_report: REPORT_VERSION,
+            command: "transfer",
+            npt_version: env!("CARGO_PKG_VERSION"),
+            status: if result.is_ok() { "ok" } else { "failed" },
+            error: result.as_ref().err().map(|e| format!("{e:#}")),
+            identity: IdentityReport {
+                path: a.identity.clone(),
+                vertices: self.identity_vertices,
+                triangles: self.identity_triangles,
+            },
+            model: self.model.clone(),
+            backend: self.backend.clone(),
+            correspondence_network: self.correspondence_network.clone(),
+            transfer: self.transfer.clone(),
+            timings_s: RunTimings {
+                read_pose: self.read_pose_s,
+                open: self.open_s,
+                total: started.elapsed().as_secs_f64(),
+            },
+        }
+    }
+}
+
+/// A progress line about the one item of `npt transfer`.
+fn emit(
+    progress: &Progress,
+    pose: &Path,
+    stage: Stage,
+    frame: Option<usize>,
+    frames: Option<usize>,
+) {
+    let event = Event {
+        item: Some(1),
+        items: Some(1),
+        input: Some(pose),
+        frame,
+        frames,
+        ..Event::default()
+    };
+    progress.emit(stage, &event);
+}
+
+fn transfer(a: &Args, progress: &mut Progress, facts: &mut Facts) -> Result<()> {
+    let started = Instant::now();
+    emit(progress, &a.pose, Stage::Read, None, None);
     a.job.source.check_pose_source(&a.pose)?;
     let seq = load_pose_sequence(&a.pose, &a.job.source.sequence_options())
         .context("cannot read the pose source")?;
     let read_pose_s = started.elapsed().as_secs_f64();
+    facts.read_pose_s = Some(read_pose_s);
+    let n = seq.len();
+    emit(progress, &a.pose, Stage::Open, None, Some(n));
     let t = Instant::now();
     let (mut conv, model) = Converter::open(&a.job, &a.identity)?;
     let open_s = t.elapsed().as_secs_f64();
-    let bar = if seq.len() > 1 {
-        ProgressBar::new(seq.len() as u64).with_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        )
-    } else {
-        ProgressBar::hidden()
-    };
+    facts.open_s = Some(open_s);
+    facts.identity_vertices = Some(conv.identity.vertex_count());
+    facts.identity_triangles = Some(conv.identity.triangles.len());
+    facts.model = Some(model.clone());
+    facts.backend = Some(conv.backend_description());
+    // A single pose is one step: a bar for it would only flash.
+    if n > 1 {
+        progress.show_bar(n, "{bar:40} {pos}/{len} frames  {per_sec}  eta {eta}");
+    }
+    let progress = &*progress;
     let t = Instant::now();
-    let done = conv.transfer(seq.up, &seq.frames, &seq.triangles, |n| bar.inc(n as u64))?;
+    emit(progress, &a.pose, Stage::Transfer, Some(0), Some(n));
+    let mut frames_done = 0;
+    let mut done = conv.transfer(seq.up, &seq.frames, &seq.triangles, |k| {
+        progress.bar().inc(k as u64);
+        frames_done += k;
+        emit(
+            progress,
+            &a.pose,
+            Stage::Transfer,
+            Some(frames_done),
+            Some(n),
+        );
+    })?;
     let dt = t.elapsed();
-    bar.finish_and_clear();
+    progress.bar().finish_and_clear();
+    facts.backend = Some(conv.backend_description());
     let layout = if a.split {
         Layout::Split {
             dir: a.output.clone(),
@@ -77,8 +192,11 @@ pub fn run(a: Args) -> Result<()> {
     let placed = done.describe();
     let warning = done.warning();
     let times = done.times;
+    // Written and gone below; `done` keeps the figures for the report.
+    let frames = std::mem::take(&mut done.frames);
+    emit(progress, &a.pose, Stage::Write, Some(n), Some(n));
     let t_write = Instant::now();
-    let written = conv.write(done.frames, &seq, &layout)?;
+    let written = conv.write(frames, &seq, &layout)?;
     let write_s = t_write.elapsed().as_secs_f64();
     let size = crate::convert::human_bytes(crate::convert::bytes_of(&written));
     let target = if a.split {
@@ -86,16 +204,16 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         format!("{} ({size})", a.output.display())
     };
+    let pose_vertices = seq.frames.first().map_or(0, Vec::len);
     println!(
-        "{} -> {target}: {} vertices, {} triangles, {} frame(s) (pose {} vertices)",
+        "{} -> {target}: {} vertices, {} triangles, {} frame(s) (pose {pose_vertices} vertices)",
         a.identity.display(),
         conv.identity.vertex_count(),
         conv.identity.triangles.len(),
         seq.len(),
-        seq.frames.first().map_or(0, Vec::len)
     );
     println!("{placed}");
-    if let Some(w) = warning {
+    if let Some(w) = &warning {
         eprintln!("warning: {w}");
     }
     println!(
@@ -103,9 +221,19 @@ pub fn run(a: Args) -> Result<()> {
         conv.backend_description(),
         dt.as_secs_f64() * 1e3
     );
-    if let Some(corr) = conv.corr_description() {
+    facts.correspondence_network = conv.corr_description();
+    if let Some(corr) = &facts.correspondence_network {
         println!("correspondence network {corr}");
     }
+    facts.transfer = Some(TransferReport::new(
+        &done,
+        &a.pose,
+        pose_vertices,
+        n,
+        written,
+        write_s,
+        take_warnings(),
+    ));
     if a.timings {
         let ms = |s: f64| format!("{:.0} ms", s * 1e3);
         println!(

@@ -2,6 +2,7 @@
 
 use super::shard::{self, ShardArg};
 use crate::convert::JobArgs;
+use crate::progress::ProgressArgs;
 use std::path::PathBuf;
 
 /// Put one identity into every pose of many pose sources.
@@ -81,6 +82,8 @@ pub struct Args {
     /// --merge, OUTDIR/npt-batch-summary.json with OUTDIR from -o or the first summary's folder).
     #[arg(long)]
     pub summary: Option<PathBuf>,
+    #[command(flatten)]
+    pub progress: ProgressArgs,
     #[command(flatten)]
     pub job: JobArgs,
 }

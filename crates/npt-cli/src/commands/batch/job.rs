@@ -2,13 +2,14 @@
 //! poses gathered into network batches, results written, and the summary rewritten as the job goes.
 
 use super::args::Args;
-use super::outcome::{report, Outcome, Placed, Skip};
+use super::outcome::{report, Outcome, Skip};
 use super::plan::{summary_path, Item};
 use super::shard::Shard;
 use super::summary::{ItemReport, Summary, Tally, Unlisted};
-use crate::convert::Converter;
+use crate::convert::{Converter, Transferred};
+use crate::progress::{Event, Progress, Stage};
+use crate::report::{take_warnings, TransferReport};
 use anyhow::{Context, Result};
-use indicatif::ProgressBar;
 use npt_mesh::claim::{claim, Claim, ClaimError};
 use npt_mesh::{load_pose_sequence, PoseSequence, SequenceOptions};
 use std::path::{Path, PathBuf};
@@ -17,26 +18,94 @@ use std::time::Instant;
 /// Seconds between rewrites of the summary while a job runs.
 const SUMMARY_EVERY_S: f64 = 5.0;
 
-fn run_one(conv: &mut Converter, item: &Item, seq: &PoseSequence) -> Outcome {
+/// Item `k` (0-based) of `items` run alone: transferred, written, reported (progress lines as
+/// its frames are done).
+fn run_one(
+    conv: &mut Converter,
+    item: &Item,
+    seq: &PoseSequence,
+    progress: &Progress,
+    (k, items): (usize, usize),
+) -> Outcome {
+    let n = seq.len();
+    let emit = |stage, frame| {
+        let event = Event {
+            item: Some(k + 1),
+            items: Some(items),
+            input: Some(&item.input),
+            frame: Some(frame),
+            frames: Some(n),
+            ..Event::default()
+        };
+        progress.emit(stage, &event);
+    };
+    emit(Stage::Transfer, 0);
+    let mut frames_done = 0;
     let r = conv
-        .transfer(seq.up, &seq.frames, &seq.triangles, |_| {})
-        .and_then(|t| {
-            let placed = Placed {
-                route: t.route,
-                identity_facing: t.identity_facing,
-                pose_facing: t.pose_facing,
-                edge_distortion: t.edge_distortion(),
-            };
-            let frames = t.frames.len();
-            Ok((frames, conv.write(t.frames, seq, &item.layout)?, placed))
+        .transfer(seq.up, &seq.frames, &seq.triangles, |d| {
+            frames_done += d;
+            emit(Stage::Transfer, frames_done);
+        })
+        .and_then(|mut t| {
+            emit(Stage::Write, n);
+            let frames = std::mem::take(&mut t.frames);
+            let count = frames.len();
+            let w = Instant::now();
+            let written = conv.write(frames, seq, &item.layout)?;
+            Ok((count, written, t, w.elapsed().as_secs_f64()))
         });
     match r {
-        Ok((frames, written, placed)) => Outcome::Ok {
-            frames,
-            written,
-            placed,
-        },
+        Ok((frames, written, t, write_s)) => ok_outcome(&t, item, seq, frames, written, write_s),
         Err(e) => Outcome::Failed(e),
+    }
+}
+
+/// A written item's outcome, with its report.
+fn ok_outcome(
+    t: &Transferred,
+    item: &Item,
+    seq: &PoseSequence,
+    frames: usize,
+    written: Vec<PathBuf>,
+    write_s: f64,
+) -> Outcome {
+    let pose_vertices = seq.frames.first().map_or(0, Vec::len);
+    let report = TransferReport::new(
+        t,
+        &item.input,
+        pose_vertices,
+        frames,
+        written.clone(),
+        write_s,
+        take_warnings(),
+    );
+    Outcome::Ok {
+        frames,
+        written,
+        report: Box::new(report),
+    }
+}
+
+/// Frame `pos` of a network batch `b` run for `n` single-pose items, as if it had run alone: its
+/// own figures, and an equal share of the batch's stage times. Its frames are left out (`b`'s
+/// are written one by one).
+fn share_of(b: &Transferred, pos: usize, n: usize) -> Transferred {
+    let pick = |v: &[Option<f64>]| vec![v.get(pos).copied().flatten()];
+    let n = n.max(1) as f64;
+    let mut times = b.times;
+    times.facing_s /= n;
+    times.network_s /= n;
+    times.correspondence_s /= n;
+    times.solve_s /= n;
+    Transferred {
+        frames: Vec::new(),
+        edge_distortions: pick(&b.edge_distortions),
+        result_edge_distortions: pick(&b.result_edge_distortions),
+        times,
+        candidates: b.candidates.clone(),
+        facing_doubt: b.facing_doubt.clone(),
+        note: b.note.clone(),
+        ..*b
     }
 }
 
@@ -57,7 +126,8 @@ pub(super) struct Job<'a> {
     pub(super) unlisted: &'a [Unlisted],
     /// This shard's items: index into `all`, and the indices their output clashes with.
     pub(super) mine: Vec<(usize, Vec<usize>)>,
-    pub(super) bar: ProgressBar,
+    /// The items' bar, or their JSON progress lines.
+    pub(super) progress: &'a Progress,
     pub(super) outcomes: Vec<Option<(Outcome, f64)>>,
     /// The outputs this job is making now (claimed in `process`, released in `finish`).
     pub(super) claims: Vec<Option<Claim>>,
@@ -80,30 +150,53 @@ impl Job<'_> {
         self.claims[k] = None;
         let input = self.item(k).input.display().to_string();
         match &outcome {
-            Outcome::Failed(e) => self.bar.suspend(|| eprintln!("failed: {input}: {e:#}")),
-            Outcome::Ok { placed, .. } => {
-                if let Some(w) = placed
+            Outcome::Failed(e) => self
+                .progress
+                .suspend(|| eprintln!("failed: {input}: {e:#}")),
+            Outcome::Ok { report, .. } => {
+                if let Some(w) = report
                     .edge_distortion
+                    .plausibility
                     .and_then(npt_runtime::distortion_warning)
                 {
-                    self.bar.suspend(|| eprintln!("warning: {input}: {w}"));
+                    self.progress.suspend(|| eprintln!("warning: {input}: {w}"));
                 }
             }
-            Outcome::Skipped(Skip::Claimed(why)) => {
-                self.bar.suspend(|| eprintln!("skipped: {input}: {why}"))
-            }
+            Outcome::Skipped(Skip::Claimed(why)) => self
+                .progress
+                .suspend(|| eprintln!("skipped: {input}: {why}")),
             Outcome::Skipped(Skip::Exists) => {}
         }
+        self.emit_end(k, &outcome);
         self.outcomes[k] = Some((outcome, secs));
-        self.bar.inc(1);
+        self.progress.bar().inc(1);
         // A few seconds apart: rewriting the whole summary after every item of a long job would
         // cost more than the items.
         if self.summary_written.elapsed().as_secs_f64() >= SUMMARY_EVERY_S {
             if let Err(e) = self.write_summary() {
-                self.bar.suspend(|| eprintln!("warning: {e:#}"));
+                self.progress.suspend(|| eprintln!("warning: {e:#}"));
             }
             self.summary_written = Instant::now();
         }
+    }
+
+    /// The `item_end` progress line of item `k`.
+    fn emit_end(&self, k: usize, outcome: &Outcome) {
+        let (status, error, outputs) = match outcome {
+            Outcome::Ok { written, .. } => ("ok", None, Some(written.as_slice())),
+            Outcome::Skipped(skip) => ("skipped", Some(skip.reason()), None),
+            Outcome::Failed(e) => ("failed", Some(format!("{e:#}")), None),
+        };
+        let event = Event {
+            item: Some(k + 1),
+            items: Some(self.mine.len()),
+            input: Some(&self.item(k).input),
+            status: Some(status),
+            error,
+            outputs,
+            ..Event::default()
+        };
+        self.progress.emit(Stage::ItemEnd, &event);
     }
 
     /// Why item `k` must not run: its output clashes with another input's, another job is making
@@ -161,8 +254,20 @@ impl Job<'_> {
     /// Loads item `k` and runs it, alone or (a single pose) into the waiting network batch.
     pub(super) fn process(&mut self, k: usize, opts: &SequenceOptions) {
         let t = Instant::now();
-        self.bar
+        self.progress
+            .bar()
             .set_message(self.item(k).input.display().to_string());
+        // Notices of the items before are theirs.
+        take_warnings();
+        self.progress.emit(
+            Stage::Read,
+            &Event {
+                item: Some(k + 1),
+                items: Some(self.mine.len()),
+                input: Some(&self.item(k).input),
+                ..Event::default()
+            },
+        );
         if let Some(outcome) = self.refusal(k) {
             return self.finish(k, outcome, 0.0);
         }
@@ -191,7 +296,8 @@ impl Job<'_> {
             }
         } else {
             let item = self.item(k).clone();
-            let outcome = run_one(&mut self.conv, &item, &seq);
+            let items = self.mine.len();
+            let outcome = run_one(&mut self.conv, &item, &seq, self.progress, (k, items));
             self.finish(k, outcome, t.elapsed().as_secs_f64());
         }
     }
@@ -216,33 +322,40 @@ impl Job<'_> {
         };
         let share = t.elapsed().as_secs_f64() / self.group.len() as f64;
         let group = std::mem::take(&mut self.group);
+        let n = group.len();
+        let items = self.mine.len();
         for (pos, (k, seq, load_secs)) in group.into_iter().enumerate() {
             let item = self.item(k).clone();
             let t = Instant::now();
             let from_batch = batch.as_ref().and_then(|b| {
                 let r = b.frames.get(pos).cloned()?;
-                // The raw network's figure, as for items run alone: `frames` are refined already.
-                let d = b.edge_distortions.get(pos).copied().flatten();
-                Some((r, b.route, b.identity_facing, b.pose_facing, d))
+                // This item's own figures (the raw network's for warnings, as for items run
+                // alone: `frames` are refined already).
+                Some((r, share_of(b, pos, n)))
             });
             let outcome = match from_batch {
-                Some((r, route, identity_facing, pose_facing, edge_distortion)) => {
-                    let placed = Placed {
-                        route,
-                        identity_facing,
-                        pose_facing,
-                        edge_distortion,
-                    };
-                    match self.conv.write(vec![r], &seq, &item.layout) {
-                        Ok(written) => Outcome::Ok {
-                            frames: 1,
-                            written,
-                            placed,
+                Some((r, figures)) => {
+                    self.progress.emit(
+                        Stage::Write,
+                        &Event {
+                            item: Some(k + 1),
+                            items: Some(items),
+                            input: Some(&item.input),
+                            frame: Some(1),
+                            frames: Some(1),
+                            ..Event::default()
                         },
+                    );
+                    let w = Instant::now();
+                    match self.conv.write(vec![r], &seq, &item.layout) {
+                        Ok(written) => {
+                            let write_s = w.elapsed().as_secs_f64();
+                            ok_outcome(&figures, &item, &seq, 1, written, write_s)
+                        }
                         Err(e) => Outcome::Failed(e),
                     }
                 }
-                None => run_one(&mut self.conv, &item, &seq),
+                None => run_one(&mut self.conv, &item, &seq, self.progress, (k, items)),
             };
             self.finish(k, outcome, load_secs + share + t.elapsed().as_secs_f64());
         }
@@ -263,6 +376,7 @@ impl Job<'_> {
             .collect();
         let t = Tally::of(&items);
         let summary = Summary {
+            report_version: crate::report::REPORT_VERSION,
             identity: self.identity,
             shard: self.shard.map(|s| s.to_string()),
             shard_from: self.shard_from.as_deref(),
@@ -285,7 +399,7 @@ impl Job<'_> {
 
     /// Writes the final summary and prints the totals; returns how many items failed.
     pub(super) fn summarize(self) -> Result<usize> {
-        self.bar.finish_and_clear();
+        self.progress.bar().finish_and_clear();
         let t = self.write_summary()?;
         println!(
             "{} ok, {} skipped, {} failed, {} written; summary {}",

@@ -34,6 +34,8 @@ pub struct ShardSummary {
 /// which shards it is made of.
 #[derive(serde::Serialize, Debug)]
 pub struct Merged {
+    /// The schema version of the items' `report` objects ([`crate::report::REPORT_VERSION`]).
+    report_version: u32,
     identity: PathBuf,
     /// Always null: this is the whole job.
     shard: Option<String>,
@@ -225,6 +227,7 @@ impl Merged {
     /// The report of no shard yet, of the job `key` names.
     fn empty(key: JobKey) -> Self {
         Merged {
+            report_version: crate::report::REPORT_VERSION,
             identity: key.identity,
             shard: None,
             shards: key.shards,
@@ -520,6 +523,7 @@ mod tests {
     #[test]
     fn a_summary_reads_back_as_a_shard_summary() {
         // `--merge` reads what `write_summary` writes: the two structs must stay in step.
+        let report = crate::report::tests::sample();
         let items = vec![
             ItemReport::Skipped {
                 input: "p0.obj".into(),
@@ -530,19 +534,34 @@ mod tests {
             ItemReport::Pending {
                 input: "p2.obj".into(),
             },
+            ItemReport::Ok {
+                input: "p4.obj".into(),
+                frames: 1,
+                seconds: 0.5,
+                outputs: vec!["out/p4.glb".into()],
+                bytes: 10,
+                correspondence: report.route.description.clone(),
+                identity_facing: "+z".into(),
+                pose_facing: "+z".into(),
+                edge_distortion: Some(0.04),
+                raw_edge_distortion: Some(0.26),
+                implausible: false,
+                report: Some(Box::new(report.clone())),
+            },
         ];
         let s = Summary {
+            report_version: crate::report::REPORT_VERSION,
             identity: Path::new("me.obj"),
             shard: Some("0/2".into()),
             shard_from: Some("from Slurm (SLURM_ARRAY_TASK_ID=0)"),
             items_fingerprint: "0123456789abcdef",
-            items_total: 3,
-            ok: 0,
+            items_total: 5,
+            ok: 1,
             skipped: 1,
             failed: 0,
             pending: 1,
             complete: false,
-            output_bytes: 0,
+            output_bytes: 10,
             model: "m",
             backend: "cpu".into(),
             unlisted_folders: &[],
@@ -550,7 +569,14 @@ mod tests {
         };
         let back: ShardSummary = serde_json::from_str(&serde_json::to_string(&s).unwrap()).unwrap();
         let m = merge_summaries(vec![("s0.json".into(), back)]).unwrap();
-        assert_eq!((m.skipped, m.pending, m.missing_items), (1, 1, 1));
+        assert_eq!((m.ok, m.skipped, m.pending, m.missing_items), (1, 1, 1, 2));
+        // The item's report comes through the merge as it was written.
+        let merged = serde_json::to_value(&m).unwrap();
+        assert_eq!(merged["report_version"], crate::report::REPORT_VERSION);
+        let ok = &merged["items"][2];
+        assert_eq!(ok["status"], "ok");
+        assert_eq!(ok["report"], serde_json::to_value(&report).unwrap());
+        assert_eq!(ok["raw_edge_distortion"], 0.26);
         assert!(!m.complete);
     }
 }

@@ -18,8 +18,8 @@ mod summary;
 pub use args::Args;
 
 use crate::convert::Converter;
+use crate::progress::{Event, Progress, Stage};
 use anyhow::{bail, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use job::Job;
 use npt_mesh::claim::{claim, ClaimError};
 use plan::{collect_sources, plan_items, summary_path, Collected};
@@ -28,6 +28,14 @@ use std::time::Instant;
 use summary::SUMMARY_NAME;
 
 pub fn run(a: Args) -> Result<()> {
+    let mut progress = Progress::new(a.progress.progress, "batch", Instant::now());
+    let result = job(&a, &mut progress);
+    progress.end(&result, None);
+    result
+}
+
+/// The job (or the merge), its progress shown through `progress`.
+fn job(a: &Args, progress: &mut Progress) -> Result<()> {
     if !a.merge.is_empty() {
         let out = a
             .summary
@@ -59,7 +67,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let total = sources.len();
     let fingerprint = shard::fingerprint(sources.iter().map(|s| s.path.as_path()));
-    let (all, mine) = plan_items(&a, output, shard, sources);
+    let (all, mine) = plan_items(a, output, shard, sources);
     std::fs::create_dir_all(output)
         .with_context(|| format!("cannot create {}", output.display()))?;
     crate::convert::clean_leftovers(
@@ -67,7 +75,7 @@ pub fn run(a: Args) -> Result<()> {
             .filter_map(|i| i.layout.key().parent().map(Path::to_path_buf))
             .chain(std::iter::once(output.to_path_buf())),
     );
-    let summary_path = summary_path(&a, output, shard);
+    let summary_path = summary_path(a, output, shard);
     // Held for the whole job: a second job writing the same summary (the same shard started
     // twice) would overwrite this one's report, so it refuses to start instead.
     let _summary_claim = claim(&summary_path).map_err(|e| match e {
@@ -77,6 +85,7 @@ pub fn run(a: Args) -> Result<()> {
         ),
         e => e.into(),
     })?;
+    progress.emit(Stage::Open, &Event::default());
     let (conv, model) = Converter::open(&a.job, identity)?;
     eprintln!(
         "{} pose source(s){} onto {} with {}",
@@ -87,13 +96,13 @@ pub fn run(a: Args) -> Result<()> {
         identity.display(),
         conv.backend_description()
     );
-    let bar = ProgressBar::new(mine.len() as u64).with_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    progress.show_bar(
+        mine.len(),
+        "{bar:40} {pos}/{len}  {per_sec}  eta {eta}  {wide_msg}",
     );
     let n = mine.len();
     let mut job = Job {
-        args: &a,
+        args: a,
         identity,
         output,
         shard,
@@ -103,7 +112,7 @@ pub fn run(a: Args) -> Result<()> {
         all: &all,
         unlisted: &unlisted,
         mine,
-        bar,
+        progress,
         outcomes: (0..n).map(|_| None).collect(),
         claims: (0..n).map(|_| None).collect(),
         group: Vec::new(),

@@ -2,8 +2,7 @@
 
 use super::plan::Item;
 use super::summary::ItemReport;
-use crate::convert::Route;
-use npt_geom::facing::Facing;
+use crate::report::TransferReport;
 use std::path::PathBuf;
 
 /// What one item came to: written, skipped, or failed.
@@ -11,7 +10,8 @@ pub(super) enum Outcome {
     Ok {
         frames: usize,
         written: Vec<PathBuf>,
-        placed: Placed,
+        /// What the transfer did (the summary's `report`; its other fields are taken from it).
+        report: Box<TransferReport>,
     },
     Skipped(Skip),
     Failed(anyhow::Error),
@@ -26,21 +26,12 @@ pub(super) enum Skip {
 }
 
 impl Skip {
-    fn reason(&self) -> String {
+    pub(super) fn reason(&self) -> String {
         match self {
             Skip::Exists => "output exists (use --overwrite)".into(),
             Skip::Claimed(why) => why.clone(),
         }
     }
-}
-
-/// How one item's meshes were placed, and how plausible its first result is.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Placed {
-    pub(super) route: Route,
-    pub(super) identity_facing: Facing,
-    pub(super) pose_facing: Facing,
-    pub(super) edge_distortion: Option<f64>,
 }
 
 /// Item `item`'s entry in the summary: what it came to and in how many seconds, or pending.
@@ -51,7 +42,7 @@ pub(super) fn report(item: &Item, outcome: Option<&(Outcome, f64)>) -> ItemRepor
             Outcome::Ok {
                 frames,
                 written,
-                placed,
+                report,
             },
             seconds,
         )) => ItemReport::Ok {
@@ -60,13 +51,13 @@ pub(super) fn report(item: &Item, outcome: Option<&(Outcome, f64)>) -> ItemRepor
             seconds: *seconds,
             bytes: crate::convert::bytes_of(written),
             outputs: written.clone(),
-            correspondence: placed.route.describe().into(),
-            identity_facing: placed.identity_facing.name().into(),
-            pose_facing: placed.pose_facing.name().into(),
-            edge_distortion: placed.edge_distortion,
-            implausible: placed
-                .edge_distortion
-                .is_some_and(|d| d > npt_runtime::DISTORTION_WARNING),
+            correspondence: report.route.description.clone(),
+            identity_facing: report.facing.identity.clone(),
+            pose_facing: report.facing.pose.clone(),
+            edge_distortion: report.edge_distortion.result,
+            raw_edge_distortion: report.edge_distortion.raw_network,
+            implausible: report.edge_distortion.implausible,
+            report: Some(report.clone()),
         },
         Some((Outcome::Skipped(skip), seconds)) => ItemReport::Skipped {
             input,

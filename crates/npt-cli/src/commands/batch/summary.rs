@@ -1,6 +1,7 @@
 //! The JSON summary of `npt batch`: one entry per item (`ItemReport`), the job's totals, and the
 //! file they are written to, rewritten as the job goes. `--merge` (`merge.rs`) reads it back.
 
+use crate::report::TransferReport;
 use anyhow::{Context, Result};
 use npt_mesh::write_atomic;
 use std::path::{Path, PathBuf};
@@ -19,6 +20,8 @@ pub struct Unlisted {
 /// `npt-batch-summary*.json`: the job, then one entry per item of this shard.
 #[derive(serde::Serialize)]
 pub(super) struct Summary<'a> {
+    /// The schema version of the items' `report` objects ([`crate::report::REPORT_VERSION`]).
+    pub(super) report_version: u32,
     pub(super) identity: &'a Path,
     pub(super) shard: Option<String>,
     /// How `--shard auto` found the shard (which scheduler, which variables).
@@ -59,9 +62,19 @@ pub(crate) enum ItemReport {
         correspondence: String,
         identity_facing: String,
         pose_facing: String,
-        /// Of the first result against the identity mesh; `implausible` above the warning level.
+        /// Of the first result as written, against the identity mesh.
         edge_distortion: Option<f64>,
+        /// Of the network's raw first result, where the written one is its refinement (absent
+        /// in summaries of npt versions before it).
+        #[serde(default)]
+        raw_edge_distortion: Option<f64>,
+        /// Above the warning level: judged on the raw network figure where there is one (the
+        /// refinement would hide a wrong facing), else the result's.
         implausible: bool,
+        /// What the transfer did: the object `npt transfer --report` writes for its transfer
+        /// (docs/REPORTS.md; absent in summaries of npt versions before it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        report: Option<Box<TransferReport>>,
     },
     Skipped {
         input: PathBuf,
