@@ -56,6 +56,7 @@ class Job:
         self.identity_glb = os.path.join(self.dir, "identity.glb")
         self.pose_glb = os.path.join(self.dir, "pose.glb")
         self.result_glb = os.path.join(self.dir, "result.glb")
+        self.report_json = os.path.join(self.dir, "report.json")
         self.proc: runner.NptProcess | None = None
         try:
             exchange.export_identity(context, identity, self.identity_glb)
@@ -84,6 +85,7 @@ class Job:
                 backend=prefs.backend if prefs else "auto",
                 weights=prefs.weights if prefs else "",
                 extra=prefs.extra_args if prefs else "",
+                report=self.report_json,
             )
             print("npt:", shlex.join(self.cmd))
             self.proc = runner.NptProcess(self.cmd)
@@ -95,10 +97,12 @@ class Job:
     def finish(self, context):
         """npt's result as a new object, made active (an `NptError` if npt failed).
 
-        Returns a short summary for the panel and the full report (with npt's route line)."""
+        Returns a short summary for the panel, the full report (with how npt made it, from its
+        --report file) and npt's warnings about the result."""
         lines = self.proc.check()
         for line in lines:
             print("npt:", line)
+        report = runner.read_report(self.report_json)
         identity = bpy.data.objects.get(self.identity_name)
         if identity is None or identity.type != "MESH":
             raise NptError(f"the identity {self.identity_name} was removed while npt ran")
@@ -111,10 +115,10 @@ class Job:
         copy.select_set(True)
         layer.objects.active = copy
         what = f"{self.pose.frames} frames" if self.pose else "1 pose"
-        # npt's second line says how the result was made (route, facings, distortion).
-        route = next((ln for ln in lines if "->" not in ln and "backend" not in ln), "")
+        how = runner.report_summary(report)
         summary = f"{copy.name}: {what}"
-        return summary, f"{summary} from {self.pose_name}" + (f"; {route}" if route else "")
+        message = f"{summary} from {self.pose_name}" + (f"; {how}" if how else "")
+        return summary, message, runner.report_warnings(report)
 
     def cleanup(self):
         if self.proc is not None:
@@ -123,6 +127,13 @@ class Job:
             print("npt: exchange files kept in", self.dir)
         else:
             shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _report_done(op, message: str, warnings: list[str]):
+    op.report({"INFO"}, message)
+    # An implausible result is made all the same; the user decides, told why.
+    for w in warnings:
+        op.report({"WARNING"}, f"npt: {w}")
 
 
 def _fail(op, context, message: str):
@@ -166,12 +177,12 @@ class NPT_OT_transfer_pose(bpy.types.Operator):
 
         try:
             job.proc.wait(progress)
-            summary, message = job.finish(context)
+            summary, message, warnings = job.finish(context)
         except NptError as e:
             return _fail(self, context, str(e))
         finally:
             job.cleanup()
-        self.report({"INFO"}, message)
+        _report_done(self, message, warnings)
         context.scene.npt.last_report = "Done: " + summary
         return {"FINISHED"}
 
@@ -230,12 +241,12 @@ class NPT_OT_transfer_pose(bpy.types.Operator):
                     area.tag_redraw()
             return {"PASS_THROUGH"}
         try:
-            summary, message = job.finish(context)
+            summary, message, warnings = job.finish(context)
         except NptError as e:
             return _fail(self, context, str(e))
         finally:
             self._end(context)
-        self.report({"INFO"}, message)
+        _report_done(self, message, warnings)
         context.scene.npt.last_report = "Done: " + summary
         return {"FINISHED"}
 

@@ -4,13 +4,16 @@
 Nothing here imports `bpy`, so the tests can check this module with a plain Python and a fake
 `npt`. The operator starts an `NptProcess`, polls it from a timer (or waits for it in background
 mode) and turns an `NptError` into a Blender error report.
+
+npt tells the add-on how far it is with `--progress json`: one JSON object per line on stderr
+(docs/REPORTS.md in npt's repository has the schema), which a plain pipe carries on every system.
+What the transfer did (route, facings, figures) comes from its `--report` file.
 """
 
 from __future__ import annotations
 
-import errno
+import json
 import os
-import re
 import shlex
 import shutil
 import subprocess
@@ -19,14 +22,23 @@ import threading
 import time
 from dataclasses import dataclass
 
-# `npt transfer` draws an indicatif bar, "{bar} 12/97 frames  {rate}  eta {eta}", on stderr.
-PROGRESS_RE = re.compile(r"(\d+)/(\d+) frames")
-# Colour and cursor sequences the bar is drawn with; they are not part of any message.
-ANSI_RE = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]")
+# Every progress line has this key, the schema's version; other stderr lines are npt's messages.
+PROGRESS_KEY = "npt_progress"
+PROGRESS_VERSION = 1
+# The `--report` schema version the add-on reads (the file's "npt_report").
+REPORT_VERSION = 1
 
 CORRESPONDENCE_MODES = ("auto", "index", "learned", "best", "none")
 FACINGS = ("auto", "+z", "-z", "+x", "-x")
 BACKENDS = ("auto", "gpu", "cpu", "reference")
+
+# What the status bar says in the stages other than the frames' transfer.
+STAGE_WORDS = {
+    "read": "reading the pose",
+    "open": "loading the identity, model and backend",
+    "write": "writing the result",
+    "end": "done",
+}
 
 
 class NptError(Exception):
@@ -70,11 +82,14 @@ def transfer_command(
     backend: str = "auto",
     weights: str = "",
     extra: str = "",
+    report: str | None = None,
 ) -> list[str]:
     """The `npt transfer` command line for one pose source onto one identity.
 
     The output is always float32 (`--compress none`): the add-on maps the result back onto
-    Blender's vertices by position, and quantized positions would blur that match.
+    Blender's vertices by position, and quantized positions would blur that match. Progress
+    comes as JSON lines (`--progress json`); `report`, when given, is where npt writes what it
+    did (`--report`).
     """
     if correspondence not in CORRESPONDENCE_MODES:
         raise NptError(f"correspondence {correspondence!r} is not one of {CORRESPONDENCE_MODES}")
@@ -83,7 +98,7 @@ def transfer_command(
     if backend not in BACKENDS:
         raise NptError(f"backend {backend!r} is not one of {BACKENDS}")
     cmd = [exe, "transfer", "--pose", pose, "--identity", identity, "-o", output]
-    cmd += ["--compress", "none", "--correspondence", correspondence]
+    cmd += ["--compress", "none", "--progress", "json", "--correspondence", correspondence]
     # `--facing=-z`: the value starts with a dash, so it travels glued to its flag.
     cmd += [f"--facing={facing}", "--backend", backend]
     if fps is not None:
@@ -96,6 +111,8 @@ def transfer_command(
         cmd += ["--end", f"{end:.9g}"]
     if weights.strip():
         cmd += ["--weights", os.path.abspath(os.path.expanduser(weights.strip()))]
+    if report:
+        cmd += ["--report", report]
     try:
         cmd += shlex.split(extra)
     except ValueError as e:
@@ -105,6 +122,8 @@ def transfer_command(
 
 @dataclass
 class Progress:
+    """Frames of the transfer done, of all."""
+
     done: int
     total: int
 
@@ -113,29 +132,93 @@ class Progress:
         return self.done / self.total if self.total > 0 else 0.0
 
 
-def parse_progress(text: str) -> Progress | None:
-    """The last `N/M frames` in a stretch of npt's stderr, if any."""
-    found = None
-    for m in PROGRESS_RE.finditer(ANSI_RE.sub("", text)):
-        found = Progress(int(m.group(1)), int(m.group(2)))
-    return found
+def parse_progress_line(line: str) -> dict | None:
+    """The progress object on one line of npt's stderr, or None for any other line (npt's
+    messages: warnings, errors)."""
+    line = line.strip()
+    if not line.startswith("{"):
+        return None
+    try:
+        obj = json.loads(line)
+    except ValueError:
+        return None
+    if not isinstance(obj, dict) or PROGRESS_KEY not in obj:
+        return None
+    return obj
+
+
+class ProgressState:
+    """What npt's progress lines have said so far: its stage, the frames done, how it ended."""
+
+    def __init__(self):
+        self.stage: str | None = None
+        self.progress: Progress | None = None
+        self.status: str | None = None  # "ok" or "failed" once the `end` line has come
+        self.error: str | None = None
+        self.newer_schema = False
+        self._partial = ""
+
+    def feed(self, obj: dict) -> None:
+        """Takes one progress object (from `parse_progress_line`)."""
+        version = obj.get(PROGRESS_KEY)
+        if isinstance(version, int) and version > PROGRESS_VERSION:
+            # A newer schema may have changed what a field means: say so beside the count.
+            self.newer_schema = True
+        stage = obj.get("stage")
+        if isinstance(stage, str):
+            self.stage = stage
+        frame, frames = obj.get("frame"), obj.get("frames")
+        if isinstance(frame, int) and isinstance(frames, int):
+            self.progress = Progress(frame, frames)
+        if stage == "end":
+            self.status = obj.get("status")
+            self.error = obj.get("error")
+
+    def feed_text(self, text: str) -> list[str]:
+        """Takes a stretch of stderr (lines may be split across stretches); returns the whole
+        lines in it that are not progress (npt's messages)."""
+        text = self._partial + text
+        lines = text.split("\n")
+        self._partial = lines.pop()
+        messages = []
+        for line in lines:
+            obj = parse_progress_line(line)
+            if obj is None:
+                messages.append(line.rstrip("\r"))
+            else:
+                self.feed(obj)
+        return messages
+
+    def status_text(self, elapsed: float) -> str:
+        """One line for Blender's status bar."""
+        p = self.progress
+        newer = " [npt is newer than the add-on]" if self.newer_schema else ""
+        if self.stage == "transfer" and p is not None:
+            return (
+                f"npt: frame {p.done}/{p.total} ({100 * p.fraction:.0f}%, {elapsed:.0f} s){newer}"
+            )
+        words = STAGE_WORDS.get(self.stage or "", "preparing")
+        return f"npt: {words} ({elapsed:.0f} s){newer}"
 
 
 def clean_lines(text: str) -> list[str]:
-    """Messages from terminal output: bar redraws (carriage returns) and escapes removed."""
+    """npt's messages in its output: progress lines and blank lines left out."""
     lines = []
-    for raw in ANSI_RE.sub("", text).replace("\r\n", "\n").split("\n"):
-        # A bar redrawn in place leaves "bar\rbar\rmessage": only the last draw is on screen.
-        line = raw.split("\r")[-1].strip()
-        if line and not PROGRESS_RE.search(line):
+    for raw in text.replace("\r\n", "\n").split("\n"):
+        line = raw.strip()
+        if line and parse_progress_line(line) is None:
             lines.append(line)
     return lines
 
 
-def error_message(returncode: int, stderr: str, cmd: list[str]) -> str:
-    """What to tell the user about a failed run: npt's own `error:` lines, else its last words."""
+def error_message(returncode: int, stderr: str, cmd: list[str], error: str | None = None) -> str:
+    """What to tell the user about a failed run: the error of npt's last progress line
+    (`error`, from its `end` line), else npt's own `error:` lines, else its last words.
+
+    The `end` line comes first because it is npt's verdict alone: libraries npt loads (a
+    graphics driver probing for a display) may print `error:` lines of their own."""
     lines = clean_lines(stderr)
-    errors = [ln for ln in lines if ln.startswith("error:")]
+    errors = [f"error: {error}"] if error else [ln for ln in lines if ln.startswith("error:")]
     said = errors if errors else lines[-3:]
     head = f"npt failed (exit status {returncode})"
     if returncode < 0:
@@ -145,83 +228,93 @@ def error_message(returncode: int, stderr: str, cmd: list[str]) -> str:
     return f"{head}: " + " | ".join(said)
 
 
+def read_report(path: str) -> dict:
+    """npt's `--report` file, checked to be of a schema the add-on reads."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            report = json.load(f)
+    except (OSError, ValueError) as e:
+        raise NptError(f"cannot read npt's report {path}: {e}") from e
+    version = report.get("npt_report") if isinstance(report, dict) else None
+    if not isinstance(version, int):
+        raise NptError(f"{path} is not an npt report (it has no npt_report version)")
+    if version > REPORT_VERSION:
+        raise NptError(
+            f"{path} is an npt report of schema {version}, this add-on reads {REPORT_VERSION}: "
+            "use the add-on that comes with this npt"
+        )
+    return report
+
+
+def report_summary(report: dict) -> str:
+    """One line on how npt made the result: the route, the facings and the written result's
+    edge distortion (the raw network's labelled as such, where the result is its refinement)."""
+    t = report.get("transfer") or {}
+    parts = []
+    route = (t.get("route") or {}).get("description")
+    if route:
+        parts.append(f"correspondence: {route}")
+    facing = t.get("facing") or {}
+    if facing.get("identity") and facing.get("pose"):
+        parts.append(f"facing identity {facing['identity']} pose {facing['pose']}")
+    figures = t.get("edge_distortion") or {}
+    result, raw = figures.get("result"), figures.get("raw_network")
+    if isinstance(result, (int, float)):
+        text = f"edge distortion {result:.3f}"
+        if isinstance(raw, (int, float)):
+            text += f" (raw network {raw:.3f})"
+        parts.append(text)
+    return "; ".join(parts)
+
+
+def report_warnings(report: dict) -> list[str]:
+    """The warnings npt printed for the transfer, from its report."""
+    warnings = (report.get("transfer") or {}).get("warnings") or []
+    return [w for w in warnings if isinstance(w, str)]
+
+
 class NptProcess:
-    """npt running in the background, read by two threads so its pipes never fill up.
+    """npt running in the background, read by two threads so its pipes never fill up; the
+    progress lines on its stderr update `state` as they come."""
 
-    On POSIX systems stderr is a pseudo-terminal: indicatif draws npt's progress bar only on a
-    terminal, and the bar is where the frame count comes from. Elsewhere stderr is a pipe and
-    the progress is the elapsed time only.
-    """
-
-    def __init__(self, cmd: list[str], *, use_pty: bool | None = None):
+    def __init__(self, cmd: list[str]):
         self.cmd = cmd
         self.started = time.monotonic()
         self._lock = threading.Lock()
         self._stdout: list[str] = []
         self._stderr: list[str] = []
-        self.progress: Progress | None = None
-        if use_pty is None:
-            use_pty = os.name == "posix"
-        master = slave = None
-        if use_pty:
-            master, slave = _open_pty()
+        self.state = ProgressState()
         try:
             self.proc = subprocess.Popen(
                 cmd,
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
-                stderr=slave if use_pty else subprocess.PIPE,
+                stderr=subprocess.PIPE,
                 close_fds=True,
             )
         except OSError as e:
-            if master is not None:
-                os.close(master)
-                os.close(slave)
             raise NptError(f"cannot start {cmd[0]}: {e.strerror or e}") from e
-        threads = [threading.Thread(target=self._read_pipe, args=(self.proc.stdout, self._stdout))]
-        if use_pty:
-            # The child holds its own copy; ours would keep the terminal open after it exits.
-            os.close(slave)
-            threads.append(threading.Thread(target=self._read_pty, args=(master,)))
-        else:
-            threads.append(threading.Thread(target=self._read_pipe, args=(self.proc.stderr, None)))
-        self._threads = threads
-        for t in threads:
+        self._threads = [
+            threading.Thread(target=self._read, args=(self.proc.stdout, self._stdout, False)),
+            threading.Thread(target=self._read, args=(self.proc.stderr, self._stderr, True)),
+        ]
+        for t in self._threads:
             t.daemon = True
             t.start()
 
-    def _add_stderr(self, chunk: str) -> None:
-        with self._lock:
-            self._stderr.append(chunk)
-            p = parse_progress(chunk)
-            if p is not None:
-                self.progress = p
-
-    def _read_pipe(self, pipe, sink: list[str] | None) -> None:
+    def _read(self, pipe, sink: list[str], progress: bool) -> None:
         with pipe:
             for raw in iter(lambda: pipe.read1(65536), b""):
                 text = raw.decode("utf-8", "replace")
-                if sink is None:
-                    self._add_stderr(text)
-                else:
-                    with self._lock:
-                        sink.append(text)
+                with self._lock:
+                    sink.append(text)
+                    if progress:
+                        self.state.feed_text(text)
 
-    def _read_pty(self, master: int) -> None:
-        try:
-            while True:
-                try:
-                    raw = os.read(master, 65536)
-                except OSError as e:
-                    # Linux reports the closed far end of a pseudo-terminal as EIO.
-                    if e.errno == errno.EIO:
-                        break
-                    raise
-                if not raw:
-                    break
-                self._add_stderr(raw.decode("utf-8", "replace"))
-        finally:
-            os.close(master)
+    @property
+    def progress(self) -> Progress | None:
+        with self._lock:
+            return self.state.progress
 
     @property
     def elapsed(self) -> float:
@@ -269,10 +362,8 @@ class NptProcess:
 
     def status_text(self) -> str:
         """One line for Blender's status bar."""
-        p = self.progress
-        if p is None:
-            return f"npt: preparing ({self.elapsed:.0f} s)"
-        return f"npt: frame {p.done}/{p.total} ({100 * p.fraction:.0f}%, {self.elapsed:.0f} s)"
+        with self._lock:
+            return self.state.status_text(self.elapsed)
 
     def check(self) -> list[str]:
         """After the end: npt's report lines, or an `NptError` with its error message."""
@@ -280,22 +371,12 @@ class NptProcess:
         if code is None:
             raise RuntimeError("NptProcess.check called while npt is still running")
         if code != 0:
-            raise NptError(error_message(code, self.stderr, self.cmd))
+            with self._lock:
+                error = self.state.error
+            raise NptError(error_message(code, self.stderr, self.cmd, error))
         return clean_lines(self.stdout) + [
             ln for ln in clean_lines(self.stderr) if ln.startswith("warning:")
         ]
-
-
-def _open_pty() -> tuple[int, int]:
-    import fcntl
-    import pty
-    import struct
-    import termios
-
-    master, slave = pty.openpty()
-    # A wide terminal, so the bar and its "N/M frames" are never cut to fit.
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 240, 0, 0))
-    return master, slave
 
 
 def run_to_end(cmd: list[str], on_progress=None) -> list[str]:

@@ -33,8 +33,11 @@ OUT = os.path.abspath(args.get("--out", "blender_panel.png"))
 # Optional: a second picture, of the result on one frame, once the transfer has ended.
 RESULT_OUT = args.get("--result-out")
 # The picture's identity; the test takes identity.obj, whose shared topology with the pose is
-# fast (vertex order), the README's picture the stylized body (the network route).
+# fast with `--correspondence index` (vertex order), the README's picture the stylized body (the
+# network route).
 IDENTITY = args.get("--identity", "identity_stylized.obj")
+# The panel's Correspondence menu (npt's --correspondence); auto unless given.
+CORRESPONDENCE = args.get("--correspondence", "auto")
 NPT = args.get("--npt", "")
 # Take the picture once npt has done this share of the frames.
 AT = float(args.get("--at", "0.3"))
@@ -76,6 +79,7 @@ def setup():
     scene.render.fps = 24
     scene.frame_end = 96
     scene.npt.pose_object = rig
+    scene.npt.correspondence = CORRESPONDENCE
     layer = bpy.context.view_layer
     for o in layer.objects:
         o.select_set(False)

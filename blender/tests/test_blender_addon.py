@@ -4,8 +4,12 @@ turns each of its tests into a pytest test.
 
 Skipped, with the reason printed, when `blender` is not on PATH (Debian/Ubuntu:
 `apt-get install blender python3-numpy`). The tests that run npt use, first found: $NPT_BIN,
-target/debug/npt (what `cargo test` builds; under $CARGO_TARGET_DIR when set), target/release/npt, `npt` on PATH; without one they
-are skipped and the others (error reports, registration) still run.
+target/debug/npt (what `cargo test` builds; under $CARGO_TARGET_DIR when set),
+target/release/npt, `npt` on PATH; without one they are skipped and the others (error reports,
+registration) still run.
+
+With NPT_REQUIRE_BLENDER=1 (CI sets it, .ci/run) nothing here may skip: a missing Blender,
+Xvfb or npt fails the test that needs it, so a change that breaks the add-on cannot land green.
 """
 
 import os
@@ -32,6 +36,15 @@ TESTS = [
     "registered",
 ]
 LINE = re.compile(r"^(PASS|FAIL|SKIP) (\w+)(.*)$")
+# CI's promise that every test here runs (see the module's docstring).
+REQUIRED = os.environ.get("NPT_REQUIRE_BLENDER") == "1"
+
+
+def skip_unless_required(reason):
+    """Skips the test, or fails it where every test must run (NPT_REQUIRE_BLENDER=1)."""
+    if REQUIRED:
+        pytest.fail(f"{reason}, and NPT_REQUIRE_BLENDER=1 says every Blender test must run")
+    pytest.skip(reason)
 
 
 def find_npt():
@@ -52,7 +65,7 @@ def blender_run(tmp_path_factory):
     if blender is None:
         reason = "blender is not on PATH (Debian/Ubuntu: apt-get install blender python3-numpy)"
         print(f"\nSKIP blender add-on tests: {reason}")
-        pytest.skip(reason)
+        skip_unless_required(reason)
     home = tmp_path_factory.mktemp("blender-home")
     # A private configuration: the run neither reads nor changes the user's Blender settings.
     env = dict(os.environ, BLENDER_USER_CONFIG=str(home / "config"))
@@ -90,7 +103,7 @@ def test_in_blender(blender_run, name):
     if status == "SKIP":
         if npt is None:
             detail = "no npt binary ($NPT_BIN, target/debug/npt, target/release/npt, PATH)"
-        pytest.skip(detail)
+        skip_unless_required(detail)
     assert status == "PASS", f"{name}: {detail}\n--- blender output (tail) ---\n{text[-6000:]}"
 
 
@@ -100,12 +113,15 @@ def test_modal_operator_in_a_window(tmp_path):
     blender, xvfb, npt = shutil.which("blender"), shutil.which("xvfb-run"), find_npt()
     if blender is None or xvfb is None or npt is None:
         missing = [n for n, p in (("blender", blender), ("xvfb-run", xvfb), ("npt", npt)) if not p]
-        pytest.skip(f"needs {', '.join(missing)} (Debian: apt-get install blender xvfb)")
+        skip_unless_required(f"needs {', '.join(missing)} (Debian: apt-get install blender xvfb)")
     shot = tmp_path / "panel.png"
     env = dict(os.environ, BLENDER_USER_CONFIG=str(tmp_path / "config"))
     cmd = [xvfb, "-a", "-s", "-screen 0 1280x800x24", blender, "--factory-startup"]
     cmd += ["--enable-event-simulate", "--python", os.path.join(HERE, "screenshot.py"), "--"]
+    # Vertex order: 3 s of npt for the 97 frames in a debug build, where the default route (the
+    # body model's fit) takes 45 s; what this tests, the modal run, does not depend on the route.
     cmd += ["--npt", npt, "--out", str(shot), "--identity", "identity.obj", "--at", "0.1"]
+    cmd += ["--correspondence", "index"]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env, check=False)
     text = out.stdout + out.stderr
     assert out.returncode == 0, text[-6000:]

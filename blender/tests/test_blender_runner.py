@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: Apache-2.0
 """The add-on's Blender-free parts, in a plain Python: the npt command line, progress from npt's
-bar, error messages, and the .glb reader. A fake `npt` (a Python script) stands in for npt."""
+`--progress json` lines (a stream recorded from the real npt, tests/data/), the report, error
+messages, and the .glb reader. A fake `npt` (a Python script) stands in for npt."""
 
 import json
 import os
@@ -16,6 +17,13 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from npt_blender import gltf_read, runner  # noqa: E402
 from npt_blender.runner import NptError  # noqa: E402
+
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+# Recorded from the real npt (how: tests/data/README.md); npt's own tests check they still
+# match what it writes (crates/npt-cli/tests/progress.rs).
+RECORDED_STREAM = os.path.join(DATA, "progress_transfer.jsonl")
+RECORDED_FAILURE = os.path.join(DATA, "progress_failed.jsonl")
+RECORDED_REPORT = os.path.join(DATA, "report_transfer.json")
 
 
 def fake_npt(tmp_path, body: str) -> str:
@@ -39,12 +47,13 @@ def test_command_line():
         facing="-z",
         backend="cpu",
         extra="--no-refine --up 'z'",
+        report="/tmp/x/report.json",
     )
     assert cmd == [
         "/bin/npt", "transfer", "--pose", "p.glb", "--identity", "i.glb", "-o", "o.glb",
-        "--compress", "none", "--correspondence", "best", "--facing=-z", "--backend", "cpu",
-        "--fps", "24", "--animation", "npt_pose", "--start", "0.416666667", "--end", "4",
-        "--no-refine", "--up", "z",
+        "--compress", "none", "--progress", "json", "--correspondence", "best", "--facing=-z",
+        "--backend", "cpu", "--fps", "24", "--animation", "npt_pose", "--start", "0.416666667",
+        "--end", "4", "--report", "/tmp/x/report.json", "--no-refine", "--up", "z",
     ]  # fmt: skip
 
 
@@ -72,16 +81,116 @@ def test_find_executable(tmp_path, monkeypatch):
         runner.find_executable("")
 
 
-def test_progress_from_a_bar():
-    bar = "\r\x1b[2K\x1b[32m████\x1b[0m░░░░ 12/97 frames  3.1/s  eta 27s"
-    assert runner.parse_progress(bar) == runner.Progress(12, 97)
-    assert runner.parse_progress("\r 3/97 frames\r\x1b[2K 4/97 frames") == runner.Progress(4, 97)
-    assert runner.parse_progress("loading the identity") is None
-    assert runner.clean_lines("\x1b[2K 4/97 frames\rerror: bad\r\n") == ["error: bad"]
+def read_lines(path):
+    with open(path, encoding="utf-8") as f:
+        return f.read().splitlines()
+
+
+def test_recorded_stream_drives_the_status_bar():
+    """The add-on's parser on a real npt's `--progress json` stream (an animation, 97 frames):
+    every line is progress, the frames only go up, each stage shows its words, and the end is
+    seen."""
+    lines = read_lines(RECORDED_STREAM)
+    state = runner.ProgressState()
+    shown, frames = [], []
+    for line in lines:
+        obj = runner.parse_progress_line(line)
+        assert obj is not None, f"not a progress line: {line!r}"
+        state.feed(obj)
+        shown.append(state.status_text(obj["elapsed_s"]))
+        if state.stage == "transfer":
+            frames.append(state.progress.done)
+    assert [runner.parse_progress_line(ln)["stage"] for ln in lines[:2]] == ["read", "open"]
+    assert frames[0] == 0 and frames == sorted(frames) and len(set(frames)) > 2, frames
+    assert state.progress == runner.Progress(97, 97)
+    assert (state.status, state.error) == ("ok", None)
+    assert shown[0].startswith("npt: reading the pose (")
+    assert shown[1].startswith("npt: loading the identity, model and backend (")
+    middle = [t for t in shown if t.startswith("npt: frame ") and "/97 (" in t][1:-1]
+    assert middle and all(" 0/97" not in t and " 97/97" not in t for t in middle), shown
+    assert "npt: writing the result" in "".join(shown)
+    assert not state.newer_schema
+
+
+def test_recorded_stream_in_pieces_through_a_pipe(tmp_path):
+    """The same stream from a fake npt, written in odd-sized pieces that split lines, among
+    npt's other messages: the process reads the same progress and keeps the messages."""
+    stream = "".join(ln + "\n" for ln in read_lines(RECORDED_STREAM))
+    exe = fake_npt(
+        tmp_path,
+        f"""
+        stream = {stream!r}
+        sys.stderr.write("warning: big edges\\n")
+        for i in range(0, len(stream), 37):
+            sys.stderr.write(stream[i : i + 37])
+            sys.stderr.flush()
+            time.sleep(0.002)
+        print("identity.glb -> out.glb: 10 vertices")
+        """,
+    )
+    proc = runner.NptProcess([exe])
+    seen = []
+    proc.wait(lambda p: seen.append(p.progress), interval=0.01)
+    assert proc.check() == ["identity.glb -> out.glb: 10 vertices", "warning: big edges"]
+    assert proc.progress == runner.Progress(97, 97)
+    assert proc.state.status == "ok"
+    assert "done" in proc.status_text()
+
+
+def test_a_line_split_across_reads_is_read_once_whole():
+    state = runner.ProgressState()
+    line = '{"npt_progress":1,"command":"transfer","stage":"transfer","elapsed_s":1,'
+    assert state.feed_text(line) == []
+    assert state.feed_text('"frame":3,"frames":9}\nwarning: x\n{"npt') == ["warning: x"]
+    assert state.progress == runner.Progress(3, 9)
+    assert runner.parse_progress_line("{not json") is None
+    assert runner.parse_progress_line('{"stage": "transfer"}') is None, "no npt_progress key"
+    newer = runner.ProgressState()
+    newer.feed({"npt_progress": 2, "stage": "open"})
+    assert newer.newer_schema and "newer" in newer.status_text(0)
+
+
+def test_recorded_failure_gives_npt_error():
+    """A real npt that failed (a missing pose file): its `end` line's error is the message, also
+    where other `error:` lines (a graphics driver's) came before npt's own."""
+    lines = read_lines(RECORDED_FAILURE)
+    state = runner.ProgressState()
+    messages = state.feed_text("".join(ln + "\n" for ln in lines))
+    assert state.status == "failed" and "cannot read the pose source" in state.error
+    assert f"error: {state.error}" in messages, "npt prints its error line too"
+    noisy = "error: XDG_RUNTIME_DIR is invalid or not set in the environment.\n" + "\n".join(lines)
+    msg = runner.error_message(1, noisy, ["npt"], state.error)
+    assert msg == f"npt failed (exit status 1): error: {state.error}"
+    # Without an `end` line (npt refused its arguments before starting): the `error:` lines.
+    assert runner.error_message(2, noisy, ["npt"]).startswith("npt failed (exit status 2): error: XDG")
+
+
+def test_recorded_report_summary():
+    report = runner.read_report(RECORDED_REPORT)
+    t = report["transfer"]
+    summary = runner.report_summary(report)
+    assert summary.startswith(f"correspondence: {t['route']['description']}; facing identity ")
+    ed = t["edge_distortion"]
+    assert f"edge distortion {ed['result']:.3f}" in summary
+    if ed["raw_network"] is not None:
+        assert summary.endswith(f"(raw network {ed['raw_network']:.3f})")
+    assert runner.report_warnings(report) == t["warnings"]
+
+
+def test_report_of_another_schema_is_refused(tmp_path):
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps({"npt_report": runner.REPORT_VERSION + 1}))
+    with pytest.raises(NptError, match="schema"):
+        runner.read_report(str(path))
+    path.write_text("{}")
+    with pytest.raises(NptError, match="not an npt report"):
+        runner.read_report(str(path))
+    with pytest.raises(NptError, match="cannot read"):
+        runner.read_report(str(tmp_path / "missing.json"))
 
 
 def test_error_message_takes_npt_error_lines():
-    err = "\x1b[2K 2/9 frames\r\nwarning: odd\r\nerror: cannot read the pose source: x.glb\n"
+    err = '{"npt_progress":1,"stage":"read"}\nwarning: odd\nerror: cannot read the pose source: x.glb\n'
     msg = runner.error_message(1, err, ["npt"])
     assert msg == "npt failed (exit status 1): error: cannot read the pose source: x.glb"
     assert "signal 9" in runner.error_message(-9, "", ["npt", "transfer"])
@@ -89,22 +198,23 @@ def test_error_message_takes_npt_error_lines():
     assert runner.error_message(2, "a\nb\nc\nd\n", ["npt"]).endswith("b | c | d")
 
 
-@pytest.mark.parametrize("use_pty", [True, False] if os.name == "posix" else [False])
-def test_process_progress_and_result(tmp_path, use_pty):
+def test_process_progress_and_result(tmp_path):
     exe = fake_npt(
         tmp_path,
         """
-        for i in range(1, 6):
-            sys.stderr.write(f"\\r\\x1b[2K#### {i}/5 frames  eta 0s")
+        import json
+        for i in range(0, 6):
+            line = {"npt_progress": 1, "command": "transfer", "stage": "transfer",
+                    "elapsed_s": i / 10, "item": 1, "items": 1, "frame": i, "frames": 5}
+            sys.stderr.write(json.dumps(line) + "\\n")
             sys.stderr.flush()
             time.sleep(0.05)
-        sys.stderr.write("\\r\\x1b[2K")
         print("identity.glb -> out.glb: 10 vertices")
         print("correspondence: vertex order")
         sys.stderr.write("warning: big edges\\n")
         """,
     )
-    proc = runner.NptProcess([exe], use_pty=use_pty)
+    proc = runner.NptProcess([exe])
     seen = []
     proc.wait(lambda p: seen.append(p.progress), interval=0.02)
     lines = proc.check()
@@ -113,9 +223,8 @@ def test_process_progress_and_result(tmp_path, use_pty):
         "correspondence: vertex order",
         "warning: big edges",
     ]
-    # Real npt draws its bar on a terminal only; the fake writes it either way, so both parse.
     assert proc.progress == runner.Progress(5, 5)
-    assert any(p is not None and p.total == 5 for p in seen)
+    assert any(p is not None and p.total == 5 and p.done < 5 for p in seen), seen
     assert "frame 5/5 (100%" in proc.status_text()
 
 
