@@ -22,7 +22,7 @@ pub fn open(args: &BackendArgs, network: &Network) -> Result<Box<dyn Backend + S
         args.backend,
         args.adapter.as_deref(),
         network,
-        Some(Box::new(crate::report::warn)),
+        Some(Box::new(crate::warnings::warn)),
     )?)
 }
 
@@ -32,6 +32,6 @@ pub fn open_corr(args: &BackendArgs, network: &CorrNetwork) -> Result<Box<dyn Co
         args.backend,
         args.adapter.as_deref(),
         network,
-        Some(Box::new(crate::report::warn)),
+        Some(Box::new(crate::warnings::warn)),
     )?)
 }

@@ -239,7 +239,7 @@ impl Converter {
             job.backend.adapter.clone(),
             job.corr_weights.clone(),
         )
-        .with_corr_notice(crate::report::warn);
+        .with_corr_notice(crate::warnings::warn);
         let conv = Converter {
             engines,
             pipeline,

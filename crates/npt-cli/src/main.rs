@@ -6,6 +6,7 @@ mod convert;
 mod options;
 mod progress;
 mod report;
+mod warnings;
 mod weights;
 
 use clap::{Parser, Subcommand};

@@ -8,29 +8,10 @@ use npt_runtime::fit_route::TRUSTED_RESIDUAL;
 use npt_runtime::pipeline::{FitFigures, Transferred};
 use npt_runtime::DISTORTION_WARNING;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 /// The schema version of reports (`"npt_report"` in a `--report` file, `"report_version"` in a
 /// batch summary). Raised only when a field changes meaning or goes.
 pub const REPORT_VERSION: u32 = 1;
-
-/// Warnings printed since the last [`take_warnings`]: the engines' GPU-failure notices arrive
-/// through plain function pointers, so they are gathered here for the item that was running.
-static WARNINGS: Mutex<Vec<String>> = Mutex::new(Vec::new());
-
-/// Prints `warning: MESSAGE` on stderr and keeps it for the running item's report.
-pub fn warn(message: &str) {
-    eprintln!("warning: {message}");
-    // A poisoned lock only means another thread panicked while pushing; the list is still fine.
-    let mut w = WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
-    w.push(message.to_owned());
-}
-
-/// The warnings kept since the last call.
-pub fn take_warnings() -> Vec<String> {
-    let mut w = WARNINGS.lock().unwrap_or_else(|e| e.into_inner());
-    std::mem::take(&mut *w)
-}
 
 /// One transfer of one pose source: the same object in a `--report` file and in a batch item.
 #[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]

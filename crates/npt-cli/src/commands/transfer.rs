@@ -2,9 +2,8 @@
 
 use crate::convert::{Converter, JobArgs, Layout};
 use crate::progress::{Event, Progress, ProgressArgs, Stage};
-use crate::report::{
-    take_warnings, IdentityReport, Report, RunTimings, TransferReport, REPORT_VERSION,
-};
+use crate::report::{IdentityReport, Report, RunTimings, TransferReport, REPORT_VERSION};
+use crate::warnings::take_warnings;
 use anyhow::{Context, Result};
 use npt_mesh::load_pose_sequence;
 use std::path::{Path, PathBuf};
