@@ -126,8 +126,12 @@ fn ci() -> Result<()> {
         );
     }
     run(Command::new(python()).args(["-m", "pytest", "-q", "training/tests"]))?;
-    // The Blender add-on's tests: the in-Blender ones run where `blender` is on the PATH (CI does
-    // not install it: 224 MB, 82 s) and say so when skipped (-rs); the plain-Python ones always.
+    // The Blender add-on's tests: the in-Blender ones run where `blender` is on the PATH and say
+    // so when skipped (-rs); the plain-Python ones always. CI installs Blender and sets
+    // NPT_REQUIRE_BLENDER=1 (.ci/run), under which a missing Blender, Xvfb or npt fails them.
+    if std::env::var_os("NPT_REQUIRE_BLENDER").is_some_and(|v| v == "1") {
+        eprintln!("NPT_REQUIRE_BLENDER=1: every Blender test must run (none may skip)");
+    }
     run(Command::new(python()).args(["-m", "pytest", "-q", "-rs", "blender/tests"]))?;
     Ok(())
 }
