@@ -100,7 +100,7 @@ impl From<CompressArg> for Compression {
     }
 }
 
-pub use npt_runtime::pipeline::{Route, Transferred};
+pub use npt_runtime::pipeline::Transferred;
 
 /// One identity and its output settings around the shared transfer pipeline
 /// ([`npt_runtime::Pipeline`]: routes, facings, refinement).
@@ -244,7 +244,7 @@ impl Converter {
             job.backend.adapter.clone(),
             job.corr_weights.clone(),
         )
-        .with_corr_notice(|m| eprintln!("warning: {m}"));
+        .with_corr_notice(crate::warnings::warn);
         let conv = Converter {
             engines,
             pipeline,

@@ -4,6 +4,9 @@ mod backend;
 mod commands;
 mod convert;
 mod options;
+mod progress;
+mod report;
+mod warnings;
 mod weights;
 
 use clap::{Parser, Subcommand};
