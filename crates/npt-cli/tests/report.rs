@@ -52,7 +52,14 @@ fn the_report_of_a_network_transfer_says_what_was_written() {
     let out = tmp.path().join("result.obj");
     let path = tmp.path().join("deep/report.json");
     let identity = "assets/samples/identity_remeshed.obj";
-    let stdout = transfer("assets/samples/pose.obj", identity, &out, &path, &[]);
+    // The remeshed sample would take the fit by default: the network route is asked for.
+    let stdout = transfer(
+        "assets/samples/pose.obj",
+        identity,
+        &out,
+        &path,
+        &["--correspondence", "none"],
+    );
     let r = read_json(&path);
     assert_eq!(r["npt_report"], 1);
     assert_eq!(r["command"], "transfer");
@@ -133,7 +140,7 @@ fn unrefined_fitted_and_failed_transfers_are_reported_as_they_went() {
         "assets/samples/identity_remeshed.obj",
         &out,
         &path,
-        &["--no-refine"],
+        &["--no-refine", "--correspondence", "none"],
     );
     let ed = &read_json(&path)["transfer"]["edge_distortion"];
     assert_eq!(ed["raw_network"], Value::Null);
@@ -194,7 +201,7 @@ fn batch_items_carry_the_transfer_report() {
         .arg(&poses)
         .arg("-o")
         .arg(&out)
-        .args(["--format", "obj"])
+        .args(["--format", "obj", "--correspondence", "none"])
         .output()
         .unwrap();
     ok(o);
@@ -219,7 +226,7 @@ fn batch_items_carry_the_transfer_report() {
         identity,
         &dir.join("alone.obj"),
         &path,
-        &[],
+        &["--correspondence", "none"],
     );
     let alone = &read_json(&path)["transfer"];
     assert_eq!(alone["route"], r["route"]);

@@ -475,7 +475,7 @@ impl Pipeline {
             },
             // Bodies of the model's template: the fit (PMD x1e-4 0.07 / 0.09 / 0.12 on the
             // benchmark in template order against 6.2 / 5.8 / 7.8 by vertex order, docs/FIT.md).
-            // Meshes that share nothing: the fit too (PMD x1e-4 0.07 / 0.17 / 2.2 on the
+            // Meshes that share nothing: the fit too (PMD x1e-4 0.14 / 0.17 / 6.3 on the
             // benchmark with shuffled orders against 13.2 / 12.8 / 46.7 for the refined network,
             // docs/FIT.md); where its fit stays far (a stylized body) the network takes over.
             Correspondence::Auto => match mismatch() {
