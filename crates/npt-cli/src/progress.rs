@@ -26,9 +26,10 @@ pub enum ProgressMode {
 /// `--progress`, shared by `transfer` and `batch`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ProgressArgs {
-    /// How progress is shown: `bar` (on a terminal only, as without the flag), `json` (one JSON
-    /// object per line on stderr: stage, item i of n, frame i of n, elapsed seconds; schema in
-    /// docs/REPORTS.md; lines that do not start with `{` are npt's usual messages) or `none`.
+    /// How progress is shown: `bar` (the default: a bar, drawn only when stderr is a terminal),
+    /// `json` (one JSON object per line on stderr, no terminal needed: stage, item i of n, frame
+    /// i of n, elapsed seconds; schema in docs/REPORTS.md; lines that do not start with `{` are
+    /// npt's usual messages) or `none`.
     #[arg(long, value_enum, default_value = "bar", value_name = "bar|json|none")]
     pub progress: ProgressMode,
 }

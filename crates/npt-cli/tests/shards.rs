@@ -168,12 +168,20 @@ fn assert_same_report(merged: &Value, merged_dir: &Path, whole: &Value, whole_di
     // Item by item, in the job's order, all but the timings, outputs relative to their folder.
     let comparable = |s: &Value, dir: &Path| -> Vec<Value> {
         let mut items = s["items"].as_array().unwrap().clone();
+        let relative = |outputs: &mut Value| {
+            for o in outputs.as_array_mut().unwrap() {
+                let rel = Path::new(o.as_str().unwrap()).strip_prefix(dir).unwrap();
+                *o = rel.to_str().unwrap().into();
+            }
+        };
         for i in &mut items {
             let i = i.as_object_mut().unwrap();
             i.remove("seconds");
-            for o in i["outputs"].as_array_mut().unwrap() {
-                let rel = Path::new(o.as_str().unwrap()).strip_prefix(dir).unwrap();
-                *o = rel.to_str().unwrap().into();
+            relative(&mut i["outputs"]);
+            // A finished item's report: the same but for its timings and where its folder is.
+            if let Some(r) = i.get_mut("report").and_then(Value::as_object_mut) {
+                r.remove("timings_s");
+                relative(&mut r["outputs"]);
             }
         }
         items

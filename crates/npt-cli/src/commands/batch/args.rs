@@ -11,7 +11,8 @@ use std::path::PathBuf;
 /// posed mesh, or an animated .glb for an animation (or a folder of frames with `--split`).
 /// Outputs are written atomically (temporary file, then rename), so a killed run never leaves a
 /// broken file; existing outputs are skipped unless `--overwrite`. A bad input is reported and the
-/// run goes on; a JSON summary lists every item with its status, time and error, rewritten as the
+/// run goes on; a JSON summary lists every item with its status, time and error (and for each
+/// finished item the report `npt transfer --report` writes, docs/REPORTS.md), rewritten as the
 /// job goes (`"complete": false` and `pending` items until it ends), so a job killed by a time
 /// limit still says what it finished. Two jobs pointed at one folder never write an output twice:
 /// each output is claimed (a lock the system drops when its process ends) while it is made, and
