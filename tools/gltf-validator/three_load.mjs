@@ -1,7 +1,9 @@
 // Loads a .glb with three.js's GLTFLoader (what most web viewers use), plays its first animation to
 // TIME seconds with an AnimationMixer, and prints one JSON line: what the loader built, and
 // world-space positions and normals of chosen vertices with the morph weights the animation set,
-// computed as three.js's shaders do (base + sum of weight * target, normals renormalized). Used by
+// computed as three.js's shaders do (base + sum of weight * target, normals renormalized), or, for
+// a skinned mesh, by its skeleton as posed by the animation (SkinnedMesh.applyBoneTransform: the
+// first four joint weights, renormalized by the loader, as three.js skins on the GPU). Used by
 // the test suite to check that npt's outputs, quantized ones included, play in three.js as meant.
 // Usage: node three_load.mjs FILE TIME VERTEX...
 import { readFileSync } from "node:fs";
@@ -23,7 +25,6 @@ new GLTFLoader().parse(
     gltf.scene.traverse((o) => {
       if (o.isMesh && !mesh) mesh = o;
     });
-    gltf.scene.updateMatrixWorld(true);
     const g = mesh.geometry;
     const positionTargets = g.morphAttributes.position ?? [];
     const normalTargets = g.morphAttributes.normal ?? [];
@@ -32,6 +33,9 @@ new GLTFLoader().parse(
       mixer.clipAction(gltf.animations[0]).play();
       mixer.setTime(Number(timeArg));
     }
+    // After the mixer: joints' world matrices follow the pose it set.
+    gltf.scene.updateMatrixWorld(true);
+    const skinned = mesh.isSkinnedMesh === true;
     const weights = mesh.morphTargetInfluences ?? [];
     const normalMatrix = new Matrix3().getNormalMatrix(mesh.matrixWorld);
     const points = [];
@@ -41,6 +45,11 @@ new GLTFLoader().parse(
       // targets are relative.
       const p = new Vector3().fromBufferAttribute(g.attributes.position, i);
       const n = new Vector3().fromBufferAttribute(g.attributes.normal, i);
+      if (skinned) {
+        mesh.applyBoneTransform(i, p);
+        points.push(p.applyMatrix4(mesh.matrixWorld).toArray());
+        continue;
+      }
       weights.forEach((w, t) => {
         if (w === 0) return;
         p.addScaledVector(new Vector3().fromBufferAttribute(positionTargets[t], i), w);
@@ -59,6 +68,9 @@ new GLTFLoader().parse(
         activeTargets: weights.filter((w) => w !== 0).length,
         normalTargets: normalTargets.length,
         animations: gltf.animations.map((a) => ({ name: a.name, tracks: a.tracks.length, duration: a.duration })),
+        skinned,
+        bones: skinned ? mesh.skeleton.bones.length : 0,
+        boneNames: skinned ? mesh.skeleton.bones.slice(0, 3).map((b) => b.name) : [],
         points,
         normals,
       }),

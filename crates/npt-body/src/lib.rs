@@ -2,7 +2,8 @@
 //! `python -m npt_train.kit.export`): identities, pose sets and the benchmark manifest, posed with Anny's
 //! forward kinematics and linear blend skinning; a body model made from the kit's training identities
 //! (`model`) and a fitter that finds a mesh's shape and pose in it and re-skins one body into another's
-//! pose (`fit`; measured in `docs/FIT.md`); the model as a file of its own (`model::file`).
+//! pose (`fit`; measured in `docs/FIT.md`); the model as a file of its own (`model::file`), and the
+//! re-skinned identity as a skeleton for rigged output (`rig`).
 //!
 //! ```no_run
 //! use npt_body::{Kit, PoseRef, PoseSet};
@@ -23,6 +24,7 @@ mod gltf_export;
 mod kit;
 mod manifest;
 pub mod model;
+mod rig;
 mod scoring;
 mod skinning;
 
@@ -33,5 +35,6 @@ pub use gltf_export::Keyframe;
 pub use kit::{CheckMesh, Kit, FORMAT, FORMAT_VERSION, IDENTITY_SETS};
 pub use model::file::{ModelFileError, ModelFileInfo, Provenance};
 pub use model::{BodyModel, ModelError};
+pub use rig::{BodyRig, Frame};
 pub use scoring::{PairMeshes, Score, SetScores, SizeMismatch};
 pub use skinning::rotvec_to_matrix;

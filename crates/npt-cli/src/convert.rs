@@ -18,6 +18,8 @@ use npt_mesh::{
 use npt_runtime::pipeline::{Engines, Pipeline, Settings};
 use std::path::{Path, PathBuf};
 
+mod rigged;
+
 /// What every conversion command takes besides its inputs and outputs.
 #[derive(clap::Args, Debug, Clone)]
 pub struct JobArgs {
@@ -66,6 +68,15 @@ pub struct JobArgs {
     /// `embedded:npt-body.safetensors`), so the fit route needs no body kit.
     #[arg(long, env = "NPT_BODY_MODEL", value_name = "FILE")]
     pub body_model: Option<PathBuf>,
+    /// Write a rigged glTF (.glb/.gltf): the identity with its fitted skeleton and skinning
+    /// weights, and the pose source's frames as a skeletal animation (joint rotations and the
+    /// root's position, interpolated between frames) instead of one morph target per frame: a
+    /// twentieth of the size (docs/FIT.md, "Rigged output"). Blender imports it as an armature with an action, three.js as a
+    /// skinned mesh with an animation clip. Needs the fit route (bodies of the body model's
+    /// template, `--correspondence auto` or `fit`); for other meshes, or a fit that fell back
+    /// to vertex order, nothing is written and the error says which route ran and why.
+    #[arg(long)]
+    pub rigged: bool,
     /// Correspondence network for `--correspondence learned` (safetensors); default: the shipped
     /// one (`assets/weights/npt-corr.safetensors`, built into the binary).
     #[arg(long, env = "NPT_CORR_WEIGHTS", value_name = "FILE")]
@@ -114,6 +125,11 @@ pub struct Converter {
     pub identity_up: UpAxis,
     /// `--compress`, when given (else [`Converter::compression`]'s defaults).
     pub compress: Option<Compression>,
+    /// `--rigged`: write results as a skinned glTF with a skeletal animation (`rigged.rs`).
+    rigged: bool,
+    /// What the last transfer's route was and, on the fit route, its pose fits (rigged output
+    /// is made of them).
+    last: Option<rigged::LastTransfer>,
 }
 
 /// Where a sequence's results go.
@@ -252,7 +268,12 @@ impl Converter {
             identity_path: identity_path.to_path_buf(),
             identity_up,
             compress: job.compress.map(Compression::from),
+            rigged: job.rigged,
+            last: None,
         };
+        if job.rigged {
+            conv.check_rigged(job.correspondence)?;
+        }
         Ok((conv, model))
     }
 
@@ -269,7 +290,8 @@ impl Converter {
     /// Whether single-frame pose sources may share one network call
     /// ([`npt_runtime::pipeline::Pipeline::sources_share_calls`]).
     pub fn sources_share_calls(&self) -> bool {
-        self.pipeline.sources_share_calls()
+        // A rigged output is made of its own source's fits.
+        self.pipeline.sources_share_calls() && !self.rigged
     }
 
     /// Transfers every frame onto the identity ([`Pipeline::transfer`]); `done(n)` after each
@@ -281,9 +303,12 @@ impl Converter {
         pose_triangles: &[[u32; 3]],
         done: impl FnMut(usize),
     ) -> Result<Transferred> {
-        self.pipeline
+        let done = self
+            .pipeline
             .transfer(&mut self.engines, pose_up, frames, pose_triangles, done)
-            .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))
+            .with_context(|| format!("transfer onto {} failed", self.identity_path.display()))?;
+        self.last = Some(rigged::LastTransfer::of(&done));
+        Ok(done)
     }
 
     /// The identity in one result pose: its faces, UVs and materials, normals recomputed. glTF
@@ -333,6 +358,9 @@ impl Converter {
         if let Some(parent) = layout.key().parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent)
                 .with_context(|| format!("cannot create {}", parent.display()))?;
+        }
+        if self.rigged {
+            return self.write_rigged(results.len(), seq, layout);
         }
         match layout {
             Layout::Split { dir, ext } => self.write_split(results, dir, ext),

@@ -5,7 +5,9 @@
 //! starts from the correspondence network.
 
 use glam::Vec3;
-use npt_body::{fit_body, reskin, BodyFit, BodyModel, FitError, FitOptions, Kit, ModelError};
+use npt_body::{
+    fit_body, reskin, BodyFit, BodyModel, BodyRig, FitError, FitOptions, Kit, ModelError,
+};
 use npt_core::transfer::{Placement, TransferOptions};
 use std::sync::Arc;
 
@@ -76,6 +78,17 @@ impl FitTransfer {
         pose: &[Vec3],
         opts: &TransferOptions,
     ) -> Result<(Vec<Vec3>, f64), FitError> {
+        self.transfer_fitted(pose, opts)
+            .map(|(out, fit)| (out, fit.rms))
+    }
+
+    /// [`FitTransfer::transfer`] with the pose's whole fit (network frame), which rigged output
+    /// turns into joint rotations ([`crate::rigged`]).
+    pub fn transfer_fitted(
+        &self,
+        pose: &[Vec3],
+        opts: &TransferOptions,
+    ) -> Result<(Vec<Vec3>, BodyFit), FitError> {
         let pose_net = Placement::new(pose, opts.pose_up, opts.scale)
             .facing(opts.pose_facing)
             .to_network(pose);
@@ -87,7 +100,33 @@ impl FitTransfer {
             &self.identity_fit,
             &pose_fit,
         )?;
-        Ok((self.identity_place.from_network(&out), pose_fit.rms))
+        Ok((self.identity_place.from_network(&out), pose_fit))
+    }
+
+    /// The model fitted.
+    pub fn model(&self) -> &BodyModel {
+        &self.model
+    }
+
+    /// The identity's fit, in the network frame.
+    pub fn identity_fit(&self) -> &BodyFit {
+        &self.identity_fit
+    }
+
+    /// How the identity was placed in the network frame (where the fits live).
+    pub fn placement(&self) -> Placement {
+        self.identity_place
+    }
+
+    /// The identity's skeleton, its points unposed by its fit and their skinning weights
+    /// (network frame): what rigged output is made of.
+    pub fn rig(&self) -> Result<BodyRig, FitError> {
+        BodyRig::new(
+            &self.model,
+            &self.identity_net,
+            &self.order,
+            &self.identity_fit,
+        )
     }
 }
 

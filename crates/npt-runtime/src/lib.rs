@@ -15,6 +15,7 @@ mod fallback;
 pub mod fit_route;
 mod kit;
 pub mod pipeline;
+pub mod rigged;
 mod weights;
 
 pub use backend::{adapters, open_backend, Adapter, BackendKind};

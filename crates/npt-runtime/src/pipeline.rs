@@ -26,7 +26,7 @@ use crate::fallback::Notice;
 use crate::fit_route::{is_template, FitTransfer, TRUSTED_RESIDUAL};
 use crate::weights::resolve_corr_weights;
 use glam::Vec3;
-use npt_body::BodyModel;
+use npt_body::{BodyFit, BodyModel};
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
 use npt_core::transfer::{transfer_with, ScaleMode, TransferOptions};
@@ -132,6 +132,9 @@ pub struct Transferred {
     pub edge_distortions: Vec<Option<f64>>,
     /// Where the time went.
     pub times: StageTimes,
+    /// On the fit route, each frame's pose fit (network frame; rigged output is made of them
+    /// and [`Pipeline::fit_transfer`]'s identity fit); empty on the others.
+    pub fits: Vec<BodyFit>,
 }
 
 /// Seconds spent in each stage of one [`Pipeline::transfer`] (what `npt transfer --timings`
@@ -340,6 +343,8 @@ pub struct Pipeline {
     body: Option<Arc<BodyModel>>,
     /// The identity's fit (built on first use).
     fitted: Option<FitTransfer>,
+    /// The fit route's pose fits of the transfer in progress.
+    fits: Vec<BodyFit>,
 }
 
 impl Pipeline {
@@ -368,6 +373,7 @@ impl Pipeline {
             note: None,
             body: None,
             fitted: None,
+            fits: Vec::new(),
         })
     }
 
@@ -463,6 +469,7 @@ impl Pipeline {
         self.times = StageTimes::default();
         self.facing_doubt = None;
         self.note = None;
+        self.fits.clear();
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
@@ -558,7 +565,9 @@ impl Pipeline {
         let mut out = Vec::with_capacity(frames.len());
         let mut worst = 0.0f64;
         for (k, frame) in frames.iter().enumerate() {
-            let (result, rms) = fitted.transfer(frame, &opts)?;
+            let (result, fit) = fitted.transfer_fitted(frame, &opts)?;
+            let rms = fit.rms;
+            self.fits.push(fit);
             if k == 0 && identity_rms.max(rms) > TRUSTED_RESIDUAL {
                 self.times.solve_s += t.elapsed().as_secs_f64();
                 let side = if identity_rms >= rms {
@@ -572,6 +581,7 @@ impl Pipeline {
                     identity_rms.max(rms) * 1e3,
                     TRUSTED_RESIDUAL * 1e3
                 );
+                self.fits.clear();
                 let mut result = self.by_order(pose_up, frames, done)?;
                 result.note = Some(back);
                 return Ok(result);
@@ -866,7 +876,13 @@ impl Pipeline {
             note: self.note.clone(),
             edge_distortions,
             times: self.times,
+            fits: self.fits.clone(),
         }
+    }
+
+    /// The identity's fit the last fit-route transfer used (its placement, skeleton and rig).
+    pub fn fit_transfer(&self) -> Option<&FitTransfer> {
+        self.fitted.as_ref()
     }
 }
 

@@ -72,3 +72,40 @@ pub fn ok(o: std::process::Output) -> String {
     assert!(o.status.success(), "{}", text(&o));
     text(&o)
 }
+
+/// The Khronos validator's report on `file` (tools/gltf-validator, installed by `.ci/run` /
+/// `cargo xtask ci` with npm).
+pub fn validator_report(file: &Path) -> serde_json::Value {
+    let out = Command::new("node")
+        .arg(root().join("tools/gltf-validator/validate.mjs"))
+        .arg(file)
+        .output()
+        .expect("node runs (install Node.js, then `npm ci --prefix tools/gltf-validator`)");
+    let line = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .next()
+        .unwrap_or("")
+        .to_owned();
+    serde_json::from_str(&line).unwrap_or_else(|_| {
+        panic!(
+            "no validator report for {}: {line}{}",
+            file.display(),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// three.js's GLTFLoader on `file`, its first animation played to `time`: what it built and the
+/// world positions of `vertices` (tools/gltf-validator/three_load.mjs).
+pub fn three_js(file: &Path, time: f32, vertices: &[usize]) -> serde_json::Value {
+    let out = Command::new("node")
+        .arg(root().join("tools/gltf-validator/three_load.mjs"))
+        .arg(file)
+        .arg(time.to_string())
+        .args(vertices.iter().map(|v| v.to_string()))
+        .output()
+        .expect("node runs (`npm ci --prefix tools/gltf-validator`)");
+    let line = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(line.lines().next().unwrap_or(""))
+        .unwrap_or_else(|_| panic!("three.js: {line}{}", String::from_utf8_lossy(&out.stderr)))
+}

@@ -1,5 +1,6 @@
 //! glTF 2.0 (.gltf / .glb): static meshes, skinned or morphing animations sampled into pose
-//! sequences, and writers for static and morph-target-animated results.
+//! sequences, and writers for static results, morph-target animations and skinned meshes with a
+//! skeletal animation (`write_skinned`).
 
 mod accessors;
 mod anim;
@@ -9,6 +10,7 @@ mod read;
 mod scene;
 mod write;
 mod write_sequence;
+mod write_skinned;
 
 pub use anim::{
     list_animations, load_gltf_pose_source, load_gltf_sequence, parse_gltf_sequence, AnimationInfo,
@@ -17,6 +19,7 @@ pub use anim::{
 pub use read::{list_meshes, load_gltf, parse_gltf, MeshInfo};
 pub use write::{to_gltf_bytes, Compression, GltfBuilder};
 pub use write_sequence::sequence_to_gltf_bytes;
+pub use write_skinned::{skinned_to_gltf_bytes, Joint, JointAnimation, Skin};
 
 use super::MeshError;
 use std::path::{Path, PathBuf};

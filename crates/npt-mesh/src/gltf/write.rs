@@ -13,13 +13,15 @@ use base64::Engine as _;
 use glam::Vec3;
 use serde_json::{json, Value};
 
-const ARRAY_BUFFER: u32 = 34962;
+pub(super) const ARRAY_BUFFER: u32 = 34962;
 const ELEMENT_ARRAY_BUFFER: u32 = 34963;
-const FLOAT: u32 = 5126;
-const UNSIGNED_INT: u32 = 5125;
+pub(super) const FLOAT: u32 = 5126;
+pub(super) const UNSIGNED_INT: u32 = 5125;
+pub(super) const UNSIGNED_SHORT: u32 = 5123;
+pub(super) const UNSIGNED_BYTE: u32 = 5121;
 const BYTE: u32 = 5120;
-const SHORT: u32 = 5122;
-const QUANTIZATION: &str = "KHR_mesh_quantization";
+pub(super) const SHORT: u32 = 5122;
+pub(super) const QUANTIZATION: &str = "KHR_mesh_quantization";
 
 /// How glTF output stores vertex positions and normals.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -122,6 +124,24 @@ impl GltfBuilder {
             idx.len(),
             Some(ELEMENT_ARRAY_BUFFER),
         )
+    }
+
+    /// Indices as u16 (every index below 65,535).
+    pub(super) fn push_indices_u16(&mut self, triangles: &[[u32; 3]]) -> usize {
+        let idx: Vec<u16> = triangles.iter().flatten().map(|&i| i as u16).collect();
+        self.push_ints(
+            bytemuck::cast_slice(&idx),
+            UNSIGNED_SHORT,
+            "SCALAR",
+            idx.len(),
+            Some(ELEMENT_ARRAY_BUFFER),
+        )
+    }
+
+    /// An accessor the caller describes whole (its `bufferView` already pushed).
+    pub(super) fn push_accessor(&mut self, accessor: Value) -> usize {
+        self.accessors.push(accessor);
+        self.accessors.len() - 1
     }
 
     /// A normalized int16 VEC3 accessor (stride 8) of already quantized values; `bounds` adds the
@@ -362,13 +382,33 @@ pub(super) fn mesh_primitives(
     };
     attributes.insert("POSITION".into(), json!(position));
     attributes.insert("NORMAL".into(), json!(normal));
-    if let Some(uv) = &mesh.uvs {
-        let raw: Vec<f32> = uv.iter().flat_map(|v| v.to_array()).collect();
-        attributes.insert(
-            "TEXCOORD_0".into(),
-            json!(b.push_f32(&raw, "VEC2", Some(ARRAY_BUFFER), false)),
-        );
+    if let Some(uv) = push_uvs(b, mesh) {
+        attributes.insert("TEXCOORD_0".into(), json!(uv));
     }
+    primitives_with(b, mesh, attributes, targets, false)
+}
+
+/// The mesh's UVs as a float VEC2 accessor, if it has UVs.
+pub(super) fn push_uvs(b: &mut GltfBuilder, mesh: &Mesh) -> Option<usize> {
+    let raw: Vec<f32> = mesh
+        .uvs
+        .as_ref()?
+        .iter()
+        .flat_map(|v| v.to_array())
+        .collect();
+    Some(b.push_f32(&raw, "VEC2", Some(ARRAY_BUFFER), false))
+}
+
+/// One primitive per material group of `mesh`, all sharing `attributes`, with the materials and
+/// their textures; `short_indices` stores indices as u16 (the mesh must have fewer than 65,535
+/// vertices: glTF reserves the largest value).
+pub(super) fn primitives_with(
+    b: &mut GltfBuilder,
+    mesh: &Mesh,
+    attributes: serde_json::Map<String, Value>,
+    targets: Option<&[Value]>,
+    short_indices: bool,
+) -> (Vec<Value>, Value) {
     let groups = mesh.surface.groups_for(mesh.triangles.len());
     let mut doc = json!({"materials": [], "textures": [], "images": [], "samplers": []});
     let mut written: Vec<Option<usize>> = vec![None; mesh.surface.materials.len()];
@@ -383,7 +423,11 @@ pub(super) fn mesh_primitives(
             first_triangle as usize,
             (first_triangle + triangle_count) as usize,
         );
-        let indices = b.push_indices(&mesh.triangles[s..e]);
+        let indices = if short_indices {
+            b.push_indices_u16(&mesh.triangles[s..e])
+        } else {
+            b.push_indices(&mesh.triangles[s..e])
+        };
         let mut p = json!({"attributes": attributes.clone(), "indices": indices, "mode": 4});
         if let Some(m) = material {
             let id = match written[m] {
