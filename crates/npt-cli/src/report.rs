@@ -258,6 +258,7 @@ pub(crate) mod tests {
             result_edge_distortions: vec![Some(0.04), Some(0.05)],
             refined_from_raw: true,
             fit: None,
+            fits: Vec::new(),
             times: StageTimes {
                 facing_s: 0.1,
                 network_s: 0.2,

@@ -9,7 +9,7 @@
 use glam::Vec3;
 use npt_body::fit::matching::rows_from_canonical;
 use npt_body::{
-    fit_body_surface, reskin, BodyFit, BodyModel, FitError, FitOptions, Kit, ModelError,
+    fit_body_surface, reskin, BodyFit, BodyModel, BodyRig, FitError, FitOptions, Kit, ModelError,
     SurfaceFit, SurfaceOptions, SurfaceStart,
 };
 use npt_core::transfer::{Placement, TransferOptions};
@@ -153,6 +153,22 @@ impl FitTransfer {
     ) -> Result<(Vec<Vec3>, SurfaceFit), FitError> {
         let fit = self.fit_pose(pose, triangles, start, previous, opts)?;
         Ok((self.reskin(&fit.fit)?, fit))
+    }
+
+    /// How the identity was placed in the network frame (where the fits live).
+    pub fn placement(&self) -> Placement {
+        self.identity_place
+    }
+
+    /// The identity's skeleton, its points unposed by its fit and their skinning weights
+    /// (network frame): what rigged output is made of.
+    pub fn rig(&self) -> Result<BodyRig, FitError> {
+        BodyRig::new(
+            &self.model,
+            &self.identity_net,
+            &self.identity_fit.rows,
+            &self.identity_fit.fit,
+        )
     }
 }
 

@@ -26,7 +26,7 @@ use crate::fallback::Notice;
 use crate::fit_route::{is_template, FitStart, FitTransfer, TRUSTED_RESIDUAL};
 use crate::weights::resolve_corr_weights;
 use glam::Vec3;
-use npt_body::BodyModel;
+use npt_body::{BodyFit, BodyModel};
 use npt_core::corr::CorrBackend;
 use npt_core::correspondence::{pose_in_identity_frame, topology_mismatch, Correspondence};
 use npt_core::transfer::{transfer_with, Placement, ScaleMode, TransferOptions};
@@ -154,6 +154,9 @@ pub struct Transferred {
     pub fit: Option<FitFigures>,
     /// Where the time went.
     pub times: StageTimes,
+    /// On the fit route, each frame's pose fit (network frame; rigged output is made of them
+    /// and [`Pipeline::fit_transfer`]'s identity fit); empty on the others.
+    pub fits: Vec<BodyFit>,
 }
 
 /// How closely the body model fitted the meshes on the fit route ([`crate::fit_route`]).
@@ -394,6 +397,8 @@ pub struct Pipeline {
     body: Option<Arc<BodyModel>>,
     /// The identity's fit (built on first use).
     fitted: Option<FitTransfer>,
+    /// The fit route's pose fits of the transfer in progress.
+    fits: Vec<BodyFit>,
 }
 
 impl Pipeline {
@@ -423,6 +428,7 @@ impl Pipeline {
             fit: None,
             body: None,
             fitted: None,
+            fits: Vec::new(),
         })
     }
 
@@ -517,6 +523,7 @@ impl Pipeline {
         self.facing_doubt = None;
         self.note = None;
         self.fit = None;
+        self.fits.clear();
         let route = match frames.first() {
             Some(first) => self.route(first.len(), pose_triangles)?,
             None => Route::Network,
@@ -683,6 +690,7 @@ impl Pipeline {
             let (result, fit) =
                 fitted.transfer(frame, pose_triangles, start, previous.as_ref(), &opts)?;
             let rms = fit.fit.rms;
+            self.fits.push(fit.fit.clone());
             if k == 0 && identity_rms.max(rms) > TRUSTED_RESIDUAL {
                 self.times.solve_s += t.elapsed().as_secs_f64();
                 let side = if identity_rms >= rms {
@@ -690,6 +698,7 @@ impl Pipeline {
                 } else {
                     "pose"
                 };
+                self.fits.clear();
                 let (instead, mut result) = if shared {
                     ("vertex order", self.by_order(pose_up, frames, done)?)
                 } else {
@@ -1042,7 +1051,13 @@ impl Pipeline {
             refined_from_raw,
             fit: self.fit,
             times: self.times,
+            fits: self.fits.clone(),
         }
+    }
+
+    /// The identity's fit the last fit-route transfer used (its placement, skeleton and rig).
+    pub fn fit_transfer(&self) -> Option<&FitTransfer> {
+        self.fitted.as_ref()
     }
 }
 
@@ -1072,6 +1087,7 @@ mod tests {
             result_edge_distortions: vec![Some(0.043)],
             refined_from_raw: true,
             fit: None,
+            fits: Vec::new(),
             times: StageTimes::default(),
         }
     }

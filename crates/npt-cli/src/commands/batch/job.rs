@@ -106,6 +106,7 @@ fn share_of(b: &Transferred, pos: usize, n: usize) -> Transferred {
         candidates: b.candidates.clone(),
         facing_doubt: b.facing_doubt.clone(),
         note: b.note.clone(),
+        fits: b.fits.get(pos).cloned().into_iter().collect(),
         ..*b
     }
 }
