@@ -98,7 +98,7 @@ impl<'a> Problem<'a> {
             normals
                 .iter()
                 .map(|n| {
-                    let nn = super::outer(*n, *n);
+                    let nn = DMat3::from_cols(*n * n.x, *n * n.y, *n * n.z);
                     nn + (DMat3::IDENTITY - nn) * t
                 })
                 .collect(),
