@@ -241,6 +241,8 @@ fn eval_oracle_is_zero_and_noop_is_not() {
             "2",
             "--weights",
             w.to_str().unwrap(),
+            // The stylized rows run every pair again (tested in npt-body and by npt eval runs).
+            "--no-stylized",
         ];
         args.extend_from_slice(extra);
         let o = npt(&args);
@@ -281,17 +283,28 @@ fn eval_oracle_is_zero_and_noop_is_not() {
         "{cpu}"
     );
     for set in ["seen", "unseen", "wide_unseen"] {
+        let key = format!("{set}_pmd_e4");
         let (g, c) = (
-            gpu[format!("{set}_pmd_e4")].as_f64().unwrap(),
-            cpu[format!("{set}_pmd_e4")].as_f64().unwrap(),
+            gpu["refined"][&key].as_f64().unwrap(),
+            cpu["refined"][&key].as_f64().unwrap(),
         );
         assert!(g > 0.0 && g.is_finite());
         assert!((g - c).abs() <= 1e-3 * g, "{set}: gpu {g} vs cpu {c}");
-        // The top level is the tools' default (network + refinement), the raw network beside it.
-        assert_eq!(
-            cpu[format!("{set}_pmd_e4")],
-            cpu["refined"][format!("{set}_pmd_e4")]
-        );
+        // The top level is the tools' default: without the correspondence network the network
+        // refined; with it the fit from canonical coordinates, the refined network for pairs
+        // whose fit stays far, so a mix of the two rows, pair by pair.
+        assert_eq!(gpu[&key], gpu["refined"][&key]);
+        let top = cpu[&key].as_f64().unwrap();
+        let fit = cpu["fit"][&key].as_f64().unwrap();
+        if cpu["fit_untrusted"] == 0 {
+            assert_eq!(top, fit, "{set}: every fit trusted");
+        } else {
+            // Each pair's figure is its fit's or its refined one's, so at most their sum.
+            assert!(
+                top > 0.0 && top <= fit + c,
+                "{set}: top {top}, fit {fit}, refined {c}"
+            );
+        }
         let raw = cpu["raw"][format!("{set}_pmd_e4")].as_f64().unwrap();
         assert!(raw > 0.0 && raw != c, "{set}: raw {raw} vs refined {c}");
         // The test's model is untrained, so only the routes that do not start from its result
@@ -306,7 +319,8 @@ fn eval_oracle_is_zero_and_noop_is_not() {
             assert!(v > 0.0 && v < noop / 3.0, "{row} {set}: {v} (no-op {noop})");
         }
     }
-    assert_eq!(cpu["pipeline"], "network + refinement");
+    assert_eq!(gpu["pipeline"], "network + refinement");
+    assert_eq!(cpu["pipeline"], "fit, network where the fit stays far");
 }
 
 #[test]

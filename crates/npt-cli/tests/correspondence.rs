@@ -24,7 +24,10 @@ fn kit_bodies_go_by_the_fit_and_bodies_of_one_template_by_vertex_order_both_beat
     let by_fit = dir.join("fit.obj");
     let report = ok(transfer(&pose, &identity, &by_fit, &[]));
     assert!(report.contains("body model fitted"), "{report}");
-    assert!(report.contains("fit residual"), "{report}");
+    assert!(
+        report.contains("fit from template order, residual"),
+        "{report}"
+    );
     let forced = ok(transfer(
         &pose,
         &identity,

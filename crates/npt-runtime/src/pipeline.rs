@@ -449,7 +449,15 @@ impl Pipeline {
     /// placed the same way (no `auto` pose facing) and the route is not decided or matched per
     /// source (learned and best-fit routes match, and choose, on each source's first frame).
     pub fn sources_share_calls(&self) -> bool {
+        // With the body model loaded, `auto` and `fit` fit each source: its frames after the
+        // first start from the frame before, which sources of their own must not.
+        let fits = self.body.is_some()
+            && matches!(
+                self.settings.correspondence,
+                Correspondence::Auto | Correspondence::Fit
+            );
         self.settings.pose_facing.known().is_some()
+            && !fits
             && !matches!(
                 self.settings.correspondence,
                 Correspondence::Learned | Correspondence::Best
