@@ -219,15 +219,23 @@ fn rigged_needs_the_fit_route_and_says_which_ran_and_why() {
         ),
         "--correspondence index leaves out",
     );
-    // A pose mesh of another topology goes by the network: the route and its reason are named.
+    // The network route asked for: refused before the transfer. (A pose mesh of another
+    // topology goes by the fit from canonical coordinates now, which rigged output takes.)
     refused(
         transfer(
             &sample("identity_remeshed.obj"),
             &identity,
             &out,
-            &["--rigged", "--no-refine", "--facing", "+z"],
+            &[
+                "--rigged",
+                "--no-refine",
+                "--facing",
+                "+z",
+                "--correspondence",
+                "none",
+            ],
         ),
-        "took the network route (the pose mesh does not share the identity's topology",
+        "--correspondence none leaves out",
     );
     let obj = dir.path().join("r.obj");
     let o = transfer(&pose, &identity, &obj, &["--rigged"]);
