@@ -154,6 +154,11 @@ pub fn fit_body_surface(
     }
     let template = canonical.map(|_| model.canonical_template());
     let normals = npt_mesh::vertex_normals(points, triangles);
+    let mesh_side = matching::Side {
+        points,
+        normals: &normals,
+        canonical,
+    };
     let half = options.samples / 2;
     // The canonical coordinates' weight falls linearly to 0 over the rounds: early on they keep
     // parts apart that a rough fit has brought together, at the end the surfaces decide.
@@ -168,11 +173,6 @@ pub fn fit_body_surface(
             points: &posed,
             normals: &posed_normals,
             canonical: template.as_deref(),
-        };
-        let mesh_side = matching::Side {
-            points,
-            normals: &normals,
-            canonical,
         };
         let (pair_rows, pair_targets, pair_normals) = matching::closest_pairs(
             model_side,
@@ -204,11 +204,6 @@ pub fn fit_body_surface(
             points: &posed,
             normals: &posed_normals,
             canonical: template.as_deref(),
-        };
-        let mesh_side = matching::Side {
-            points,
-            normals: &normals,
-            canonical,
         };
         rows = matching::rows_of(
             model_side,
